@@ -1,0 +1,317 @@
+//! The SMC-based adaptive PID of §3 (APID), one channel.
+//!
+//! Per step, with e = r − q (Eq. 13) and the integral E of e:
+//! ```text
+//! s     = ė + k1·e + k2·E                                   (Eq. 18)
+//! u     = k̂p·e + k̂i·E + k̂d·ė + u_fzc,  u_fzc = r̂·σ(s)       (Eqs. 27, 28, 38)
+//! k̂p   += βp·sgn(g)·s·e·dt,  k̂i += βi·sgn(g)·s·E·dt,  k̂d += βd·sgn(g)·s·ė·dt   (Eq. 31)
+//! r̂    += ηr·s·σ(s)·dt                                      (Eq. 51)
+//! ```
+//! States are integrated by forward Euler at the control period; the gains are updated
+//! after u is computed, so u uses the previous step's gains (`spec/control.md` §3.1).
+//! sgn(g) = +1 on every channel of the NED implementation: U1 = (m·g − u_z)/(cφ cθ) makes
+//! z̈ grow with u_z, and the other channels' inputs act with positive gain.
+
+use serde::{Deserialize, Serialize};
+
+use super::fuzzy::{Memberships, compensator_output};
+use super::{Axis, ChannelInput, PerAxis};
+
+/// Learning rates, sliding constants and compensator settings of one channel.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ApidChannelParams {
+    /// Learning rate βp of k̂p.
+    pub beta_p: f64,
+    /// Learning rate βi of k̂i.
+    pub beta_i: f64,
+    /// Learning rate βd of k̂d.
+    pub beta_d: f64,
+    /// Sliding constant k1 (weight of e in s), 1/s.
+    pub k1: f64,
+    /// Sliding constant k2 (weight of ∫e in s), 1/s².
+    pub k2: f64,
+    /// Fuzzy learning rate ηr ("n_fz"), signed as written in the parameter set.
+    pub eta_r: f64,
+    /// Membership breakpoint φ_f = s_a = −s_b, in the units of s.
+    pub phi_f: f64,
+    /// sgn(g) of Eq. 31, +1 or −1.
+    pub sgn_g: f64,
+}
+
+/// What to do with a negative ηr (Table 4 prints negative values; Eq. 49 needs ηr > 0).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EtaSignPolicy {
+    /// Use ηr as written. Default.
+    Literal,
+    /// Use |ηr|.
+    AbsValue,
+}
+
+/// How channel outputs become U1..U4 (`spec/control.md` §3.4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OutputMapping {
+    /// M1 (default): z output in N, attitude outputs are U2, U3 (N) and U4 (N·m) directly.
+    M1,
+    /// M2: every output is an acceleration; U = output / (Eq. 4's input gain).
+    M2,
+}
+
+/// Initial gains k̂p(0), k̂i(0), k̂d(0) (not given by the paper, `spec/control.md` §3.5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitialGainPreset {
+    /// The Parrot SSPPM default flight-controller gains converted to the mapping's units.
+    Parrot,
+    /// All gains start at 0.
+    Zero,
+}
+
+/// The APID section of a parameter set.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ApidConfig {
+    /// Output mapping M1 or M2.
+    pub mapping: OutputMapping,
+    /// Initial-gain preset.
+    pub initial_gains: InitialGainPreset,
+    /// Sign policy for ηr.
+    pub eta_sign_policy: EtaSignPolicy,
+    /// Keep k̂p, k̂i, k̂d ≥ 0 (projection; off in the paper).
+    pub gain_projection: bool,
+    /// Per-channel parameters.
+    pub channels: PerAxis<ApidChannelParams>,
+}
+
+/// The three PID gains of one channel.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PidGains {
+    /// Proportional gain.
+    pub kp: f64,
+    /// Integral gain.
+    pub ki: f64,
+    /// Derivative gain.
+    pub kd: f64,
+}
+
+const fn g(kp: f64, ki: f64, kd: f64) -> PidGains {
+    PidGains { kp, ki, kd }
+}
+
+impl InitialGainPreset {
+    /// The preset's gains for `axis` under `mapping` (`spec/control.md` §3.5 tables).
+    pub fn gains(self, axis: Axis, mapping: OutputMapping) -> PidGains {
+        match self {
+            Self::Zero => PidGains::default(),
+            Self::Parrot => match (mapping, axis) {
+                (_, Axis::X | Axis::Y) => g(2.354, 0.0, 0.981),
+                (OutputMapping::M1, Axis::Z) => g(0.8, 0.0, 0.3),
+                (OutputMapping::M1, Axis::Roll) => g(0.16026, 0.16026, 0.04487),
+                (OutputMapping::M1, Axis::Pitch) => g(0.20833, 0.16026, 0.03205),
+                (OutputMapping::M1, Axis::Yaw) => g(0.004, 0.0, 0.0012),
+                (OutputMapping::M2, Axis::Z) => g(12.70, 0.0, 4.762),
+                (OutputMapping::M2, Axis::Roll) => g(171.6, 171.6, 48.04),
+                (OutputMapping::M2, Axis::Pitch) => g(181.3, 139.5, 27.90),
+                (OutputMapping::M2, Axis::Yaw) => g(40.0, 0.0, 12.0),
+            },
+        }
+    }
+}
+
+/// One APID channel with its adaptive state.
+#[derive(Debug, Clone)]
+pub struct ApidChannel {
+    params: ApidChannelParams,
+    eta_r: f64,
+    projection: bool,
+    gains: PidGains,
+    r_hat: f64,
+    integral: f64,
+    last_s: f64,
+}
+
+impl ApidChannel {
+    /// A channel starting from `initial` gains and r̂ = 0.
+    pub fn new(
+        params: ApidChannelParams,
+        initial: PidGains,
+        eta_policy: EtaSignPolicy,
+        projection: bool,
+    ) -> Self {
+        let eta_r = match eta_policy {
+            EtaSignPolicy::Literal => params.eta_r,
+            EtaSignPolicy::AbsValue => params.eta_r.abs(),
+        };
+        Self {
+            params,
+            eta_r,
+            projection,
+            gains: initial,
+            r_hat: 0.0,
+            integral: 0.0,
+            last_s: 0.0,
+        }
+    }
+
+    /// Current adapted gains.
+    pub fn gains(&self) -> PidGains {
+        self.gains
+    }
+
+    /// Current compensator height r̂.
+    pub fn r_hat(&self) -> f64 {
+        self.r_hat
+    }
+
+    /// The sliding variable of the last update.
+    pub fn sliding_variable(&self) -> f64 {
+        self.last_s
+    }
+
+    /// One control step: returns the channel output u (Eq. 27) and adapts the gains.
+    pub fn update(&mut self, input: ChannelInput, dt_s: f64) -> f64 {
+        let p = &self.params;
+        let (e, e_dot) = (input.e, input.e_dot);
+        self.integral += e * dt_s;
+        let big_e = self.integral;
+        let s = e_dot + p.k1 * e + p.k2 * big_e;
+        self.last_s = s;
+        let m = Memberships::of(s, p.phi_f);
+        let u_fzc = compensator_output(self.r_hat, &m);
+        let gains = self.gains;
+        let u = gains.kp * e + gains.ki * big_e + gains.kd * e_dot + u_fzc;
+
+        let k = p.sgn_g * s * dt_s;
+        self.gains.kp += p.beta_p * k * e;
+        self.gains.ki += p.beta_i * k * big_e;
+        self.gains.kd += p.beta_d * k * e_dot;
+        if self.projection {
+            self.gains.kp = self.gains.kp.max(0.0);
+            self.gains.ki = self.gains.ki.max(0.0);
+            self.gains.kd = self.gains.kd.max(0.0);
+        }
+        self.r_hat += self.eta_r * s * m.sigma() * dt_s;
+        u
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params() -> ApidChannelParams {
+        ApidChannelParams {
+            beta_p: 1.0,
+            beta_i: 0.5,
+            beta_d: 1.0,
+            k1: 1.0,
+            k2: 0.1,
+            eta_r: 0.1,
+            phi_f: 1.0,
+            sgn_g: 1.0,
+        }
+    }
+
+    fn input(e: f64, e_dot: f64) -> ChannelInput {
+        ChannelInput {
+            e,
+            e_dot,
+            r_ddot: 0.0,
+        }
+    }
+
+    #[test]
+    fn gains_grow_while_a_positive_error_persists() {
+        let mut c = ApidChannel::new(params(), PidGains::default(), EtaSignPolicy::Literal, false);
+        for _ in 0..200 {
+            c.update(input(0.2, 0.0), 0.005);
+        }
+        let g = c.gains();
+        assert!(g.kp > 0.0 && g.ki > 0.0, "gains {g:?}");
+        assert!(c.r_hat() > 0.0);
+    }
+
+    #[test]
+    fn gains_grow_while_a_negative_error_persists_too() {
+        // s·e > 0 for a persisting error of either sign, so k̂p rises in both cases.
+        let mut c = ApidChannel::new(params(), PidGains::default(), EtaSignPolicy::Literal, false);
+        for _ in 0..200 {
+            c.update(input(-0.2, 0.0), 0.005);
+        }
+        assert!(c.gains().kp > 0.0 && c.gains().ki > 0.0);
+        assert!(c.r_hat() > 0.0);
+    }
+
+    #[test]
+    fn derivative_gain_grows_with_a_persisting_error_rate() {
+        let mut c = ApidChannel::new(params(), PidGains::default(), EtaSignPolicy::Literal, false);
+        for _ in 0..100 {
+            c.update(input(0.0, 0.3), 0.005);
+        }
+        assert!(c.gains().kd > 0.0);
+    }
+
+    #[test]
+    fn negative_sgn_g_reverses_every_adaptation() {
+        let mut p = params();
+        p.sgn_g = -1.0;
+        let mut c = ApidChannel::new(p, PidGains::default(), EtaSignPolicy::Literal, false);
+        for _ in 0..100 {
+            c.update(input(0.2, 0.1), 0.005);
+        }
+        assert!(c.gains().kp < 0.0 && c.gains().kd < 0.0 && c.gains().ki < 0.0);
+    }
+
+    #[test]
+    fn first_output_uses_the_initial_gains_and_one_step_of_adaptation_is_exact() {
+        let init = g(2.0, 0.5, 0.25);
+        let mut c = ApidChannel::new(params(), init, EtaSignPolicy::Literal, false);
+        let dt = 0.01;
+        let u = c.update(input(0.4, -0.2), dt);
+        let big_e = 0.4 * dt;
+        let s = -0.2 + 1.0 * 0.4 + 0.1 * big_e;
+        assert!((u - (2.0 * 0.4 + 0.5 * big_e + 0.25 * -0.2)).abs() < 1e-15);
+        assert!((c.gains().kp - (2.0 + s * 0.4 * dt)).abs() < 1e-15);
+        assert!((c.gains().ki - (0.5 + 0.5 * s * big_e * dt)).abs() < 1e-15);
+        assert!((c.gains().kd - (0.25 + s * -0.2 * dt)).abs() < 1e-15);
+        assert!((c.r_hat() - 0.1 * s * s.min(1.0) * dt).abs() < 1e-15);
+    }
+
+    #[test]
+    fn literal_negative_eta_drives_r_hat_negative_and_abs_policy_keeps_it_positive() {
+        let mut p = params();
+        p.eta_r = -0.15;
+        let mut lit = ApidChannel::new(p, PidGains::default(), EtaSignPolicy::Literal, false);
+        let mut abs = ApidChannel::new(p, PidGains::default(), EtaSignPolicy::AbsValue, false);
+        for _ in 0..50 {
+            lit.update(input(0.3, 0.0), 0.005);
+            abs.update(input(0.3, 0.0), 0.005);
+        }
+        assert!(lit.r_hat() < 0.0 && abs.r_hat() > 0.0);
+    }
+
+    #[test]
+    fn projection_keeps_gains_non_negative() {
+        let mut p = params();
+        p.sgn_g = -1.0;
+        let mut c = ApidChannel::new(p, g(0.01, 0.01, 0.01), EtaSignPolicy::Literal, true);
+        for _ in 0..100 {
+            c.update(input(0.5, 0.5), 0.005);
+        }
+        let gains = c.gains();
+        assert!(gains.kp >= 0.0 && gains.ki >= 0.0 && gains.kd >= 0.0);
+    }
+
+    #[test]
+    fn parrot_preset_matches_the_spec_tables() {
+        let p = InitialGainPreset::Parrot;
+        assert_eq!(p.gains(Axis::Z, OutputMapping::M1), g(0.8, 0.0, 0.3));
+        assert_eq!(p.gains(Axis::Roll, OutputMapping::M2).kp, 171.6);
+        assert_eq!(
+            InitialGainPreset::Zero.gains(Axis::X, OutputMapping::M1),
+            PidGains::default()
+        );
+    }
+}

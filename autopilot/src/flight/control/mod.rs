@@ -1,0 +1,431 @@
+//! Control laws: APID (the paper's §3) and the two SMC baselines (§4), composed into the
+//! cascade of Figure 2: altitude → Eq. 12 position loop → attitude, then the mixer.
+//!
+//! Every law is per channel, fed `e = r − q`, `ė` and `r̈` ([`ChannelInput`]). The
+//! [`Controller`] turns channel outputs into (U1, U2, U3, U4) with the law's output mapping
+//! (`spec/control.md` §3.4 for APID; equivalent control for the SMC baselines, §4).
+//!
+//! NED throughout: for every law the z channel output `u_z` enters as
+//! `U1 = (m·g − u_z)/(cφ cθ)` (M1) or `U1 = m(g − u_z)/(cφ cθ)` (acceleration outputs),
+//! the mirror image of the z-up form `U1 = (m·g + u_z)/(cφ cθ)` of the spec.
+
+pub mod apid;
+pub mod fuzzy;
+pub mod mixer;
+pub mod position;
+pub mod smc_sta;
+pub mod smc_tanh;
+
+use std::fmt;
+use std::path::Path;
+use std::str::FromStr;
+
+use config_loader::{ConfigError, Validator, load_toml};
+use serde::{Deserialize, Serialize};
+
+use self::apid::{ApidChannel, ApidConfig, OutputMapping};
+use self::position::{CommandFilter, attitude_from_acceleration};
+use self::smc_sta::{StaChannel, StaChannelParams};
+use self::smc_tanh::{TanhChannel, TanhChannelParams};
+use super::nominal::{ModelCoefficients, NominalModel};
+use super::types::{ControlOutput, PositionReference, VehicleState};
+
+/// The six controlled channels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Axis {
+    /// North position.
+    X,
+    /// East position.
+    Y,
+    /// Down position (altitude channel).
+    Z,
+    /// Roll φ.
+    Roll,
+    /// Pitch θ.
+    Pitch,
+    /// Yaw ψ.
+    Yaw,
+}
+
+impl Axis {
+    /// All channels in the order x, y, z, roll, pitch, yaw.
+    pub const ALL: [Axis; 6] = [
+        Axis::X,
+        Axis::Y,
+        Axis::Z,
+        Axis::Roll,
+        Axis::Pitch,
+        Axis::Yaw,
+    ];
+}
+
+/// One value per channel, as in the parameter files' `[law.x]`, `[law.y]`, … tables.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PerAxis<T> {
+    /// North position channel.
+    pub x: T,
+    /// East position channel.
+    pub y: T,
+    /// Altitude channel.
+    pub z: T,
+    /// Roll channel.
+    pub roll: T,
+    /// Pitch channel.
+    pub pitch: T,
+    /// Yaw channel.
+    pub yaw: T,
+}
+
+impl<T: Copy> PerAxis<T> {
+    /// The value of `axis`.
+    pub fn get(&self, axis: Axis) -> T {
+        match axis {
+            Axis::X => self.x,
+            Axis::Y => self.y,
+            Axis::Z => self.z,
+            Axis::Roll => self.roll,
+            Axis::Pitch => self.pitch,
+            Axis::Yaw => self.yaw,
+        }
+    }
+}
+
+/// What a channel law is fed each step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ChannelInput {
+    /// Tracking error e = r − q (Eq. 13).
+    pub e: f64,
+    /// Its derivative ė = ṙ − q̇.
+    pub e_dot: f64,
+    /// Second derivative of the reference r̈ (used by the SMC laws' equivalent control).
+    pub r_ddot: f64,
+}
+
+/// Which control law flies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    /// SMC-based adaptive PID with fuzzy compensator (§3).
+    Apid,
+    /// SMC with super-twisting (§4, ref. [27]).
+    Sta,
+    /// SMC with tanh reaching law (§4, ref. [26]).
+    Tanh,
+}
+
+impl ControllerKind {
+    /// The three laws in the paper's table order.
+    pub const ALL: [ControllerKind; 3] = [
+        ControllerKind::Sta,
+        ControllerKind::Tanh,
+        ControllerKind::Apid,
+    ];
+
+    /// Short lower-case name: "apid", "sta", "tanh".
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Apid => "apid",
+            Self::Sta => "sta",
+            Self::Tanh => "tanh",
+        }
+    }
+}
+
+impl fmt::Display for ControllerKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// An unknown controller name.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown controller `{0}` (expected apid, sta or tanh)")]
+pub struct UnknownController(pub String);
+
+impl FromStr for ControllerKind {
+    type Err = UnknownController;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.to_ascii_lowercase().as_str() {
+            "apid" => Ok(Self::Apid),
+            "sta" | "smc-sta" => Ok(Self::Sta),
+            "tanh" | "smc-tanh" => Ok(Self::Tanh),
+            _ => Err(UnknownController(s.to_string())),
+        }
+    }
+}
+
+/// Settings of the outer loop shared by every law (`spec/control.md` §2).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OuterLoopConfig {
+    /// Clamp of the roll and pitch references from Eq. 12, rad.
+    pub max_tilt_rad: f64,
+    /// Natural frequency of the attitude-reference command filter, rad/s.
+    pub command_filter_omega_rad_s: f64,
+    /// Damping ratio of the command filter.
+    pub command_filter_zeta: f64,
+}
+
+/// A whole parameter set: every law's gains and the outer-loop settings
+/// (`config/controllers/*.toml`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerConfig {
+    /// Outer-loop settings.
+    pub outer: OuterLoopConfig,
+    /// APID settings and per-channel parameters.
+    pub apid: ApidConfig,
+    /// SMC-STA per-channel gains.
+    pub sta: PerAxis<StaChannelParams>,
+    /// SMC-TanH per-channel gains.
+    pub tanh: PerAxis<TanhChannelParams>,
+}
+
+impl ControllerConfig {
+    /// Load and validate a parameter set.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let c: Self = load_toml(path)?;
+        c.validate(path)?;
+        Ok(c)
+    }
+
+    /// Range checks; `path` names the origin in errors.
+    pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
+        let v = Validator::new(path);
+        v.positive("outer.max_tilt_rad", self.outer.max_tilt_rad)?;
+        v.positive(
+            "outer.command_filter_omega_rad_s",
+            self.outer.command_filter_omega_rad_s,
+        )?;
+        v.positive("outer.command_filter_zeta", self.outer.command_filter_zeta)?;
+        for (axis, name) in Axis::ALL
+            .iter()
+            .zip(["x", "y", "z", "roll", "pitch", "yaw"])
+        {
+            let a = self.apid.channels.get(*axis);
+            let key = |k: &str| format!("apid.channels.{name}.{k}");
+            for (k, x) in [
+                ("beta_p", a.beta_p),
+                ("beta_i", a.beta_i),
+                ("beta_d", a.beta_d),
+                ("k1", a.k1),
+                ("k2", a.k2),
+                ("eta_r", a.eta_r),
+            ] {
+                v.finite(&key(k), x)?;
+            }
+            v.positive(&key("phi_f"), a.phi_f)?;
+            if a.sgn_g != 1.0 && a.sgn_g != -1.0 {
+                return Err(v.fail(&key("sgn_g"), "must be 1 or -1"));
+            }
+            let s = self.sta.get(*axis);
+            v.non_negative(&format!("sta.{name}.lambda"), s.lambda)?;
+            v.non_negative(&format!("sta.{name}.k1"), s.k1)?;
+            v.non_negative(&format!("sta.{name}.k2"), s.k2)?;
+            let t = self.tanh.get(*axis);
+            v.non_negative(&format!("tanh.{name}.lambda"), t.lambda)?;
+            v.non_negative(&format!("tanh.{name}.eta"), t.eta)?;
+            v.non_negative(&format!("tanh.{name}.k"), t.k)?;
+            v.positive(&format!("tanh.{name}.epsilon"), t.epsilon)?;
+        }
+        Ok(())
+    }
+}
+
+/// One channel's law.
+#[derive(Debug, Clone)]
+enum Law {
+    Apid(ApidChannel),
+    Sta(StaChannel),
+    Tanh(TanhChannel),
+}
+
+impl Law {
+    fn update(&mut self, input: ChannelInput, dt_s: f64) -> f64 {
+        match self {
+            Law::Apid(c) => c.update(input, dt_s),
+            Law::Sta(c) => c.update(input, dt_s),
+            Law::Tanh(c) => c.update(input, dt_s),
+        }
+    }
+}
+
+/// How channel outputs turn into U.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Mapping {
+    /// APID M1: z in N, attitude outputs are U2..U4.
+    Force,
+    /// APID M2: accelerations, divided by Eq. 4's input gains, no model cancellation.
+    Accel,
+    /// SMC: desired accelerations through the nominal model's inverse (equivalent control).
+    ModelInverse,
+}
+
+/// The cascade controller of one law: altitude, Eq. 12 position loop, attitude.
+#[derive(Debug, Clone)]
+pub struct Controller {
+    kind: ControllerKind,
+    laws: [Law; 6],
+    mapping: Mapping,
+    nominal: NominalModel,
+    coeffs: ModelCoefficients,
+    outer: OuterLoopConfig,
+    filters: [CommandFilter; 2],
+    omega_d_prev: f64,
+}
+
+impl Controller {
+    /// The controller of `kind` with the parameters of `config` and the nominal model.
+    pub fn new(kind: ControllerKind, config: &ControllerConfig, nominal: NominalModel) -> Self {
+        let laws = Axis::ALL.map(|axis| match kind {
+            ControllerKind::Apid => {
+                let a = &config.apid;
+                Law::Apid(ApidChannel::new(
+                    a.channels.get(axis),
+                    a.initial_gains.gains(axis, a.mapping),
+                    a.eta_sign_policy,
+                    a.gain_projection,
+                ))
+            }
+            ControllerKind::Sta => Law::Sta(StaChannel::new(config.sta.get(axis))),
+            ControllerKind::Tanh => Law::Tanh(TanhChannel::new(config.tanh.get(axis))),
+        });
+        let mapping = match (kind, config.apid.mapping) {
+            (ControllerKind::Apid, OutputMapping::M1) => Mapping::Force,
+            (ControllerKind::Apid, OutputMapping::M2) => Mapping::Accel,
+            _ => Mapping::ModelInverse,
+        };
+        let o = config.outer;
+        Self {
+            kind,
+            laws,
+            mapping,
+            coeffs: nominal.coefficients(),
+            nominal,
+            outer: o,
+            filters: [
+                CommandFilter::new(o.command_filter_omega_rad_s, o.command_filter_zeta),
+                CommandFilter::new(o.command_filter_omega_rad_s, o.command_filter_zeta),
+            ],
+            omega_d_prev: 0.0,
+        }
+    }
+
+    /// The law flying.
+    pub fn kind(&self) -> ControllerKind {
+        self.kind
+    }
+
+    /// The APID channel of `axis`, when this is an APID controller (for inspecting gains).
+    pub fn apid_channel(&self, axis: Axis) -> Option<&ApidChannel> {
+        match &self.laws[axis as usize] {
+            Law::Apid(c) => Some(c),
+            _ => None,
+        }
+    }
+
+    /// One control step of `dt_s` from the measured `state` towards `reference`.
+    pub fn update(
+        &mut self,
+        state: &VehicleState,
+        reference: &PositionReference,
+        dt_s: f64,
+    ) -> ControlOutput {
+        let m = self.nominal.mass_kg;
+        let g = self.nominal.gravity_m_s2;
+        let [phi, theta, _psi] = state.euler_rad;
+        let [dphi, dtheta, dpsi] = state.euler_rate_rad_s;
+        let limits = self.nominal.limits;
+        let cos_floor = limits.map_or(1e-3, |l| l.min_tilt_cosine);
+        let tilt = (phi.cos() * theta.cos()).max(cos_floor);
+
+        let pos_input = |i: usize| ChannelInput {
+            e: reference.pos_ned_m[i] - state.pos_ned_m[i],
+            e_dot: reference.vel_ned_m_s[i] - state.vel_ned_m_s[i],
+            r_ddot: reference.acc_ned_m_s2[i],
+        };
+
+        // Altitude first: Eq. 12 uses this step's U1.
+        let u_z = self.laws[Axis::Z as usize].update(pos_input(2), dt_s);
+        let mut u1 = match self.mapping {
+            Mapping::Force => (m * g - u_z) / tilt,
+            Mapping::Accel | Mapping::ModelInverse => m * (g - u_z) / tilt,
+        };
+        let mut u1_limited = false;
+        if let Some(l) = limits {
+            let w = m * g;
+            let lim = u1.clamp(
+                (w - l.u1_max_deviation_n).max(0.0),
+                w + l.u1_max_deviation_n,
+            );
+            u1_limited = lim != u1;
+            u1 = lim;
+        }
+        if !u1.is_finite() {
+            u1 = m * g;
+            u1_limited = true;
+        }
+
+        let ax = self.laws[Axis::X as usize].update(pos_input(0), dt_s);
+        let ay = self.laws[Axis::Y as usize].update(pos_input(1), dt_s);
+        // Guard Eq. 12 against a vanishing thrust (e.g. commanded descent at full speed).
+        let u1_eq12 = u1.max(0.1 * m * g);
+        let (phi_d, theta_d) = attitude_from_acceleration(
+            ax,
+            ay,
+            reference.yaw_rad,
+            u1_eq12,
+            m,
+            self.outer.max_tilt_rad,
+        );
+        let fr = self.filters[0].update(phi_d, dt_s);
+        let fp = self.filters[1].update(theta_d, dt_s);
+
+        let att = |r: f64, r_dot: f64, r_ddot: f64, q: f64, q_dot: f64| ChannelInput {
+            e: r - q,
+            e_dot: r_dot - q_dot,
+            r_ddot,
+        };
+        let yaw_err = wrap_pi(reference.yaw_rad - state.euler_rad[2]);
+        let in_roll = att(phi_d, fr.rate, fr.accel, phi, dphi);
+        let in_pitch = att(theta_d, fp.rate, fp.accel, theta, dtheta);
+        let in_yaw = ChannelInput {
+            e: yaw_err,
+            e_dot: reference.yaw_rate_rad_s - dpsi,
+            r_ddot: reference.yaw_acc_rad_s2,
+        };
+        let v_roll = self.laws[Axis::Roll as usize].update(in_roll, dt_s);
+        let v_pitch = self.laws[Axis::Pitch as usize].update(in_pitch, dt_s);
+        let v_yaw = self.laws[Axis::Yaw as usize].update(in_yaw, dt_s);
+
+        let c = &self.coeffs;
+        let od = self.omega_d_prev;
+        let (u2, u3, u4) = match self.mapping {
+            Mapping::Force => (v_roll, v_pitch, v_yaw),
+            Mapping::Accel => (v_roll / c.b1, v_pitch / c.b2, v_yaw / c.b3),
+            Mapping::ModelInverse => (
+                (v_roll - c.a1 * dpsi * dtheta + c.a2 * od * dtheta) / c.b1,
+                (v_pitch - c.a3 * dpsi * dphi - c.a4 * od * dphi) / c.b2,
+                (v_yaw - c.a5 * dtheta * dphi) / c.b3,
+            ),
+        };
+        let u = [u1, u2, u3, u4].map(|v| if v.is_finite() { v } else { 0.0 });
+        self.omega_d_prev = self.nominal.omega_d(u);
+        ControlOutput {
+            u,
+            att_ref_rad: [phi_d, theta_d, reference.yaw_rad],
+            u1_limited,
+        }
+    }
+}
+
+/// Wrap an angle to (−π, π].
+pub fn wrap_pi(a: f64) -> f64 {
+    let w = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    if w <= -std::f64::consts::PI {
+        w + std::f64::consts::TAU
+    } else {
+        w
+    }
+}

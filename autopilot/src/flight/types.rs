@@ -1,0 +1,44 @@
+//! The typed values that flow through the flight stack. NED world frame, FRD body,
+//! ZYX Euler angles; SI units and radians.
+
+/// What the controllers see of the vehicle (truth in the in-process harness, the
+/// estimate in SITL).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct VehicleState {
+    /// Position, NED, m.
+    pub pos_ned_m: [f64; 3],
+    /// Velocity, NED, m/s.
+    pub vel_ned_m_s: [f64; 3],
+    /// Roll, pitch, yaw, rad.
+    pub euler_rad: [f64; 3],
+    /// Time derivatives of roll, pitch, yaw, rad/s.
+    pub euler_rate_rad_s: [f64; 3],
+}
+
+/// A position and yaw reference with its derivatives (NED).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PositionReference {
+    /// Position, NED, m.
+    pub pos_ned_m: [f64; 3],
+    /// Velocity, NED, m/s.
+    pub vel_ned_m_s: [f64; 3],
+    /// Acceleration, NED, m/s².
+    pub acc_ned_m_s2: [f64; 3],
+    /// Yaw, rad.
+    pub yaw_rad: f64,
+    /// Yaw rate, rad/s.
+    pub yaw_rate_rad_s: f64,
+    /// Yaw acceleration, rad/s².
+    pub yaw_acc_rad_s2: f64,
+}
+
+/// What the controller commands each step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ControlOutput {
+    /// U1 (collective thrust, N), U2 (roll, N), U3 (pitch, N), U4 (yaw torque, N·m).
+    pub u: [f64; 4],
+    /// The attitude reference of this step: φd, θd from Eq. 12 (before filtering) and ψd, rad.
+    pub att_ref_rad: [f64; 3],
+    /// True when U1 was clipped by the thrust limits.
+    pub u1_limited: bool,
+}

@@ -1,0 +1,233 @@
+//! The in-process closed loop: a plant and a controller on one simulated clock.
+//! No sockets, no threads, no wall clock — a run is a pure function of its inputs.
+//!
+//! Each control step at t = k·Ts: read the plant state (truth), evaluate the reference,
+//! run the controller once, mix (rigid body only), record the sample and the metrics,
+//! then advance the plant by `physics_substeps` RK4 steps with the inputs held and the
+//! disturbance evaluated at each sub-step's start.
+
+use autopilot::flight::control::mixer::Mixer;
+use autopilot::flight::control::wrap_pi;
+use autopilot::flight::types::VehicleState;
+use autopilot::{Controller, ControllerConfig, ControllerKind, NominalModel};
+use nalgebra::Vector3;
+use simulator::airframe::{MamboAirframe, PaperAirframe};
+use simulator::environment::Disturbance;
+use simulator::environment::perturbation::PaperPerturbation;
+use simulator::model::paper_plant::{PaperPlant, PaperState};
+use simulator::model::rigid_body::{RigidBody, RigidBodyState};
+
+use crate::metrics::{MetricsAccumulator, RunMetrics};
+use crate::scenarios::{InitialStateSpec, Scenario};
+use crate::trace::{RunTrace, TraceSample};
+
+/// Which plant is the truth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PlantSpec {
+    /// The paper's Euler-form model, driven by U1..U4 directly.
+    Paper(PaperAirframe),
+    /// The Mambo rigid body, driven through the mixer and its motor limits.
+    Mambo(MamboAirframe),
+}
+
+impl PlantSpec {
+    /// "paper" or "mambo".
+    pub fn name(&self) -> &'static str {
+        match self {
+            PlantSpec::Paper(_) => "paper",
+            PlantSpec::Mambo(_) => "mambo",
+        }
+    }
+}
+
+/// Everything one run needs.
+#[derive(Debug, Clone)]
+pub struct RunSpec<'a> {
+    /// The scenario (reference, timing, perturbation parameters, seed).
+    pub scenario: &'a Scenario,
+    /// The truth.
+    pub plant: PlantSpec,
+    /// The control law.
+    pub controller: ControllerKind,
+    /// The law's parameter set.
+    pub controller_config: &'a ControllerConfig,
+    /// What the controller and mixer assume about the airframe.
+    pub nominal: NominalModel,
+    /// Whether the §4.2 perturbation acts.
+    pub perturbed: bool,
+    /// Record a trace sample every step (false keeps only the metrics).
+    pub record_trace: bool,
+}
+
+/// The outcome of one run.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// The law that flew.
+    pub controller: ControllerKind,
+    /// Whether the perturbation acted.
+    pub perturbed: bool,
+    /// The indices.
+    pub metrics: RunMetrics,
+    /// True when a divergence threshold was crossed (the run then stopped early).
+    pub diverged: bool,
+    /// Simulated time reached, s.
+    pub t_end_s: f64,
+    /// The time series (empty unless `record_trace`).
+    pub trace: RunTrace,
+}
+
+// One per run and never moved in the loop: boxing the larger variant would buy nothing.
+#[allow(clippy::large_enum_variant)]
+enum Plant {
+    Paper(PaperPlant),
+    Mambo { body: RigidBody, mixer: Mixer },
+}
+
+impl Plant {
+    fn measured(&self) -> VehicleState {
+        match self {
+            Plant::Paper(p) => {
+                let s = p.state();
+                VehicleState {
+                    pos_ned_m: s.pos_ned_m,
+                    vel_ned_m_s: s.vel_ned_m_s,
+                    euler_rad: s.euler_rad,
+                    euler_rate_rad_s: s.euler_rate_rad_s,
+                }
+            }
+            Plant::Mambo { body, .. } => {
+                let s = body.state();
+                VehicleState {
+                    pos_ned_m: s.pos_ned_m.into(),
+                    vel_ned_m_s: s.vel_ned_m_s.into(),
+                    euler_rad: s.euler_zyx_rad(),
+                    euler_rate_rad_s: s.euler_rates_rad_s(),
+                }
+            }
+        }
+    }
+}
+
+fn initial_pose(scenario: &Scenario) -> ([f64; 3], f64) {
+    match scenario.initial_state {
+        InitialStateSpec::BelowReferenceStart => {
+            let r = scenario.reference.at(0.0);
+            ([r.pos_ned_m[0], r.pos_ned_m[1], 0.0], r.yaw_rad)
+        }
+        InitialStateSpec::Literal => ([0.0, 0.0, 0.0], 1.0),
+    }
+}
+
+fn build_plant(spec: &RunSpec<'_>) -> Plant {
+    let (pos, yaw) = initial_pose(spec.scenario);
+    match spec.plant {
+        PlantSpec::Paper(a) => Plant::Paper(PaperPlant::new(
+            a,
+            PaperState {
+                pos_ned_m: pos,
+                euler_rad: [0.0, 0.0, yaw],
+                ..PaperState::default()
+            },
+        )),
+        PlantSpec::Mambo(a) => Plant::Mambo {
+            body: RigidBody::new(a, RigidBodyState::at_rest(Vector3::from(pos), yaw)),
+            mixer: Mixer::new(&spec.nominal),
+        },
+    }
+}
+
+/// Fly one run.
+pub fn run(spec: &RunSpec<'_>) -> RunResult {
+    let sc = spec.scenario;
+    let dt = sc.control_period_s;
+    let substeps = sc.physics_substeps.max(1);
+    let h = dt / f64::from(substeps);
+    let steps = sc.steps();
+    let mut plant = build_plant(spec);
+    let mut controller = Controller::new(spec.controller, spec.controller_config, spec.nominal);
+    let mut perturbation = PaperPerturbation::new(sc.perturbation, sc.seed);
+    let mut metrics = MetricsAccumulator::new(sc.rms_window_start_s);
+    let mut samples = Vec::with_capacity(if spec.record_trace { steps } else { 0 });
+    let mut diverged = false;
+    let mut t_end = 0.0;
+
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        let state = plant.measured();
+        let reference = sc.reference.at(t);
+        let out = controller.update(&state, &reference, dt);
+        let (u_applied, motor_cmd) = match &plant {
+            Plant::Paper(_) => (out.u, None),
+            Plant::Mambo { mixer, .. } => {
+                let m = mixer.mix(out.u);
+                (mixer.u_from_thrusts(m.thrust_n), Some(m.motor_cmd))
+            }
+        };
+        let mut errors = [0.0; 6];
+        for i in 0..3 {
+            errors[i] = reference.pos_ned_m[i] - state.pos_ned_m[i];
+            errors[3 + i] = out.att_ref_rad[i] - state.euler_rad[i];
+        }
+        errors[5] = wrap_pi(errors[5]);
+        metrics.add(t, dt, errors, u_applied);
+        if spec.record_trace {
+            samples.push(TraceSample {
+                t_s: t,
+                pos_ned_m: state.pos_ned_m,
+                pos_ref_ned_m: reference.pos_ned_m,
+                att_rad: state.euler_rad,
+                att_ref_rad: out.att_ref_rad,
+                u: u_applied,
+            });
+        }
+
+        for j in 0..substeps {
+            let ts = t + f64::from(j) * h;
+            let d = if spec.perturbed {
+                perturbation.at(ts)
+            } else {
+                Disturbance::default()
+            };
+            match &mut plant {
+                Plant::Paper(p) => p.step(u_applied, &d, h),
+                Plant::Mambo { body, .. } => {
+                    body.step(motor_cmd.unwrap_or([0.0; 4]), &d, Vector3::zeros(), h);
+                }
+            }
+        }
+        t_end = t + dt;
+
+        let next = plant.measured();
+        let pos_err = (0..3)
+            .map(|i| (reference.pos_ned_m[i] - next.pos_ned_m[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let finite = next
+            .pos_ned_m
+            .iter()
+            .chain(next.euler_rad.iter())
+            .chain(next.vel_ned_m_s.iter())
+            .all(|v| v.is_finite());
+        if !finite
+            || pos_err > sc.divergence.max_position_error_m
+            || next.euler_rad[0].abs() > sc.divergence.max_tilt_rad
+            || next.euler_rad[1].abs() > sc.divergence.max_tilt_rad
+        {
+            diverged = true;
+            break;
+        }
+    }
+
+    RunResult {
+        controller: spec.controller,
+        perturbed: spec.perturbed,
+        metrics: metrics.finish(),
+        diverged,
+        t_end_s: t_end,
+        trace: RunTrace {
+            controller: spec.controller.name().to_string(),
+            perturbed: spec.perturbed,
+            samples,
+        },
+    }
+}
