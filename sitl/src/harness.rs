@@ -76,39 +76,76 @@ pub struct RunResult {
     pub trace: RunTrace,
 }
 
-// One per run and never moved in the loop: boxing the larger variant would buy nothing.
-#[allow(clippy::large_enum_variant)]
-enum Plant {
-    Paper(PaperPlant),
-    Mambo { body: RigidBody, mixer: Mixer },
+/// A plant the closed loop can fly: the harness reads it, drives it and steps it.
+///
+/// The two shipped plants implement it; tests implement it too (e.g. the paper's z-up
+/// equations behind a mirror adapter, to check the NED implementation).
+pub trait LoopPlant {
+    /// What the controller sees (truth in the in-process harness). NED/FRD.
+    fn measured(&self) -> VehicleState;
+    /// Turn the controller's U into what the plant applies; returns the U actually applied
+    /// (after the mixer and motor limits, where there are any).
+    fn apply(&mut self, u: [f64; 4]) -> [f64; 4];
+    /// Advance by `dt_s` with the last applied input and the disturbance `d` held.
+    fn step(&mut self, d: &Disturbance, dt_s: f64);
 }
 
-impl Plant {
+struct PaperLoop {
+    plant: PaperPlant,
+    u: [f64; 4],
+}
+
+impl LoopPlant for PaperLoop {
     fn measured(&self) -> VehicleState {
-        match self {
-            Plant::Paper(p) => {
-                let s = p.state();
-                VehicleState {
-                    pos_ned_m: s.pos_ned_m,
-                    vel_ned_m_s: s.vel_ned_m_s,
-                    euler_rad: s.euler_rad,
-                    euler_rate_rad_s: s.euler_rate_rad_s,
-                }
-            }
-            Plant::Mambo { body, .. } => {
-                let s = body.state();
-                VehicleState {
-                    pos_ned_m: s.pos_ned_m.into(),
-                    vel_ned_m_s: s.vel_ned_m_s.into(),
-                    euler_rad: s.euler_zyx_rad(),
-                    euler_rate_rad_s: s.euler_rates_rad_s(),
-                }
-            }
+        let s = self.plant.state();
+        VehicleState {
+            pos_ned_m: s.pos_ned_m,
+            vel_ned_m_s: s.vel_ned_m_s,
+            euler_rad: s.euler_rad,
+            euler_rate_rad_s: s.euler_rate_rad_s,
         }
+    }
+
+    fn apply(&mut self, u: [f64; 4]) -> [f64; 4] {
+        self.u = u;
+        u
+    }
+
+    fn step(&mut self, d: &Disturbance, dt_s: f64) {
+        self.plant.step(self.u, d, dt_s);
     }
 }
 
-fn initial_pose(scenario: &Scenario) -> ([f64; 3], f64) {
+struct MamboLoop {
+    body: RigidBody,
+    mixer: Mixer,
+    motor_cmd: [f64; 4],
+}
+
+impl LoopPlant for MamboLoop {
+    fn measured(&self) -> VehicleState {
+        let s = self.body.state();
+        VehicleState {
+            pos_ned_m: s.pos_ned_m.into(),
+            vel_ned_m_s: s.vel_ned_m_s.into(),
+            euler_rad: s.euler_zyx_rad(),
+            euler_rate_rad_s: s.euler_rates_rad_s(),
+        }
+    }
+
+    fn apply(&mut self, u: [f64; 4]) -> [f64; 4] {
+        let m = self.mixer.mix(u);
+        self.motor_cmd = m.motor_cmd;
+        self.mixer.u_from_thrusts(m.thrust_n)
+    }
+
+    fn step(&mut self, d: &Disturbance, dt_s: f64) {
+        self.body.step(self.motor_cmd, d, Vector3::zeros(), dt_s);
+    }
+}
+
+/// The scenario's initial position (NED, m) and yaw (rad).
+pub fn initial_pose(scenario: &Scenario) -> ([f64; 3], f64) {
     match scenario.initial_state {
         InitialStateSpec::BelowReferenceStart => {
             let r = scenario.reference.at(0.0);
@@ -118,32 +155,42 @@ fn initial_pose(scenario: &Scenario) -> ([f64; 3], f64) {
     }
 }
 
-fn build_plant(spec: &RunSpec<'_>) -> Plant {
+/// Fly one run on the plant of `spec.plant`.
+pub fn run(spec: &RunSpec<'_>) -> RunResult {
     let (pos, yaw) = initial_pose(spec.scenario);
     match spec.plant {
-        PlantSpec::Paper(a) => Plant::Paper(PaperPlant::new(
-            a,
-            PaperState {
-                pos_ned_m: pos,
-                euler_rad: [0.0, 0.0, yaw],
-                ..PaperState::default()
+        PlantSpec::Paper(a) => run_on(
+            spec,
+            PaperLoop {
+                plant: PaperPlant::new(
+                    a,
+                    PaperState {
+                        pos_ned_m: pos,
+                        euler_rad: [0.0, 0.0, yaw],
+                        ..PaperState::default()
+                    },
+                ),
+                u: [0.0; 4],
             },
-        )),
-        PlantSpec::Mambo(a) => Plant::Mambo {
-            body: RigidBody::new(a, RigidBodyState::at_rest(Vector3::from(pos), yaw)),
-            mixer: Mixer::new(&spec.nominal),
-        },
+        ),
+        PlantSpec::Mambo(a) => run_on(
+            spec,
+            MamboLoop {
+                body: RigidBody::new(a, RigidBodyState::at_rest(Vector3::from(pos), yaw)),
+                mixer: Mixer::new(&spec.nominal),
+                motor_cmd: [0.0; 4],
+            },
+        ),
     }
 }
 
-/// Fly one run.
-pub fn run(spec: &RunSpec<'_>) -> RunResult {
+/// Fly one run on `plant` (its initial state is the plant's own; `spec.plant` only names it).
+pub fn run_on<P: LoopPlant>(spec: &RunSpec<'_>, mut plant: P) -> RunResult {
     let sc = spec.scenario;
     let dt = sc.control_period_s;
     let substeps = sc.physics_substeps.max(1);
     let h = dt / f64::from(substeps);
     let steps = sc.steps();
-    let mut plant = build_plant(spec);
     let mut controller = Controller::new(spec.controller, spec.controller_config, spec.nominal);
     let mut perturbation = PaperPerturbation::new(sc.perturbation, sc.seed);
     let mut metrics = MetricsAccumulator::new(sc.rms_window_start_s);
@@ -156,13 +203,7 @@ pub fn run(spec: &RunSpec<'_>) -> RunResult {
         let state = plant.measured();
         let reference = sc.reference.at(t);
         let out = controller.update(&state, &reference, dt);
-        let (u_applied, motor_cmd) = match &plant {
-            Plant::Paper(_) => (out.u, None),
-            Plant::Mambo { mixer, .. } => {
-                let m = mixer.mix(out.u);
-                (mixer.u_from_thrusts(m.thrust_n), Some(m.motor_cmd))
-            }
-        };
+        let u_applied = plant.apply(out.u);
         let mut errors = [0.0; 6];
         for i in 0..3 {
             errors[i] = reference.pos_ned_m[i] - state.pos_ned_m[i];
@@ -188,12 +229,7 @@ pub fn run(spec: &RunSpec<'_>) -> RunResult {
             } else {
                 Disturbance::default()
             };
-            match &mut plant {
-                Plant::Paper(p) => p.step(u_applied, &d, h),
-                Plant::Mambo { body, .. } => {
-                    body.step(motor_cmd.unwrap_or([0.0; 4]), &d, Vector3::zeros(), h);
-                }
-            }
+            plant.step(&d, h);
         }
         t_end = t + dt;
 

@@ -271,7 +271,11 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::FAILURE
+            // A bad configuration file or value is a usage error (2); anything else is 1.
+            let usage = e.downcast_ref::<config_loader::ConfigError>().is_some()
+                || e.downcast_ref::<autopilot::flight::control::UnknownController>()
+                    .is_some();
+            ExitCode::from(if usage { 2 } else { 1 })
         }
     }
 }

@@ -198,8 +198,14 @@ mod tests {
         assert!(out.motor_cmd.iter().all(|&c| c <= 1.0 && c > 0.0));
         let back = m.u_from_thrusts(out.thrust_n);
         assert!((back[1] - 0.04).abs() < 1e-9, "roll kept: {back:?}");
-        assert!(back[0] <= 4.0 * 0.3267 + 1e-12, "collective capped: {back:?}");
-        assert!(back[0] > 4.0 * 0.3267 - 0.04 - 1e-9, "collective only lowered to make room for roll");
+        assert!(
+            back[0] <= 4.0 * 0.3267 + 1e-12,
+            "collective capped: {back:?}"
+        );
+        assert!(
+            back[0] > 4.0 * 0.3267 - 0.04 - 1e-9,
+            "collective only lowered to make room for roll"
+        );
     }
 
     #[test]

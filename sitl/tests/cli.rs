@@ -1,0 +1,127 @@
+//! The `sitl` binary as a user runs it.
+
+mod common;
+
+use std::process::Command;
+
+fn sitl() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_sitl"));
+    c.arg("--config-dir").arg(common::config_dir());
+    c
+}
+
+fn temp_dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("sitl-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn paper_json_prints_one_object_with_the_documented_layout_and_nothing_else() {
+    let out = sitl()
+        .args(["paper", "--json", "--no-files"])
+        .output()
+        .expect("sitl runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).expect("utf-8");
+    let v: serde_json::Value =
+        serde_json::from_str(text.trim()).expect("stdout is exactly one JSON value");
+    assert_eq!(v["scenario"], "paper-circle");
+    assert_eq!(v["plant"], "paper");
+    let keys: Vec<_> = v.as_object().expect("object").keys().cloned().collect();
+    let mut expected = vec!["paper_table2", "plant", "runs", "scenario"];
+    expected.sort();
+    let mut got = keys.clone();
+    got.sort();
+    assert_eq!(got, expected);
+    let runs = v["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 6);
+    for r in runs {
+        assert!(["apid", "sta", "tanh"].contains(&r["controller"].as_str().expect("name")));
+        assert!(r["perturbed"].is_boolean());
+        assert_eq!(r["diverged"], false);
+        for k in ["x", "y", "z", "roll", "pitch", "yaw"] {
+            assert!(r["ise"][k].as_f64().expect("ise number") >= 0.0);
+            assert!(r["iae"][k].as_f64().expect("iae number") >= 0.0);
+        }
+        for k in ["u1", "u2", "u3", "u4"] {
+            assert!(r["chatter"][k].as_f64().expect("chatter number") >= 0.0);
+        }
+    }
+    let paper = v["paper_table2"]["runs"].as_array().expect("paper runs");
+    assert_eq!(paper.len(), 6);
+    let apid_clean = paper
+        .iter()
+        .find(|r| r["controller"] == "apid" && r["perturbed"] == false)
+        .expect("apid cell");
+    assert_eq!(apid_clean["ise"]["x"].as_f64(), Some(0.5969));
+}
+
+#[test]
+fn paper_writes_six_csv_traces_and_ten_figures() {
+    let dir = temp_dir("files");
+    let out = sitl()
+        .args(["paper", "--out"])
+        .arg(&dir)
+        .output()
+        .expect("sitl runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(table.contains("ours | paper Table 2"), "{table}");
+    let names: Vec<String> = std::fs::read_dir(&dir)
+        .expect("out dir")
+        .filter_map(|e| e.ok().map(|e| e.file_name().to_string_lossy().into_owned()))
+        .collect();
+    assert_eq!(
+        names.iter().filter(|n| n.ends_with(".csv")).count(),
+        6,
+        "{names:?}"
+    );
+    assert_eq!(
+        names.iter().filter(|n| n.ends_with(".svg")).count(),
+        10,
+        "{names:?}"
+    );
+    let csv = std::fs::read_to_string(dir.join("apid_unperturbed.csv")).expect("csv");
+    assert_eq!(csv.lines().count(), 1 + 12_000);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_bad_parameter_file_is_a_usage_error_naming_the_key() {
+    let dir = temp_dir("badcfg");
+    std::fs::create_dir_all(&dir).expect("tmp");
+    let good = std::fs::read_to_string(common::config_dir().join("controllers/section4.toml"))
+        .expect("shipped file");
+    let bad = good.replacen("k1 = 1.0", "kone = 1.0", 1);
+    let path = dir.join("bad.toml");
+    std::fs::write(&path, bad).expect("write");
+    let out = sitl()
+        .args(["paper", "--json", "--no-files", "--params"])
+        .arg(&path)
+        .output()
+        .expect("sitl runs");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(out.stdout.is_empty(), "nothing on stdout on error");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("kone"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn an_unknown_controller_name_is_a_usage_error() {
+    let out = sitl()
+        .args(["run", "--controller", "pid"])
+        .output()
+        .expect("sitl runs");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown controller `pid`"));
+}
