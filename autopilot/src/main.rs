@@ -5,7 +5,7 @@
 //! parameter set, validates them, and prints what the controllers will use: Eq. 4's
 //! coefficients, the hover point through the mixer, and each law's starting gains.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
@@ -38,7 +38,7 @@ enum Command {
     },
 }
 
-fn check(nominal: &PathBuf, params: &PathBuf) -> Result<()> {
+fn check(nominal: &Path, params: &Path) -> Result<()> {
     let model = NominalModel::load(nominal).context("nominal model")?;
     let config = ControllerConfig::load(params).context("parameter set")?;
     let c = model.coefficients();

@@ -6,7 +6,7 @@
 //! - `simulator hover --airframe FILE --seconds T` holds the hover command open loop in the
 //!   air for T simulated seconds and prints the drift, a quick check of the model.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
@@ -53,7 +53,7 @@ fn hover_command(a: &MamboAirframe) -> f64 {
     a.body.mass_kg * a.body.gravity_m_s2 / (4.0 * a.thrust_max_per_rotor_n())
 }
 
-fn check(path: &PathBuf) -> Result<()> {
+fn check(path: &Path) -> Result<()> {
     let a = MamboAirframe::load(path).context("airframe")?;
     let hover_thrust = a.body.mass_kg * a.body.gravity_m_s2 / 4.0;
     let hover_omega = (hover_thrust / a.rotors.thrust_coefficient_n_per_rad2_s2).sqrt();
@@ -80,7 +80,7 @@ fn check(path: &PathBuf) -> Result<()> {
     Ok(())
 }
 
-fn hover(path: &PathBuf, seconds: f64, dt: f64) -> Result<()> {
+fn hover(path: &Path, seconds: f64, dt: f64) -> Result<()> {
     anyhow::ensure!(
         seconds.is_finite() && seconds > 0.0,
         "--seconds must be > 0, got {seconds}"
