@@ -1,5 +1,7 @@
 //! The `sitl` binary as a user runs it.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::process::Command;

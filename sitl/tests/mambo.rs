@@ -1,5 +1,7 @@
 //! The three laws on the Mambo rigid body, through the mixer and motor limits.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use autopilot::ControllerKind;

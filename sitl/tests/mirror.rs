@@ -5,6 +5,8 @@
 //! z_up = −z_ned, y_up = −y_ned, θ_up = −θ_ned, ψ_up = −ψ_ned (U3, U4 and Ωd change sign).
 //! The two must give the same errors.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use autopilot::ControllerKind;

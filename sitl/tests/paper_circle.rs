@@ -1,5 +1,7 @@
 //! The paper's §4.1/4.2 circle on the paper plant: tracking bounds, divergence, determinism.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use autopilot::ControllerKind;
