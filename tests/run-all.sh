@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Every test of the project, Rust and Python, from a fresh clone. `.ci/run` calls this.
+#   bash tests/run-all.sh
+# It checks formatting and lints, builds the release binaries, runs the Rust tests, creates
+# the Python virtual environment in .venv (first run only) and runs the Python tests.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+echo "== cargo fmt --check"
+cargo fmt --all -- --check
+echo "== cargo clippy --all-targets -- -D warnings"
+cargo clippy --workspace --all-targets -- -D warnings
+echo "== cargo build --release (binaries used by the Python tests)"
+cargo build --workspace --release --bins
+echo "== cargo test"
+cargo test --workspace
+
+echo "== Python tests (gcs-scripts)"
+if [ ! -x .venv/bin/python ]; then
+  python3 -m venv .venv
+fi
+.venv/bin/python -m pip install --quiet --disable-pip-version-check -r gcs-scripts/requirements.txt
+SITL_BIN="$PWD/target/release/sitl" .venv/bin/python -m pytest gcs-scripts/tests -q
