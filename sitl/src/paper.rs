@@ -295,15 +295,15 @@ pub fn format_table(scenario: &str, plant: &PlantSpec, runs: &[RunResult]) -> St
     }
     let _ = writeln!(
         out,
-        "RMS position error after the transient [m], and divergence"
+        "RMS position error after the transient [mm], and divergence"
     );
     for p in [false, true] {
         let _ = write!(out, "  {:<6}", if p { "pert." } else { "clean" });
         for c in ControllerKind::ALL {
             let cell = find(c, p).map_or("-".to_string(), |r| {
                 format!(
-                    "{:.4}{}",
-                    r.metrics.rms_position_error_m,
+                    "{:.3}{}",
+                    r.metrics.rms_position_error_m * 1e3,
                     if r.diverged { " DIVERGED" } else { "" }
                 )
             });
