@@ -10,10 +10,12 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use autopilot::ControllerKind;
 use clap::{Parser, Subcommand, ValueEnum};
+use simulator::environment::perturbation::NoiseSpread;
 use sitl::harness;
 use sitl::paper::{Experiment, PlantChoice, format_table, json_report};
 use sitl::paths::config_dir;
 use sitl::report::{csv, plots};
+use sitl::scenarios::{InitialStateSpec, Scenario};
 use sitl::trace::RunTrace;
 
 #[derive(Parser, Debug)]
@@ -55,6 +57,74 @@ enum Command {
     Run(RunArgs),
 }
 
+/// Command-line overrides of a scenario's engineering choices (`spec/control.md` §5).
+#[derive(clap::Args, Debug, Clone)]
+struct Overrides {
+    /// Override the scenario's seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Hold time of each attitude-noise sample, s (the spec's default is 0.1).
+    #[arg(long)]
+    noise_hold: Option<f64>,
+    /// Read the 0.08 of N(0, 0.08) as a variance or as a standard deviation.
+    #[arg(long, value_enum)]
+    noise_spread: Option<SpreadArg>,
+    /// Initial state: on the ground below the reference's start, or the paper's literal one.
+    #[arg(long, value_enum)]
+    initial_state: Option<InitialArg>,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum SpreadArg {
+    /// 0.08 is the variance (sigma 0.283).
+    Variance,
+    /// 0.08 is the standard deviation.
+    Sigma,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum InitialArg {
+    /// (0, 1, 0) for the circle: on the ground below the reference at t = 0.
+    BelowReferenceStart,
+    /// The paper's literal (x, y, z, roll, pitch, yaw) = (0, 0, 0, 0, 0, 1).
+    Literal,
+}
+
+impl Overrides {
+    /// Apply to `scenario`, rejecting values out of range.
+    fn apply(&self, scenario: &mut Scenario) -> Result<()> {
+        if let Some(s) = self.seed {
+            scenario.seed = s;
+        }
+        if let Some(h) = self.noise_hold {
+            if !(h.is_finite() && h > 0.0) {
+                bail!(UsageError(format!(
+                    "--noise-hold must be a positive number of seconds, got {h}"
+                )));
+            }
+            scenario.perturbation.noise_hold_s = h;
+        }
+        if let Some(sp) = self.noise_spread {
+            scenario.perturbation.noise_spread = match sp {
+                SpreadArg::Variance => NoiseSpread::Variance,
+                SpreadArg::Sigma => NoiseSpread::Sigma,
+            };
+        }
+        if let Some(i) = self.initial_state {
+            scenario.initial_state = match i {
+                InitialArg::BelowReferenceStart => InitialStateSpec::BelowReferenceStart,
+                InitialArg::Literal => InitialStateSpec::Literal,
+            };
+        }
+        Ok(())
+    }
+}
+
+/// A bad command-line value (exit code 2).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+struct UsageError(String);
+
 #[derive(clap::Args, Debug)]
 struct PaperArgs {
     /// Which plant is the truth.
@@ -66,9 +136,8 @@ struct PaperArgs {
     /// Output folder for CSV traces and figures.
     #[arg(long, default_value = "out/paper")]
     out: PathBuf,
-    /// Override the scenario's seed.
-    #[arg(long)]
-    seed: Option<u64>,
+    #[command(flatten)]
+    overrides: Overrides,
     /// Scenario file (default: <config>/scenarios/paper-circle.toml).
     #[arg(long)]
     scenario: Option<PathBuf>,
@@ -97,9 +166,8 @@ struct RunArgs {
     /// Parameter set: a name under <config>/controllers/ or a path.
     #[arg(long, default_value = "section4")]
     params: String,
-    /// Override the scenario's seed.
-    #[arg(long)]
-    seed: Option<u64>,
+    #[command(flatten)]
+    overrides: Overrides,
     /// Print JSON instead of text.
     #[arg(long)]
     json: bool,
@@ -132,7 +200,7 @@ fn paper(cfg: &Path, args: &PaperArgs) -> Result<()> {
         plant,
         json,
         ref out,
-        seed,
+        ref overrides,
         ref scenario,
         ref params,
         no_files,
@@ -142,9 +210,7 @@ fn paper(cfg: &Path, args: &PaperArgs) -> Result<()> {
         .unwrap_or_else(|| cfg.join("scenarios").join("paper-circle.toml"));
     let params = resolve(&cfg.join("controllers"), params);
     let mut exp = Experiment::load(cfg, plant.into(), &scenario, &params)?;
-    if let Some(s) = seed {
-        exp.scenario.seed = s;
-    }
+    overrides.apply(&mut exp.scenario)?;
     tracing::info!(
         plant = exp.plant.name(),
         seed = exp.scenario.seed,
@@ -187,15 +253,13 @@ fn run_cmd(cfg: &Path, args: &RunArgs) -> Result<()> {
         ref controller,
         perturbed,
         ref params,
-        seed,
+        ref overrides,
         json,
     } = *args;
     let scenario = resolve(&cfg.join("scenarios"), scenario);
     let params = resolve(&cfg.join("controllers"), params);
     let mut exp = Experiment::load(cfg, plant.into(), &scenario, &params)?;
-    if let Some(s) = seed {
-        exp.scenario.seed = s;
-    }
+    overrides.apply(&mut exp.scenario)?;
     let kinds: Vec<ControllerKind> = if controller.eq_ignore_ascii_case("all") {
         ControllerKind::ALL.to_vec()
     } else {
@@ -273,6 +337,7 @@ fn main() -> ExitCode {
             eprintln!("error: {e:#}");
             // A bad configuration file or value is a usage error (2); anything else is 1.
             let usage = e.downcast_ref::<config_loader::ConfigError>().is_some()
+                || e.downcast_ref::<UsageError>().is_some()
                 || e.downcast_ref::<autopilot::flight::control::UnknownController>()
                     .is_some();
             ExitCode::from(if usage { 2 } else { 1 })

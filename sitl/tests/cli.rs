@@ -127,3 +127,38 @@ fn an_unknown_controller_name_is_a_usage_error() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown controller `pid`"));
 }
+
+#[test]
+fn a_non_positive_noise_hold_is_a_usage_error() {
+    let out = sitl()
+        .args(["paper", "--no-files", "--noise-hold=0"])
+        .output()
+        .expect("sitl runs");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--noise-hold"));
+}
+
+#[test]
+fn overrides_change_the_flight_the_seed_only_the_perturbed_runs() {
+    let run = |extra: &[&str]| -> serde_json::Value {
+        let out = sitl()
+            .args(["paper", "--json", "--no-files"])
+            .args(extra)
+            .output()
+            .expect("sitl runs");
+        assert!(out.status.success());
+        serde_json::from_slice(&out.stdout).expect("json")
+    };
+    let base = run(&[]);
+    let seeded = run(&["--seed", "42"]);
+    let literal = run(&["--initial-state", "literal"]);
+    // runs[0] is STA without perturbation, runs[3] STA with it.
+    assert_eq!(base["runs"][0]["ise"], seeded["runs"][0]["ise"]);
+    assert_ne!(base["runs"][3]["ise"], seeded["runs"][3]["ise"]);
+    let y_base = base["runs"][0]["ise"]["y"].as_f64().expect("y");
+    let y_lit = literal["runs"][0]["ise"]["y"].as_f64().expect("y");
+    assert!(
+        y_lit > 1.0 && y_base < 1e-3,
+        "literal start is 1 m off the circle in y"
+    );
+}

@@ -123,3 +123,16 @@ fn table4_parameter_set_also_tracks_the_circle_with_apid() {
         r.metrics.rms_position_error_m
     );
 }
+
+#[test]
+fn with_the_noise_drawn_every_control_step_every_law_stays_within_5_cm_rms() {
+    // The alternative reading of the Random Number block (sample time = the model's step).
+    let mut exp = common::experiment(PlantChoice::Paper, "paper-circle", "section4");
+    exp.scenario.perturbation.noise_hold_s = exp.scenario.control_period_s;
+    for c in ControllerKind::ALL {
+        let r = harness::run(&exp.run_spec(c, true, false));
+        assert!(!r.diverged, "{c} diverged");
+        let rms = r.metrics.rms_position_error_m;
+        assert!(rms <= 0.05, "{c}: RMS position error {rms} m");
+    }
+}

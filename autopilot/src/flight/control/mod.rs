@@ -108,9 +108,9 @@ pub struct ChannelInput {
 pub enum ControllerKind {
     /// SMC-based adaptive PID with fuzzy compensator (§3).
     Apid,
-    /// SMC with super-twisting (§4, ref. [27]).
+    /// SMC with super-twisting (§4, ref. \[27\]).
     Sta,
-    /// SMC with tanh reaching law (§4, ref. [26]).
+    /// SMC with tanh reaching law (§4, ref. \[26\]).
     Tanh,
 }
 

@@ -1,5 +1,5 @@
 //! Baseline 1: sliding-mode control with Levant's super-twisting algorithm (SMC-STA),
-//! the paper's ref. [27], one channel (`spec/control.md` §4).
+//! the paper's ref. \[27\], one channel (`spec/control.md` §4).
 //!
 //! ```text
 //! s = ė + λ·e

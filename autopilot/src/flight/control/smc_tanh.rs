@@ -1,5 +1,5 @@
 //! Baseline 2: sliding-mode control with a tanh reaching law (SMC-TanH), the paper's
-//! ref. [26], one channel (`spec/control.md` §4).
+//! ref. \[26\], one channel (`spec/control.md` §4).
 //!
 //! ```text
 //! s = ė + λ·e
