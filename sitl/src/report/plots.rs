@@ -56,8 +56,10 @@ type DrawError = DrawingAreaErrorKind<std::io::Error>;
 /// `perturbed` false and true); a figure whose runs are all absent is skipped, and if a
 /// controller appears twice with the same `perturbed`, only its first run is drawn. Each
 /// controller has a fixed colour (sta blue, tanh green, apid red; other names get further
-/// colours). In the states and xy figures the reference, taken from the `*_ref` fields of
-/// the first run of that perturbation state, is drawn dashed black. Altitude is shown as
+/// colours). In the states and xy figures the position and yaw reference, taken from the
+/// `*_ref` fields of the first run of that perturbation state, is drawn dashed black; the
+/// roll and pitch references differ per law (each law's Eq. 12), so each is drawn dashed in
+/// its law's colour. Altitude is shown as
 /// height up, −z of NED; everything else is in NED and angles are in rad.
 ///
 /// Files written, unperturbed / perturbed: `fig4a_states.svg` / `fig6a_states.svg`,
@@ -267,6 +269,9 @@ fn draw_states(
 ) -> Result<(), DrawError> {
     let reference = runs.first().map(|(run, _)| run.samples.as_slice());
     type Pick = fn(&TraceSample) -> f64;
+    // Roll and pitch references come from each law's own Eq. 12, so each law's reference is
+    // drawn dashed in its colour; the other references are the same for every law.
+    let own_reference = |name: &str| name.starts_with("roll") || name.starts_with("pitch");
     let panels: [(&str, &str, Pick, Pick); 6] = [
         (
             "x position (north)",
@@ -313,7 +318,12 @@ fn draw_states(
                 Line::over_time(&run.controller, *colour, false, &run.samples, measured)
             })
             .collect();
-        if let Some(samples) = reference {
+        if own_reference(name) {
+            for (run, colour) in runs {
+                let label = format!("{} reference", run.controller);
+                lines.push(Line::over_time(&label, *colour, true, &run.samples, wanted));
+            }
+        } else if let Some(samples) = reference {
             lines.push(Line::over_time(
                 "reference",
                 REFERENCE_COLOUR,
