@@ -150,12 +150,10 @@ impl Experiment {
                 .collect();
             handles
                 .into_iter()
-                .zip(cells.iter())
-                .map(|(h, &(c, p))| {
-                    // A run never panics by design; if a thread did, fly that run again here
-                    // so the error surfaces on this thread.
+                .map(|h| {
+                    // A run never panics by design; if one did, pass its panic on unchanged.
                     h.join()
-                        .unwrap_or_else(|_| harness::run(&self.run_spec(c, p, record_trace)))
+                        .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
                 })
                 .collect()
         })
