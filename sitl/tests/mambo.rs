@@ -64,3 +64,55 @@ fn every_law_flies_the_paper_circle_on_the_mambo_within_2_cm_rms() {
         assert!(rms <= 0.02, "{c}: RMS {rms} m");
     }
 }
+
+/// The two plants describe the same vehicle: with the rigid body's extras switched off (no
+/// motor lag, drag or rotor inertia) and the paper plant given the Mambo's arm and inertia,
+/// the same law flies the same circle on both to within a millimetre. This checks the
+/// mixer, the rotor geometry and the quaternion dynamics against Eqs. 1–3.
+#[test]
+fn the_rigid_body_and_the_paper_plant_agree_when_the_rigid_body_extras_are_off() {
+    use simulator::airframe::PaperAirframe;
+    use sitl::harness::PlantSpec;
+
+    let mut exp = common::experiment(PlantChoice::Mambo, "paper-circle", "section4");
+    let PlantSpec::Mambo(mut body) = exp.plant else {
+        panic!("mambo experiment has a rigid body");
+    };
+    body.rotors.motor_time_constant_s = 0.0;
+    body.rotors.rotor_inertia_kg_m2 = 0.0;
+    body.body.linear_drag_n_s_m = 0.0;
+    body.body.angular_drag_n_m_s_rad = 0.0;
+    let euler = PaperAirframe {
+        mass_kg: body.body.mass_kg,
+        arm_m: body.rotors.arm_xy_m,
+        thrust_coefficient: body.rotors.thrust_coefficient_n_per_rad2_s2,
+        drag_coefficient: body.rotors.torque_coefficient_n_m_per_rad2_s2,
+        inertia_xx_kg_m2: body.body.inertia_xx_kg_m2,
+        inertia_yy_kg_m2: body.body.inertia_yy_kg_m2,
+        inertia_zz_kg_m2: body.body.inertia_zz_kg_m2,
+        rotor_inertia_kg_m2: 0.0,
+        gravity_m_s2: body.body.gravity_m_s2,
+    };
+    exp.nominal.rotor_inertia_kg_m2 = 0.0;
+    // STA never asks for more than the rotors give on this scenario, so the mixer is exact.
+    exp.plant = PlantSpec::Mambo(body);
+    let rigid = harness::run(&exp.run_spec(ControllerKind::Sta, false, true));
+    exp.plant = PlantSpec::Paper(euler);
+    let paper = harness::run(&exp.run_spec(ControllerKind::Sta, false, true));
+    assert!(!rigid.diverged && !paper.diverged);
+    let n = rigid.trace.samples.len();
+    assert_eq!(n, paper.trace.samples.len());
+    let mut sq = 0.0;
+    let mut worst: f64 = 0.0;
+    for (a, b) in rigid.trace.samples.iter().zip(&paper.trace.samples) {
+        let d: f64 = (0..3)
+            .map(|i| (a.pos_ned_m[i] - b.pos_ned_m[i]).powi(2))
+            .sum();
+        sq += d;
+        worst = worst.max(d.sqrt());
+    }
+    let rms = (sq / n as f64).sqrt();
+    eprintln!("rigid body vs paper plant: RMS {rms:.3e} m, worst {worst:.3e} m");
+    assert!(rms < 1e-3, "RMS difference {rms} m, worst {worst} m");
+    assert!(rigid.trace.samples.iter().all(|s| s.u[0] < 4.0 * 0.3267));
+}
