@@ -27,6 +27,9 @@ fn every_law_takes_off_from_the_ground_and_hovers_the_mambo_at_1_m() {
                 .iter()
                 .map(|x| x.pos_ned_m[0].hypot(x.pos_ned_m[1]))
                 .fold(0.0, f64::max);
+            eprintln!(
+                "{params} {c}: worst altitude error {worst_alt:.2e} m, drift {worst_xy:.2e} m"
+            );
             assert!(
                 worst_alt < 0.02,
                 "{c}/{params}: altitude off by {worst_alt} m while holding"
