@@ -13,7 +13,7 @@ use autopilot::{Controller, ControllerConfig, ControllerKind, NominalModel};
 use nalgebra::Vector3;
 use simulator::airframe::{MamboAirframe, PaperAirframe};
 use simulator::environment::Disturbance;
-use simulator::environment::perturbation::PaperPerturbation;
+use simulator::environment::perturbation::{BodyScale, PaperPerturbation};
 use simulator::model::paper_plant::{PaperPlant, PaperState};
 use simulator::model::rigid_body::{RigidBody, RigidBodyState};
 
@@ -31,6 +31,24 @@ pub enum PlantSpec {
 }
 
 impl PlantSpec {
+    /// Mass and inertias of the truth, for disturbances given as forces or torques.
+    pub fn body_scale(&self) -> BodyScale {
+        match self {
+            PlantSpec::Paper(a) => BodyScale {
+                mass_kg: a.mass_kg,
+                inertia_kg_m2: [a.inertia_xx_kg_m2, a.inertia_yy_kg_m2, a.inertia_zz_kg_m2],
+            },
+            PlantSpec::Mambo(a) => BodyScale {
+                mass_kg: a.body.mass_kg,
+                inertia_kg_m2: [
+                    a.body.inertia_xx_kg_m2,
+                    a.body.inertia_yy_kg_m2,
+                    a.body.inertia_zz_kg_m2,
+                ],
+            },
+        }
+    }
+
     /// "paper" or "mambo".
     pub fn name(&self) -> &'static str {
         match self {
@@ -192,7 +210,8 @@ pub fn run_on<P: LoopPlant>(spec: &RunSpec<'_>, mut plant: P) -> RunResult {
     let h = dt / f64::from(substeps);
     let steps = sc.steps();
     let mut controller = Controller::new(spec.controller, spec.controller_config, spec.nominal);
-    let mut perturbation = PaperPerturbation::new(sc.perturbation, sc.seed);
+    let mut perturbation =
+        PaperPerturbation::new(sc.perturbation, sc.seed, spec.plant.body_scale());
     let mut metrics = MetricsAccumulator::new(sc.rms_window_start_s);
     let mut samples = Vec::with_capacity(if spec.record_trace { steps } else { 0 });
     let mut diverged = false;

@@ -142,7 +142,7 @@ impl Scenario {
         let p = &self.perturbation;
         v.non_negative("perturbation.pulse_period_s", p.pulse_period_s)?;
         v.non_negative("perturbation.pulse_width_s", p.pulse_width_s)?;
-        v.finite("perturbation.pulse_amplitude_m_s2", p.pulse_amplitude_m_s2)?;
+        v.finite("perturbation.pulse_amplitude", p.pulse_amplitude)?;
         v.finite("perturbation.pulse_phase_s", p.pulse_phase_s)?;
         v.non_negative("perturbation.attitude_noise", p.attitude_noise)?;
         v.positive("perturbation.noise_hold_s", p.noise_hold_s)?;
