@@ -51,13 +51,7 @@ fn bench_steps(c: &mut Criterion) {
                     );
                     g.bench_function(&name, |b| {
                         b.iter(|| {
-                            let s = p.state();
-                            let state = autopilot::flight::types::VehicleState {
-                                pos_ned_m: s.pos_ned_m,
-                                vel_ned_m_s: s.vel_ned_m_s,
-                                euler_rad: s.euler_rad,
-                                euler_rate_rad_s: s.euler_rate_rad_s,
-                            };
+                            let state = harness::measured_paper(p.state());
                             let out = controller.update(&state, black_box(&reference), 0.005);
                             for _ in 0..5 {
                                 p.step(out.u, &d, 0.001);
@@ -73,13 +67,7 @@ fn bench_steps(c: &mut Criterion) {
                     );
                     g.bench_function(&name, |b| {
                         b.iter(|| {
-                            let s = body.state();
-                            let state = autopilot::flight::types::VehicleState {
-                                pos_ned_m: s.pos_ned_m.into(),
-                                vel_ned_m_s: s.vel_ned_m_s.into(),
-                                euler_rad: s.euler_zyx_rad(),
-                                euler_rate_rad_s: s.euler_rates_rad_s(),
-                            };
+                            let state = harness::measured_rigid_body(body.state());
                             let out = controller.update(&state, black_box(&reference), 0.005);
                             let m = mixer.mix(out.u);
                             for _ in 0..5 {

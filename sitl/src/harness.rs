@@ -108,6 +108,27 @@ pub trait LoopPlant {
     fn step(&mut self, d: &Disturbance, dt_s: f64);
 }
 
+/// What the controller sees of the paper plant: its state, which is already in Euler form.
+pub fn measured_paper(s: &PaperState) -> VehicleState {
+    VehicleState {
+        pos_ned_m: s.pos_ned_m,
+        vel_ned_m_s: s.vel_ned_m_s,
+        euler_rad: s.euler_rad,
+        euler_rate_rad_s: s.euler_rate_rad_s,
+    }
+}
+
+/// What the controller sees of the rigid body: ZYX Euler angles and their rates from the
+/// quaternion and the body rates.
+pub fn measured_rigid_body(s: &RigidBodyState) -> VehicleState {
+    VehicleState {
+        pos_ned_m: s.pos_ned_m.into(),
+        vel_ned_m_s: s.vel_ned_m_s.into(),
+        euler_rad: s.euler_zyx_rad(),
+        euler_rate_rad_s: s.euler_rates_rad_s(),
+    }
+}
+
 struct PaperLoop {
     plant: PaperPlant,
     u: [f64; 4],
@@ -115,13 +136,7 @@ struct PaperLoop {
 
 impl LoopPlant for PaperLoop {
     fn measured(&self) -> VehicleState {
-        let s = self.plant.state();
-        VehicleState {
-            pos_ned_m: s.pos_ned_m,
-            vel_ned_m_s: s.vel_ned_m_s,
-            euler_rad: s.euler_rad,
-            euler_rate_rad_s: s.euler_rate_rad_s,
-        }
+        measured_paper(self.plant.state())
     }
 
     fn apply(&mut self, u: [f64; 4]) -> [f64; 4] {
@@ -142,13 +157,7 @@ struct MamboLoop {
 
 impl LoopPlant for MamboLoop {
     fn measured(&self) -> VehicleState {
-        let s = self.body.state();
-        VehicleState {
-            pos_ned_m: s.pos_ned_m.into(),
-            vel_ned_m_s: s.vel_ned_m_s.into(),
-            euler_rad: s.euler_zyx_rad(),
-            euler_rate_rad_s: s.euler_rates_rad_s(),
-        }
+        measured_rigid_body(self.body.state())
     }
 
     fn apply(&mut self, u: [f64; 4]) -> [f64; 4] {
@@ -216,10 +225,12 @@ pub fn run_on<P: LoopPlant>(spec: &RunSpec<'_>, mut plant: P) -> RunResult {
     let mut samples = Vec::with_capacity(if spec.record_trace { steps } else { 0 });
     let mut diverged = false;
     let mut t_end = 0.0;
+    // The state after each step is measured once, for the divergence check and as the next
+    // step's input.
+    let mut state = plant.measured();
 
     for k in 0..steps {
         let t = k as f64 * dt;
-        let state = plant.measured();
         let reference = sc.reference.at(t);
         let out = controller.update(&state, &reference, dt);
         let u_applied = plant.apply(out.u);
@@ -271,6 +282,7 @@ pub fn run_on<P: LoopPlant>(spec: &RunSpec<'_>, mut plant: P) -> RunResult {
             diverged = true;
             break;
         }
+        state = next;
     }
 
     RunResult {

@@ -118,24 +118,22 @@ fn a_bad_parameter_file_is_a_usage_error_naming_the_key() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `sitl args…` exits with code 2 and says `needle` on stderr.
+fn assert_usage_error(args: &[&str], needle: &str) {
+    let out = sitl().args(args).output().expect("sitl runs");
+    assert_eq!(out.status.code(), Some(2), "{args:?}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(needle), "{args:?}: {err}");
+}
+
 #[test]
 fn an_unknown_controller_name_is_a_usage_error() {
-    let out = sitl()
-        .args(["run", "--controller", "pid"])
-        .output()
-        .expect("sitl runs");
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown controller `pid`"));
+    assert_usage_error(&["run", "--controller", "pid"], "unknown controller `pid`");
 }
 
 #[test]
 fn a_non_positive_noise_hold_is_a_usage_error() {
-    let out = sitl()
-        .args(["paper", "--no-files", "--noise-hold=0"])
-        .output()
-        .expect("sitl runs");
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--noise-hold"));
+    assert_usage_error(&["paper", "--no-files", "--noise-hold=0"], "--noise-hold");
 }
 
 #[test]
