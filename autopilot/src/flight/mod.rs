@@ -2,5 +2,7 @@
 //! explicit `dt` by the in-process harness (`sitl`) and, later, by the autopilot process.
 
 pub mod control;
+pub mod estimation;
 pub mod nominal;
+pub mod sensors;
 pub mod types;

@@ -1,0 +1,1 @@
+//! State estimation from the sensors only (being written).
