@@ -1,0 +1,488 @@
+//! The PX4 simulator-API server: one autopilot over TCP, in lockstep, paced.
+//!
+//! 1. Listen on `bind:port` (127.0.0.1:4560 + instance by default) and accept one
+//!    connection within `connect_timeout`; set `TCP_NODELAY`.
+//! 2. Wait (up to `connect_timeout`) for the autopilot's first message (PX4 sends a
+//!    HEARTBEAT), then send the t = 0 sensor messages.
+//! 3. Repeat: wait up to `stall_timeout` for a `HIL_ACTUATOR_CONTROLS` (a
+//!    `COMMAND_LONG SET_MESSAGE_INTERVAL` for `HIL_STATE_QUATERNION` sets the truth rate and
+//!    is acknowledged; anything else is ignored), step the world with its controls, log the
+//!    step, wait for the pacer, and send the step's messages in one write.
+//!
+//! Simulated time (`time_usec`) is the only clock the autopilot sees; the wall clock is read
+//! for pacing and for the two timeouts only. The loop ends when the simulated `duration` is
+//! reached ([`ServeEnd::Finished`]), the autopilot closes the link ([`ServeEnd::PeerClosed`])
+//! or stops answering ([`ServeEnd::PeerStalled`]). Every wait is bounded.
+
+use std::io::{BufWriter, ErrorKind, Write};
+use std::net::{IpAddr, SocketAddr, TcpListener, TcpStream};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use mavlink::MavlinkReader;
+use mavlink::dialects::common::{
+    COMMAND_ACK_DATA, COMMAND_LONG_DATA, MavCmd, MavMessage, MavResult,
+};
+use mavlink::error::MessageReadError;
+
+use super::pacer::{Pacer, Speed};
+use super::{actuator_commands, encode_frames, sensor_messages};
+use crate::world::{SensorOutput, World};
+
+/// `HIL_STATE_QUATERNION`'s message id.
+const HIL_STATE_QUATERNION_ID: f32 = 115.0;
+
+/// Settings of one server run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServeOptions {
+    /// Address to listen on.
+    pub bind: IpAddr,
+    /// TCP port.
+    pub port: u16,
+    /// Pacing.
+    pub speed: Speed,
+    /// Stop after this much simulated time, s (`None`: until the autopilot goes).
+    pub duration_s: Option<f64>,
+    /// Longest wall wait for an actuator message after sending sensors.
+    pub stall_timeout: Duration,
+    /// Longest wall wait for the connection and for the autopilot's first message.
+    pub connect_timeout: Duration,
+    /// CSV log of the truth and the commands, one row per step.
+    pub log: Option<PathBuf>,
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ServeEnd {
+    /// The requested simulated duration was reached.
+    Finished,
+    /// The autopilot closed the connection.
+    PeerClosed,
+    /// The autopilot sent no actuator message within the stall timeout.
+    PeerStalled,
+}
+
+/// Figures of a finished run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ServeReport {
+    /// Why it ended.
+    pub end: ServeEnd,
+    /// Control steps simulated.
+    pub steps: u64,
+    /// Simulated time reached, s.
+    pub sim_time_s: f64,
+    /// Wall time since the t = 0 messages were sent, s.
+    pub wall_time_s: f64,
+}
+
+impl ServeReport {
+    /// Achieved real-time factor: simulated seconds per wall second.
+    pub fn real_time_factor(&self) -> f64 {
+        if self.wall_time_s > 0.0 {
+            self.sim_time_s / self.wall_time_s
+        } else {
+            f64::INFINITY
+        }
+    }
+}
+
+/// Why the server could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum BridgeError {
+    /// The listening socket could not be opened.
+    #[error("cannot listen on {addr}: {source}")]
+    Bind {
+        /// The address asked for.
+        addr: SocketAddr,
+        /// What the operating system said.
+        source: std::io::Error,
+    },
+    /// No autopilot connected in time.
+    #[error("no autopilot connected to {addr} within {timeout_s} s")]
+    NoConnection {
+        /// The listening address.
+        addr: SocketAddr,
+        /// The connect timeout, s.
+        timeout_s: f64,
+    },
+    /// The autopilot connected but sent nothing (or left) before the first step.
+    #[error("the autopilot sent nothing within {timeout_s} s of connecting")]
+    NoHello {
+        /// The connect timeout, s.
+        timeout_s: f64,
+    },
+    /// A socket operation failed.
+    #[error("autopilot link: {0}")]
+    Io(#[source] std::io::Error),
+    /// The CSV log could not be written.
+    #[error("cannot write the log {path}: {source}")]
+    Log {
+        /// The log file.
+        path: PathBuf,
+        /// What the operating system said.
+        source: std::io::Error,
+    },
+}
+
+impl BridgeError {
+    /// Process exit code: 3 when the autopilot never came, 1 for other failures.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            BridgeError::NoConnection { .. } | BridgeError::NoHello { .. } => 3,
+            _ => 1,
+        }
+    }
+}
+
+/// The CSV log: per step the simulated time, the truth after the step and the commands
+/// that produced it, every float in round-trip precision.
+pub struct TruthLog {
+    path: PathBuf,
+    out: BufWriter<std::fs::File>,
+}
+
+/// Header of the CSV log.
+pub const LOG_HEADER: &str = "time_us,pos_n_m,pos_e_m,pos_d_m,vel_n_m_s,vel_e_m_s,vel_d_m_s,\
+q_w,q_x,q_y,q_z,rate_p_rad_s,rate_q_rad_s,rate_r_rad_s,m1,m2,m3,m4";
+
+impl TruthLog {
+    /// Create (truncate) the log at `path` and write its header.
+    pub fn create(path: &Path) -> Result<Self, BridgeError> {
+        let err = |source| BridgeError::Log {
+            path: path.to_path_buf(),
+            source,
+        };
+        let file = std::fs::File::create(path).map_err(err)?;
+        let mut out = BufWriter::new(file);
+        writeln!(out, "{LOG_HEADER}").map_err(err)?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            out,
+        })
+    }
+
+    fn err(&self, source: std::io::Error) -> BridgeError {
+        BridgeError::Log {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    /// One row: the output of a step and the commands it was stepped with.
+    pub fn row(&mut self, out: &SensorOutput, motor_cmd: &[f64; 4]) -> Result<(), BridgeError> {
+        let t = &out.truth;
+        let mut line = out.time_us.to_string();
+        for v in t
+            .pos_ned_m
+            .iter()
+            .chain(&t.vel_ned_m_s)
+            .chain(&t.att_body_to_ned_wxyz)
+            .chain(&t.rate_frd_rad_s)
+            .chain(motor_cmd)
+        {
+            line.push(',');
+            line.push_str(&format!("{v:?}"));
+        }
+        writeln!(self.out, "{line}").map_err(|e| self.err(e))
+    }
+
+    /// Write everything buffered to disk.
+    pub fn flush(&mut self) -> Result<(), BridgeError> {
+        self.out.flush().map_err(|e| self.err(e))
+    }
+}
+
+/// Open the listening socket of `options`.
+pub fn bind(options: &ServeOptions) -> Result<TcpListener, BridgeError> {
+    let addr = SocketAddr::new(options.bind, options.port);
+    TcpListener::bind(addr).map_err(|source| BridgeError::Bind { addr, source })
+}
+
+/// Accept one connection within `timeout` (polling a non-blocking listener).
+fn accept(listener: &TcpListener, timeout: Duration) -> Result<TcpStream, BridgeError> {
+    let addr = listener.local_addr().map_err(BridgeError::Io)?;
+    listener.set_nonblocking(true).map_err(BridgeError::Io)?;
+    let deadline = Instant::now() + timeout;
+    loop {
+        match listener.accept() {
+            Ok((stream, peer)) => {
+                tracing::info!(%peer, "autopilot connected");
+                stream.set_nonblocking(false).map_err(BridgeError::Io)?;
+                stream.set_nodelay(true).map_err(BridgeError::Io)?;
+                return Ok(stream);
+            }
+            Err(e) if e.kind() == ErrorKind::WouldBlock || e.kind() == ErrorKind::Interrupted => {
+                if Instant::now() >= deadline {
+                    return Err(BridgeError::NoConnection {
+                        addr,
+                        timeout_s: timeout.as_secs_f64(),
+                    });
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            Err(e) => return Err(BridgeError::Io(e)),
+        }
+    }
+}
+
+/// What waiting for a message gave (short-lived: its size does not matter).
+#[allow(clippy::large_enum_variant)]
+enum Received {
+    Message(mavlink::MavHeader, MavMessage),
+    Closed,
+    TimedOut,
+}
+
+fn is_disconnect(kind: ErrorKind) -> bool {
+    matches!(
+        kind,
+        ErrorKind::UnexpectedEof
+            | ErrorKind::ConnectionReset
+            | ErrorKind::ConnectionAborted
+            | ErrorKind::BrokenPipe
+            | ErrorKind::NotConnected
+    )
+}
+
+/// The next decodable message before `deadline` (undecodable frames are skipped).
+fn receive(
+    reader: &mut MavlinkReader<TcpStream>,
+    deadline: Instant,
+) -> Result<Received, BridgeError> {
+    loop {
+        let now = Instant::now();
+        if now >= deadline {
+            return Ok(Received::TimedOut);
+        }
+        let wait = (deadline - now).max(Duration::from_millis(1));
+        reader
+            .get_ref()
+            .set_read_timeout(Some(wait))
+            .map_err(BridgeError::Io)?;
+        match reader.read_any_message::<MavMessage>() {
+            Ok((h, m)) => return Ok(Received::Message(h, m)),
+            Err(MessageReadError::Parse(_)) => continue,
+            Err(MessageReadError::Io(e)) => match e.kind() {
+                ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted => continue,
+                k if is_disconnect(k) => return Ok(Received::Closed),
+                _ => return Err(BridgeError::Io(e)),
+            },
+        }
+    }
+}
+
+/// Steps between truth messages for a requested interval (µs; ≤ −1 disables, 0 = default).
+fn truth_every(interval_us: f32, period_us: u64) -> Option<u64> {
+    if interval_us.is_nan() || interval_us < -0.5 {
+        None
+    } else if interval_us < 0.5 {
+        Some(1)
+    } else {
+        Some(((f64::from(interval_us) / period_us as f64).round() as u64).max(1))
+    }
+}
+
+/// The answer to a `COMMAND_LONG`, and the new truth decimation if it set one.
+fn handle_command(
+    c: &COMMAND_LONG_DATA,
+    from: &mavlink::MavHeader,
+    period_us: u64,
+) -> Option<(MavMessage, Option<Option<u64>>)> {
+    if c.command != MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL {
+        return None;
+    }
+    let (result, rate) = if c.param1 == HIL_STATE_QUATERNION_ID {
+        (
+            MavResult::MAV_RESULT_ACCEPTED,
+            Some(truth_every(c.param2, period_us)),
+        )
+    } else {
+        (MavResult::MAV_RESULT_UNSUPPORTED, None)
+    };
+    let ack = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+        command: c.command,
+        result,
+        progress: 0,
+        result_param2: 0,
+        target_system: u8::try_from(from.system_id).unwrap_or(0),
+        target_component: from.component_id,
+    });
+    Some((ack, rate))
+}
+
+/// One step's messages, without the truth when it is not due.
+fn step_frames(out: &SensorOutput, send_truth: bool, sequence: &mut u8, buf: &mut Vec<u8>) {
+    let mut msgs = sensor_messages(out);
+    if !send_truth {
+        msgs.retain(|m| !matches!(m, MavMessage::HIL_STATE_QUATERNION(_)));
+    }
+    buf.clear();
+    encode_frames(&msgs, sequence, buf);
+}
+
+/// Write `buf` in one call; `Ok(false)` if the autopilot has gone.
+fn send(stream: &mut TcpStream, buf: &[u8]) -> Result<bool, BridgeError> {
+    match stream.write_all(buf) {
+        Ok(()) => Ok(true),
+        Err(e) if is_disconnect(e.kind()) => Ok(false),
+        Err(e) => Err(BridgeError::Io(e)),
+    }
+}
+
+/// Serve one autopilot on `listener` with `world` until the run ends (module doc).
+pub fn serve_on(
+    listener: &TcpListener,
+    mut world: World,
+    options: &ServeOptions,
+) -> Result<ServeReport, BridgeError> {
+    let mut log = options.log.as_deref().map(TruthLog::create).transpose()?;
+    let stream = accept(listener, options.connect_timeout)?;
+    let mut writer = stream.try_clone().map_err(BridgeError::Io)?;
+    let mut reader = MavlinkReader::new(stream);
+    let period_us = world.control_period_us();
+    let duration_us = options.duration_s.map(|d| (d * 1e6).round() as u64);
+
+    // PX4 speaks first (a HEARTBEAT); answer any early command.
+    let mut truth_rate = Some(1u64);
+    let hello_deadline = Instant::now() + options.connect_timeout;
+    match receive(&mut reader, hello_deadline)? {
+        Received::Message(h, m) => {
+            tracing::debug!(id = mavlink::Message::message_id(&m), "first message");
+            if let MavMessage::COMMAND_LONG(c) = &m
+                && let Some((ack, rate)) = handle_command(c, &h, period_us)
+            {
+                if let Some(r) = rate {
+                    truth_rate = r;
+                }
+                let mut seq = 0u8;
+                let mut buf = Vec::new();
+                encode_frames(&[ack], &mut seq, &mut buf);
+                let _ = send(&mut writer, &buf)?;
+            }
+        }
+        Received::Closed | Received::TimedOut => {
+            return Err(BridgeError::NoHello {
+                timeout_s: options.connect_timeout.as_secs_f64(),
+            });
+        }
+    }
+
+    let mut sequence = 0u8;
+    let mut buf = Vec::with_capacity(512);
+    let pacer = Pacer::new(options.speed, Instant::now());
+    let report = |world: &World, end: ServeEnd| ServeReport {
+        end,
+        steps: world.step_count(),
+        sim_time_s: world.time_us() as f64 * 1e-6,
+        wall_time_s: pacer.start().elapsed().as_secs_f64(),
+    };
+    let first = world.initial_output();
+    step_frames(&first, truth_rate.is_some(), &mut sequence, &mut buf);
+    if !send(&mut writer, &buf)? {
+        return Ok(report(&world, ServeEnd::PeerClosed));
+    }
+
+    let end = loop {
+        let deadline = Instant::now() + options.stall_timeout;
+        let cmd = loop {
+            match receive(&mut reader, deadline)? {
+                Received::Message(_, MavMessage::HIL_ACTUATOR_CONTROLS(d)) => {
+                    break Ok(actuator_commands(&d));
+                }
+                Received::Message(h, MavMessage::COMMAND_LONG(c)) => {
+                    if let Some((ack, rate)) = handle_command(&c, &h, period_us) {
+                        if let Some(r) = rate {
+                            tracing::info!(every_steps = ?r, "truth rate set");
+                            truth_rate = r;
+                        }
+                        let mut ack_buf = Vec::new();
+                        encode_frames(&[ack], &mut sequence, &mut ack_buf);
+                        if !send(&mut writer, &ack_buf)? {
+                            break Err(ServeEnd::PeerClosed);
+                        }
+                    }
+                }
+                Received::Message(..) => {}
+                Received::Closed => break Err(ServeEnd::PeerClosed),
+                Received::TimedOut => break Err(ServeEnd::PeerStalled),
+            }
+        };
+        let cmd = match cmd {
+            Ok(c) => c,
+            Err(end) => break end,
+        };
+        let out = world.step(cmd);
+        if let Some(l) = log.as_mut() {
+            l.row(&out, &cmd)?;
+        }
+        if duration_us.is_some_and(|d| out.time_us >= d) {
+            break ServeEnd::Finished;
+        }
+        pacer.wait_for(out.time_us);
+        let due = truth_rate.is_some_and(|n| world.step_count() % n == 0);
+        step_frames(&out, due, &mut sequence, &mut buf);
+        if !send(&mut writer, &buf)? {
+            break ServeEnd::PeerClosed;
+        }
+    };
+    if let Some(l) = log.as_mut() {
+        l.flush()?;
+    }
+    Ok(report(&world, end))
+}
+
+/// Bind, then [`serve_on`].
+pub fn serve(world: World, options: &ServeOptions) -> Result<ServeReport, BridgeError> {
+    let listener = bind(options)?;
+    tracing::info!(addr = %SocketAddr::new(options.bind, options.port), "waiting for the autopilot");
+    serve_on(&listener, world, options)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn message_interval_maps_to_whole_steps() {
+        assert_eq!(truth_every(5000.0, 5000), Some(1));
+        assert_eq!(truth_every(20_000.0, 5000), Some(4));
+        assert_eq!(truth_every(1000.0, 5000), Some(1));
+        assert_eq!(truth_every(0.0, 5000), Some(1));
+        assert_eq!(truth_every(-1.0, 5000), None);
+    }
+
+    #[test]
+    fn only_set_message_interval_for_the_truth_is_accepted() {
+        let from = mavlink::MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: 0,
+        };
+        let c = COMMAND_LONG_DATA {
+            command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            param1: 115.0,
+            param2: 10_000.0,
+            ..Default::default()
+        };
+        let (ack, rate) = handle_command(&c, &from, 5000).expect("answered");
+        assert_eq!(rate, Some(Some(2)));
+        let MavMessage::COMMAND_ACK(a) = ack else {
+            panic!("not an ack");
+        };
+        assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+        let other = COMMAND_LONG_DATA {
+            param1: 33.0,
+            ..c.clone()
+        };
+        let (ack, rate) = handle_command(&other, &from, 5000).expect("answered");
+        assert_eq!(rate, None);
+        assert!(
+            matches!(ack, MavMessage::COMMAND_ACK(a) if a.result == MavResult::MAV_RESULT_UNSUPPORTED)
+        );
+        let arm = COMMAND_LONG_DATA {
+            command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            ..c
+        };
+        assert!(handle_command(&arm, &from, 5000).is_none());
+    }
+}
