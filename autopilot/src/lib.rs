@@ -11,6 +11,7 @@
 //! in `link/` and speak to `flight` only through typed values.
 
 pub mod flight;
+pub mod link;
 
 pub use flight::control::{Controller, ControllerConfig, ControllerKind};
 pub use flight::nominal::NominalModel;

@@ -1,18 +1,33 @@
-//! `autopilot`: the flight-stack process. The simulator and ground-station links arrive
-//! with the two-process SITL; today it checks and explains a configuration.
+//! `autopilot`: the flight-stack process.
+//!
+//! `autopilot run --sim tcp:127.0.0.1:4560 [--instance i] [--config FILE] [--controller ..]`
+//! connects to the simulator (PX4's simulator API, lockstep), steps the flight stack once per
+//! `HIL_SENSOR` on simulated time, and serves a ground station on UDP
+//! (127.0.0.1:18570+i → 127.0.0.1:14550). `--auto-takeoff ALT` flies a scripted
+//! arm/take-off/hold/land without a ground station. Exit codes: 0 done, 2 bad flag or
+//! config, 3 simulator lost (closed or stalled), 1 other errors.
 //!
 //! `autopilot check --nominal FILE --params FILE` loads the nominal model and a controller
 //! parameter set, validates them, and prints what the controllers will use: Eq. 4's
 //! coefficients, the hover point through the mixer, and each law's starting gains.
 
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 use anyhow::{Context, Result};
+use autopilot::ControllerKind;
 use autopilot::NominalModel;
+use autopilot::flight::commander::{AutoFlight, AutoPilotScript};
 use autopilot::flight::control::mixer::Mixer;
 use autopilot::flight::control::{Axis, ControllerConfig};
+use autopilot::flight::stack::{FlightStack, StackConfig};
+use autopilot::link::gcs::{self, GcsOptions};
+use autopilot::link::lockstep::{self, LinkEnd, LockstepOptions};
 use clap::{Parser, Subcommand};
+use tokio_util::sync::CancellationToken;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -27,6 +42,8 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Fly: connect to the simulator and serve a ground station.
+    Run(Box<RunArgs>),
     /// Validate a nominal model and a parameter set and print what the controllers use.
     Check {
         /// Nominal-model file (e.g. config/autopilot/nominal-mambo.toml).
@@ -36,6 +53,229 @@ enum Command {
         #[arg(long)]
         params: PathBuf,
     },
+}
+
+/// Flags of `autopilot run`.
+#[derive(clap::Args, Debug)]
+struct RunArgs {
+    /// Simulator address, `tcp:HOST:PORT` (default tcp:127.0.0.1:4560 + instance).
+    #[arg(long)]
+    sim: Option<String>,
+    /// Instance number: adds i to the simulator port and the GCS bind port (PX4 convention).
+    #[arg(long, default_value_t = 0)]
+    instance: u16,
+    /// Autopilot configuration (controller, parameter set, nominal model, commander, estimator).
+    #[arg(long, default_value = "config/autopilot/mambo.toml")]
+    config: PathBuf,
+    /// Override the configured control law: apid, sta or tanh.
+    #[arg(long)]
+    controller: Option<ControllerKind>,
+    /// Where to send GCS traffic unprompted.
+    #[arg(long, default_value = "127.0.0.1:14550")]
+    gcs_remote: SocketAddr,
+    /// GCS bind port (default 18570 + instance).
+    #[arg(long)]
+    gcs_port: Option<u16>,
+    /// ATTITUDE stream rate in simulated time, Hz.
+    #[arg(long, default_value_t = 20.0)]
+    attitude_rate_hz: f64,
+    /// LOCAL_POSITION_NED stream rate in simulated time, Hz.
+    #[arg(long, default_value_t = 20.0)]
+    position_rate_hz: f64,
+    /// Wall seconds without a simulator message before it is declared stalled.
+    #[arg(long, default_value_t = 1.0)]
+    stall_timeout: f64,
+    /// Wall seconds to keep trying to connect to the simulator.
+    #[arg(long, default_value_t = 30.0)]
+    connect_timeout: f64,
+    /// CSV flight log (estimate, reference, inputs, motors, truth), one row per step.
+    #[arg(long)]
+    log: Option<PathBuf>,
+    /// Stop after this many simulated seconds.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Scripted flight: arm and take off to this altitude (m) without a ground station.
+    #[arg(long)]
+    auto_takeoff: Option<f64>,
+    /// Scripted flight: hold this long (simulated s) after the take-off, then land.
+    #[arg(long, default_value_t = 10.0)]
+    auto_hold: f64,
+    /// Scripted flight: arm at this simulated time, s.
+    #[arg(long, default_value_t = 1.0)]
+    auto_arm_at: f64,
+    /// Scripted flight: exit once landed and disarmed.
+    #[arg(long)]
+    exit_after_landing: bool,
+}
+
+fn positive_secs(name: &str, v: f64) -> Result<Duration, UsageError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(Duration::from_secs_f64(v))
+    } else {
+        Err(UsageError(format!(
+            "--{name} must be a positive number of seconds, got {v}"
+        )))
+    }
+}
+
+/// A flag or configuration problem: exit code 2.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+struct UsageError(String);
+
+/// A lost simulator: exit code 3.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+struct SimulatorLost(String);
+
+fn parse_sim(arg: Option<&str>, instance: u16) -> Result<SocketAddr, UsageError> {
+    let port = 4560u16
+        .checked_add(instance)
+        .ok_or_else(|| UsageError("--instance too large".into()))?;
+    let Some(a) = arg else {
+        return Ok(SocketAddr::from(([127, 0, 0, 1], port)));
+    };
+    let rest = a.strip_prefix("tcp:").ok_or_else(|| {
+        UsageError(format!(
+            "--sim `{a}`: expected tcp:HOST:PORT (PX4's simulator API is TCP)"
+        ))
+    })?;
+    rest.parse()
+        .map_err(|_| UsageError(format!("--sim `{a}`: HOST:PORT is not a socket address")))
+}
+
+fn run(args: &RunArgs) -> Result<()> {
+    let sim = parse_sim(args.sim.as_deref(), args.instance)?;
+    let stall = positive_secs("stall-timeout", args.stall_timeout)?;
+    let connect = positive_secs("connect-timeout", args.connect_timeout)?;
+    for (name, v) in [
+        ("attitude-rate-hz", args.attitude_rate_hz),
+        ("position-rate-hz", args.position_rate_hz),
+    ] {
+        positive_secs(name, v)?;
+    }
+    let mut config = StackConfig::load(&args.config).map_err(|e| UsageError(format!("{e}")))?;
+    if let Some(c) = args.controller {
+        config.controller = c;
+    }
+    let script = match args.auto_takeoff {
+        Some(alt) => {
+            if !(alt.is_finite() && alt > 0.0 && alt <= config.commander.max_altitude_m) {
+                return Err(UsageError(format!(
+                    "--auto-takeoff {alt}: must be within (0, {}] m",
+                    config.commander.max_altitude_m
+                ))
+                .into());
+            }
+            if !(args.auto_hold.is_finite()
+                && args.auto_hold >= 0.0
+                && args.auto_arm_at.is_finite()
+                && args.auto_arm_at >= 0.0)
+            {
+                return Err(
+                    UsageError("--auto-hold and --auto-arm-at must be >= 0 s".into()).into(),
+                );
+            }
+            Some(AutoPilotScript::new(AutoFlight {
+                arm_at_s: args.auto_arm_at,
+                altitude_m: alt,
+                hold_s: args.auto_hold,
+            }))
+        }
+        None => None,
+    };
+    let gcs_port = match args.gcs_port {
+        Some(p) => p,
+        None => 18570u16
+            .checked_add(args.instance)
+            .ok_or_else(|| UsageError("--instance too large".into()))?,
+    };
+    let gcs = GcsOptions {
+        bind: SocketAddr::from(([127, 0, 0, 1], gcs_port)),
+        remote: args.gcs_remote,
+        attitude_rate_hz: args.attitude_rate_hz,
+        position_rate_hz: args.position_rate_hz,
+    };
+    let lockstep = LockstepOptions {
+        sim,
+        connect_timeout: connect,
+        stall_timeout: stall,
+        log: args.log.clone(),
+        duration_s: args.duration,
+        exit_when_script_done: args.exit_after_landing,
+        telemetry_rate_hz: args.attitude_rate_hz.max(args.position_rate_hz),
+    };
+    tracing::info!(controller = %config.controller, %sim, "autopilot starting");
+    let stack = Arc::new(Mutex::new(FlightStack::new(config)));
+    // One thread: the lockstep loop and the GCS link take turns; a step's read, compute and
+    // write never hop between threads (that hand-off costs more than the step itself).
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("tokio runtime")?;
+    let report = runtime.block_on(async move {
+        let shutdown = CancellationToken::new();
+        let signal_token = shutdown.clone();
+        tokio::spawn(async move {
+            wait_for_signal().await;
+            signal_token.cancel();
+        });
+        let (telemetry_tx, telemetry_rx) = tokio::sync::mpsc::channel(256);
+        let gcs_task = tokio::spawn(gcs::run(gcs, stack.clone(), telemetry_rx, shutdown.clone()));
+        let result = lockstep::run(lockstep, stack, script, telemetry_tx, shutdown.clone()).await;
+        shutdown.cancel();
+        match tokio::time::timeout(Duration::from_secs(2), gcs_task).await {
+            Ok(Ok(Err(e))) => tracing::warn!("GCS link: {e:#}"),
+            Ok(_) => {}
+            Err(_) => tracing::warn!("GCS link did not stop within 2 s"),
+        }
+        result
+    })?;
+    let rtf = if report.wall_time_s > 0.0 {
+        report.sim_time_s / report.wall_time_s
+    } else {
+        0.0
+    };
+    match report.end {
+        LinkEnd::Shutdown | LinkEnd::Finished => {
+            eprintln!(
+                "autopilot: {:?} after {} steps, {:.3} s simulated in {:.4} s wall ({:.1}x)",
+                report.end, report.steps, report.sim_time_s, report.wall_time_s, rtf
+            );
+            Ok(())
+        }
+        LinkEnd::SimulatorClosed => {
+            tracing::error!("the simulator closed the connection");
+            Err(SimulatorLost(format!(
+                "simulator closed the connection at t = {:.3} s (simulated)",
+                report.sim_time_s
+            ))
+            .into())
+        }
+        LinkEnd::SimulatorStalled => {
+            tracing::error!("the simulator stalled");
+            Err(SimulatorLost(format!(
+                "simulator sent nothing for {:.1} s of wall time at t = {:.3} s (simulated)",
+                args.stall_timeout, report.sim_time_s
+            ))
+            .into())
+        }
+    }
+}
+
+async fn wait_for_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        if let Ok(mut term) = signal(SignalKind::terminate()) {
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => {}
+                _ = term.recv() => {}
+            }
+            return;
+        }
+    }
+    let _ = tokio::signal::ctrl_c().await;
 }
 
 fn check(nominal: &Path, params: &Path) -> Result<()> {
@@ -93,6 +333,13 @@ fn check(nominal: &Path, params: &Path) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
@@ -105,13 +352,22 @@ fn main() -> ExitCode {
         }
     };
     let result = match &cli.command {
-        Command::Check { nominal, params } => check(nominal, params),
+        Command::Check { nominal, params } => {
+            check(nominal, params).map_err(|e| UsageError(format!("{e:#}")).into())
+        }
+        Command::Run(args) => run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::from(2)
+            eprintln!("autopilot: error: {e:#}");
+            if e.downcast_ref::<UsageError>().is_some() {
+                ExitCode::from(2)
+            } else if e.downcast_ref::<SimulatorLost>().is_some() {
+                ExitCode::from(3)
+            } else {
+                ExitCode::from(1)
+            }
         }
     }
 }

@@ -1,0 +1,213 @@
+//! The flight stack: estimator → commander → control law → mixer, stepped once per sensor
+//! frame on simulated time. The autopilot process steps it for each `HIL_SENSOR`, and the
+//! in-process harness (`sitl::harness`) steps the same code, so a SITL flight and an
+//! in-process flight run one implementation.
+//!
+//! `FlightStack::step(sensors, now)` never reads a clock: `now` is the frame's simulated
+//! time, and `dt` is the difference to the previous frame.
+
+use std::path::{Path, PathBuf};
+
+use config_loader::{ConfigError, Validator, load_toml};
+use serde::{Deserialize, Serialize};
+
+use super::commander::{Command, Commander, CommanderConfig, MotorPolicy, Phase, Refusal};
+use super::control::mixer::Mixer;
+use super::control::{Controller, ControllerConfig, ControllerKind};
+use super::estimation::{Estimate, Estimator, EstimatorConfig};
+use super::nominal::NominalModel;
+use super::sensors::SensorFrame;
+use super::types::{PositionReference, VehicleState};
+
+/// The nominal control period, s (the paper's Ts); used for the first frame's dt.
+pub const NOMINAL_PERIOD_S: f64 = 0.005;
+
+/// The autopilot's configuration file (`config/autopilot/mambo.toml`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AutopilotFile {
+    /// Control law: "apid", "sta" or "tanh".
+    pub controller: ControllerKind,
+    /// The law's parameter set, relative to this file's folder.
+    pub params: PathBuf,
+    /// The nominal airframe model, relative to this file's folder.
+    pub nominal: PathBuf,
+    /// Commander settings.
+    #[serde(default)]
+    pub commander: CommanderConfig,
+    /// Estimator settings.
+    #[serde(default)]
+    pub estimator: EstimatorConfig,
+}
+
+/// Everything the stack needs, loaded and validated.
+#[derive(Debug, Clone)]
+pub struct StackConfig {
+    /// Control law.
+    pub controller: ControllerKind,
+    /// Its parameters.
+    pub controller_config: ControllerConfig,
+    /// The nominal airframe model (controllers and mixer).
+    pub nominal: NominalModel,
+    /// Commander settings.
+    pub commander: CommanderConfig,
+    /// Estimator settings.
+    pub estimator: EstimatorConfig,
+}
+
+impl StackConfig {
+    /// Load `path` and the files it names.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let file: AutopilotFile = load_toml(path)?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let controller_config = ControllerConfig::load(&dir.join(&file.params))?;
+        let nominal = NominalModel::load(&dir.join(&file.nominal))?;
+        file.commander.validate(path)?;
+        file.estimator.validate(path)?;
+        if nominal.limits.is_none() {
+            return Err(Validator::new(path).fail(
+                "nominal",
+                "names a model without [limits]; the Mambo stack needs its thrust limits",
+            ));
+        }
+        Ok(Self {
+            controller: file.controller,
+            controller_config,
+            nominal,
+            commander: file.commander,
+            estimator: file.estimator,
+        })
+    }
+}
+
+/// What the stack reports after each step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Status {
+    /// Simulated time of the step, µs.
+    pub time_us: u64,
+    /// The commander's phase.
+    pub phase: Phase,
+    /// The state estimate.
+    pub estimate: Estimate,
+    /// The reference flown this step (None on the ground).
+    pub reference: Option<PositionReference>,
+    /// U1..U4 of the control law this step (zeros on the ground).
+    pub u: [f64; 4],
+    /// True when the mixer could not meet U within the rotor limits.
+    pub saturated: bool,
+}
+
+/// The output of one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StackOutput {
+    /// Normalised motor commands 0..1, Parrot rotor order.
+    pub motor_cmd: [f64; 4],
+    /// The status after the step.
+    pub status: Status,
+}
+
+/// The flight stack.
+#[derive(Debug, Clone)]
+pub struct FlightStack {
+    config: StackConfig,
+    estimator: Estimator,
+    commander: Commander,
+    controller: Controller,
+    mixer: Mixer,
+    idle_cmd: f64,
+    last_time_us: Option<u64>,
+    last: Option<Status>,
+}
+
+impl FlightStack {
+    /// A disarmed stack on the ground.
+    pub fn new(config: StackConfig) -> Self {
+        let idle_cmd =
+            (config.nominal.rotor_thrust_min_n / config.nominal.rotor_thrust_max_n).clamp(0.0, 1.0);
+        Self {
+            estimator: Estimator::new(config.estimator),
+            commander: Commander::new(config.commander),
+            controller: Controller::new(
+                config.controller,
+                &config.controller_config,
+                config.nominal,
+            ),
+            mixer: Mixer::new(&config.nominal),
+            idle_cmd,
+            last_time_us: None,
+            last: None,
+            config,
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &StackConfig {
+        &self.config
+    }
+
+    /// The commander's phase.
+    pub fn phase(&self) -> Phase {
+        self.commander.phase()
+    }
+
+    /// The latest estimate.
+    pub fn estimate(&self) -> Estimate {
+        self.estimator.estimate()
+    }
+
+    /// The status of the last step (None before the first).
+    pub fn status(&self) -> Option<Status> {
+        self.last
+    }
+
+    /// Simulated time of the last step, µs.
+    pub fn time_us(&self) -> Option<u64> {
+        self.last_time_us
+    }
+
+    /// Apply a command now; it takes effect at the next step.
+    pub fn command(&mut self, cmd: Command) -> Result<(), Refusal> {
+        let est = self.estimator.estimate();
+        let state: VehicleState = est.state;
+        self.commander.command(cmd, &state, est.is_valid())
+    }
+
+    /// One step on the frame `sensors` taken at simulated time `now_us` (µs).
+    pub fn step(&mut self, sensors: &SensorFrame, now_us: u64) -> StackOutput {
+        let dt = match self.last_time_us {
+            Some(prev) if now_us > prev => (now_us - prev) as f64 * 1e-6,
+            _ => NOMINAL_PERIOD_S,
+        };
+        self.last_time_us = Some(now_us);
+        let now_s = now_us as f64 * 1e-6;
+        let landed = self.commander.on_ground();
+        let estimate = self.estimator.update(sensors, dt, landed);
+        let policy = self.commander.update(now_s, &estimate.state);
+        if self.commander.take_flight_started() {
+            self.controller = Controller::new(
+                self.config.controller,
+                &self.config.controller_config,
+                self.config.nominal,
+            );
+        }
+        let (motor_cmd, u, reference, saturated) = match policy {
+            MotorPolicy::Off => ([0.0; 4], [0.0; 4], None, false),
+            MotorPolicy::Idle => ([self.idle_cmd; 4], [0.0; 4], None, false),
+            MotorPolicy::Fly(r) => {
+                let out = self.controller.update(&estimate.state, &r, dt);
+                let m = self.mixer.mix(out.u);
+                (m.motor_cmd, out.u, Some(r), m.saturated)
+            }
+        };
+        let status = Status {
+            time_us: now_us,
+            phase: self.commander.phase(),
+            estimate,
+            reference,
+            u,
+            saturated,
+        };
+        self.last = Some(status);
+        StackOutput { motor_cmd, status }
+    }
+}

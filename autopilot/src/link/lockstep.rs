@@ -1,0 +1,282 @@
+//! The lockstep loop over the simulator link: for each `HIL_SENSOR`, run the flight stack
+//! once at the frame's simulated time and answer with `HIL_ACTUATOR_CONTROLS`.
+//!
+//! Failure behaviour: if the simulator closes the connection, or sends nothing for
+//! `stall_timeout` of wall time, the loop ends with [`LinkEnd::SimulatorClosed`] or
+//! [`LinkEnd::SimulatorStalled`]; the binary logs it and exits with code 3.
+
+use std::io::Write;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use mavlink::dialects::common::{HEARTBEAT_DATA, MavAutopilot, MavMessage, MavState, MavType};
+use mavlink::error::MessageReadError;
+use mavlink::{AsyncMavlinkReader, MavHeader, MavlinkVersion};
+use tokio::io::AsyncWriteExt;
+use tokio::net::TcpStream;
+use tokio::sync::mpsc;
+use tokio_util::sync::CancellationToken;
+
+use super::gcs::{COMPONENT_ID, SYSTEM_ID, lock};
+use super::sim::{Assembled, FrameAssembler, Truth, actuator_message};
+use crate::flight::commander::AutoPilotScript;
+use crate::flight::stack::{FlightStack, StackOutput, Status};
+
+/// Settings of the simulator link.
+#[derive(Debug, Clone)]
+pub struct LockstepOptions {
+    /// The simulator's TCP address.
+    pub sim: SocketAddr,
+    /// Give up connecting after this long (wall time).
+    pub connect_timeout: Duration,
+    /// Declare the simulator stalled after this long without a message (wall time).
+    pub stall_timeout: Duration,
+    /// CSV flight log, one row per step.
+    pub log: Option<PathBuf>,
+    /// Stop after this much simulated time, s (None: run until the simulator goes).
+    pub duration_s: Option<f64>,
+    /// Stop once a scripted flight has landed and disarmed.
+    pub exit_when_script_done: bool,
+    /// Rate of status snapshots to the GCS link, Hz of simulated time.
+    pub telemetry_rate_hz: f64,
+}
+
+/// Why the loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LinkEnd {
+    /// Shut down on request (Ctrl-C).
+    Shutdown,
+    /// The requested duration, or the scripted flight, is complete.
+    Finished,
+    /// The simulator closed the connection.
+    SimulatorClosed,
+    /// The simulator sent nothing for the stall timeout.
+    SimulatorStalled,
+}
+
+/// Figures of a finished run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinkReport {
+    /// Why it ended.
+    pub end: LinkEnd,
+    /// Steps flown.
+    pub steps: u64,
+    /// Simulated time reached, s.
+    pub sim_time_s: f64,
+    /// Wall time from the first frame, s.
+    pub wall_time_s: f64,
+}
+
+async fn connect(options: &LockstepOptions) -> anyhow::Result<TcpStream> {
+    let deadline = Instant::now() + options.connect_timeout;
+    loop {
+        match TcpStream::connect(options.sim).await {
+            Ok(s) => {
+                s.set_nodelay(true)?;
+                return Ok(s);
+            }
+            Err(e) if Instant::now() >= deadline => {
+                return Err(e).with_context(|| {
+                    format!(
+                        "no simulator at {} after {:.1} s",
+                        options.sim,
+                        options.connect_timeout.as_secs_f64()
+                    )
+                });
+            }
+            Err(_) => tokio::time::sleep(Duration::from_millis(50)).await,
+        }
+    }
+}
+
+fn encode(sequence: &mut u8, msg: &MavMessage, out: &mut Vec<u8>) {
+    let header = MavHeader {
+        system_id: SYSTEM_ID.into(),
+        component_id: COMPONENT_ID,
+        sequence: *sequence,
+    };
+    *sequence = sequence.wrapping_add(1);
+    let _ = mavlink::write_versioned_msg(out, MavlinkVersion::V2, header, msg);
+}
+
+/// The CSV flight log: estimate, reference, inputs, outputs, and truth for evaluation.
+pub struct FlightLog {
+    out: std::io::BufWriter<std::fs::File>,
+    origin: Option<Truth>,
+}
+
+/// The log's header line.
+pub const LOG_HEADER: &str = "time_us,phase,est_n_m,est_e_m,est_d_m,est_vn_m_s,est_ve_m_s,est_vd_m_s,\
+est_roll_rad,est_pitch_rad,est_yaw_rad,ref_n_m,ref_e_m,ref_d_m,u1_n,u2_n,u3_n,u4_n_m,\
+m1,m2,m3,m4,truth_n_m,truth_e_m,truth_d_m,truth_roll_rad,truth_pitch_rad,truth_yaw_rad,\
+est_pos_err_m";
+
+impl FlightLog {
+    /// Create (truncate) the log at `path`.
+    pub fn create(path: &std::path::Path) -> anyhow::Result<Self> {
+        let file = std::fs::File::create(path)
+            .with_context(|| format!("cannot create flight log {}", path.display()))?;
+        let mut out = std::io::BufWriter::new(file);
+        writeln!(out, "{LOG_HEADER}")?;
+        Ok(Self { out, origin: None })
+    }
+
+    /// One row. Truth positions are relative to the first truth sample (where the
+    /// estimator's frame starts).
+    pub fn row(&mut self, o: &StackOutput, truth: Option<Truth>) -> std::io::Result<()> {
+        let s = &o.status;
+        let e = s.estimate.state;
+        let r = s.reference.map(|r| r.pos_ned_m).unwrap_or([f64::NAN; 3]);
+        if self.origin.is_none() {
+            self.origin = truth;
+        }
+        let (tp, ta) = match (truth, self.origin) {
+            (Some(t), Some(origin)) => (t.pos_ned_from(&origin), t.euler_rad),
+            _ => ([f64::NAN; 3], [f64::NAN; 3]),
+        };
+        let err = (0..3)
+            .map(|i| (e.pos_ned_m[i] - tp[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let mut line = format!("{},{:?}", s.time_us, s.phase);
+        for v in e
+            .pos_ned_m
+            .iter()
+            .chain(&e.vel_ned_m_s)
+            .chain(&e.euler_rad)
+            .chain(&r)
+            .chain(&s.u)
+            .chain(&o.motor_cmd)
+            .chain(&tp)
+            .chain(&ta)
+            .chain(std::iter::once(&err))
+        {
+            line.push(',');
+            line.push_str(&format!("{v:?}"));
+        }
+        writeln!(self.out, "{line}")
+    }
+
+    /// Flush to disk.
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        self.out.flush()
+    }
+}
+
+/// Connect to the simulator and fly in lockstep until the simulator goes, the run is
+/// complete, or `shutdown`.
+pub async fn run(
+    options: LockstepOptions,
+    stack: Arc<Mutex<FlightStack>>,
+    mut script: Option<AutoPilotScript>,
+    telemetry: mpsc::Sender<Status>,
+    shutdown: CancellationToken,
+) -> anyhow::Result<LinkReport> {
+    let telemetry_period_us = (1e6 / options.telemetry_rate_hz.max(0.1)) as u64;
+    let mut next_telemetry_us = 0u64;
+    let stream = tokio::select! {
+        s = connect(&options) => s?,
+        _ = shutdown.cancelled() => {
+            return Ok(LinkReport { end: LinkEnd::Shutdown, steps: 0, sim_time_s: 0.0, wall_time_s: 0.0 });
+        }
+    };
+    tracing::info!(sim = %options.sim, "connected to the simulator");
+    let (read_half, mut write_half) = stream.into_split();
+    let mut reader = AsyncMavlinkReader::new(read_half);
+    let mut log = match &options.log {
+        Some(p) => Some(FlightLog::create(p)?),
+        None => None,
+    };
+    let mut sequence = 0u8;
+    let mut out = Vec::with_capacity(256);
+    // PX4 speaks first: a HEARTBEAT starts the simulator's sensor stream.
+    encode(
+        &mut sequence,
+        &MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: 0,
+            mavtype: MavType::MAV_TYPE_QUADROTOR,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+            base_mode: mavlink::dialects::common::MavModeFlag::empty(),
+            system_status: MavState::MAV_STATE_STANDBY,
+            mavlink_version: 3,
+        }),
+        &mut out,
+    );
+    write_half.write_all(&out).await?;
+
+    let mut assembler = FrameAssembler::new();
+    let mut steps = 0u64;
+    let mut sim_time_s = 0.0;
+    let mut started: Option<Instant> = None;
+    let finish = |end: LinkEnd, steps: u64, sim_time_s: f64, started: Option<Instant>| LinkReport {
+        end,
+        steps,
+        sim_time_s,
+        wall_time_s: started.map_or(0.0, |s| s.elapsed().as_secs_f64()),
+    };
+
+    let end = loop {
+        let read = tokio::select! {
+            r = tokio::time::timeout(options.stall_timeout, reader.read_any_message::<MavMessage>()) => r,
+            _ = shutdown.cancelled() => break LinkEnd::Shutdown,
+        };
+        let msg = match read {
+            Err(_) => break LinkEnd::SimulatorStalled,
+            Ok(Ok((_, msg))) => msg,
+            Ok(Err(MessageReadError::Io(_))) => break LinkEnd::SimulatorClosed,
+            // A corrupt frame: skip it (the reader resynchronises on the next magic byte).
+            Ok(Err(_)) => continue,
+        };
+        let Assembled::Frame(frame) = assembler.push(&msg) else {
+            continue;
+        };
+        started.get_or_insert_with(Instant::now);
+        let now_us = frame.time_us;
+        let output = {
+            let mut stack = lock(&stack);
+            if let Some(s) = script.as_mut() {
+                for cmd in s.due(now_us as f64 * 1e-6, stack.phase()) {
+                    if let Err(why) = stack.command(cmd) {
+                        tracing::warn!(?cmd, %why, "scripted command refused");
+                    }
+                }
+            }
+            stack.step(&frame, now_us)
+        };
+        out.clear();
+        encode(
+            &mut sequence,
+            &actuator_message(now_us, output.motor_cmd, output.status.phase.is_armed()),
+            &mut out,
+        );
+        if write_half.write_all(&out).await.is_err() {
+            break LinkEnd::SimulatorClosed;
+        }
+        if let Some(l) = log.as_mut() {
+            l.row(&output, assembler.truth())?;
+        }
+        if now_us >= next_telemetry_us {
+            next_telemetry_us = now_us + telemetry_period_us;
+            // A full queue means the GCS link is behind: drop the snapshot, never wait.
+            let _ = telemetry.try_send(output.status);
+        }
+        steps += 1;
+        sim_time_s = now_us as f64 * 1e-6;
+        if options.duration_s.is_some_and(|d| sim_time_s >= d) {
+            break LinkEnd::Finished;
+        }
+        if options.exit_when_script_done
+            && script.as_ref().is_some_and(|s| s.is_done())
+            && !output.status.phase.is_armed()
+        {
+            break LinkEnd::Finished;
+        }
+    };
+    if let Some(l) = log.as_mut() {
+        l.flush()?;
+    }
+    Ok(finish(end, steps, sim_time_s, started))
+}
