@@ -9,8 +9,20 @@
 //! - [`report`]: text table, JSON, CSV traces and SVG figures.
 //! - [`trace`]: the recorded time series.
 //! - [`paths`]: where the shipped configuration files are found.
+//! - [`launcher`]: start and stop the two SITL processes (simulator + autopilot).
+//! - [`gcs`]: a small MAVLink ground station for `sitl fly` and the end-to-end tests.
+//! - [`fly`]: the hover flight over MAVLink; [`flight_log`]: reading the SITL logs back.
+//! - [`inprocess`]: the SITL lockstep loop (world + flight stack + MAVLink codec) in one
+//!   process, for determinism checks and fast runs.
+//! - [`bench`]: the lockstep real-time factor and the pacing error.
 
+pub mod bench;
+pub mod flight_log;
+pub mod fly;
+pub mod gcs;
 pub mod harness;
+pub mod inprocess;
+pub mod launcher;
 pub mod metrics;
 pub mod paper;
 pub mod paths;

@@ -2,6 +2,10 @@
 //!
 //! - `sitl paper`: reproduce the paper's §4.1/4.2 circle experiment (table, CSV, figures, JSON).
 //! - `sitl run`: fly any scenario file with one or all laws and print its indices.
+//! - `sitl up`: start the simulator and the autopilot (two processes, lockstep) until Ctrl-C.
+//! - `sitl fly hover`: start both, and over MAVLink take off to 1 m, hold, land; print the
+//!   altitude error, the estimator error and the real-time factor.
+//! - `sitl bench`: the lockstep real-time factor at `--speed max` and the pacing error at 1x.
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -11,12 +15,14 @@ use anyhow::{Context, Result, bail};
 use autopilot::ControllerKind;
 use clap::{Parser, Subcommand, ValueEnum};
 use simulator::environment::perturbation::NoiseSpread;
-use sitl::harness;
+use sitl::fly::{self, HoverPlan};
+use sitl::launcher::{self, Sitl, SitlOptions, Speed};
 use sitl::paper::{Experiment, PlantChoice, format_table, json_report};
 use sitl::paths::config_dir;
 use sitl::report::{csv, plots};
 use sitl::scenarios::{InitialStateSpec, Scenario};
 use sitl::trace::RunTrace;
+use sitl::{bench, harness};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -55,6 +61,213 @@ enum Command {
     Paper(PaperArgs),
     /// Fly a scenario file with one law (or all) and print its indices.
     Run(RunArgs),
+    /// Start the simulator and the autopilot (PX4 simulator API, lockstep) until Ctrl-C.
+    Up(UpArgs),
+    /// Start both processes and fly a flight over MAVLink.
+    Fly(FlyArgs),
+    /// Measure the two-process lockstep real-time factor and the pacing error.
+    Bench(BenchArgs),
+}
+
+/// Flags shared by the two-process commands.
+#[derive(clap::Args, Debug, Clone)]
+struct PairArgs {
+    /// Instance number (TCP 4560+i, UDP 18570+i); default: 0 for `up`, a free one otherwise.
+    #[arg(long)]
+    instance: Option<u16>,
+    /// Simulator pacing: 1 = real time, N = N times faster, max = as fast as possible.
+    #[arg(long, default_value = "max")]
+    speed: String,
+    /// Seed of every random draw of the simulator.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Control law: apid, sta or tanh (default: the autopilot config's).
+    #[arg(long)]
+    controller: Option<ControllerKind>,
+}
+
+impl PairArgs {
+    fn options(&self, cfg: &Path, default_instance: Option<u16>) -> Result<SitlOptions> {
+        let mut o = SitlOptions::new(&std::path::absolute(cfg).unwrap_or(cfg.to_path_buf()));
+        o.instance = match (self.instance, default_instance) {
+            (Some(i), _) | (None, Some(i)) => i,
+            (None, None) => launcher::free_instance()?,
+        };
+        o.speed = parse_speed(&self.speed)?;
+        o.seed = self.seed;
+        o.controller = self.controller.map(|c| c.name().to_string());
+        Ok(o)
+    }
+}
+
+fn parse_speed(s: &str) -> Result<Speed> {
+    if s == "max" {
+        return Ok(Speed::Max);
+    }
+    match s.parse::<f64>() {
+        Ok(f) if f.is_finite() && f > 0.0 => Ok(Speed::Factor(f)),
+        _ => bail!(UsageError(format!(
+            "--speed `{s}`: expected a positive number or `max`"
+        ))),
+    }
+}
+
+#[derive(clap::Args, Debug)]
+struct UpArgs {
+    #[command(flatten)]
+    pair: PairArgs,
+}
+
+#[derive(clap::Args, Debug)]
+struct FlyArgs {
+    /// The flight: `hover` (take off, hold, land).
+    #[arg(value_enum)]
+    flight: FlightArg,
+    #[command(flatten)]
+    pair: PairArgs,
+    /// Take-off altitude, m.
+    #[arg(long, default_value_t = 1.0)]
+    altitude: f64,
+    /// Hold time at altitude, simulated s.
+    #[arg(long, default_value_t = 10.0)]
+    hold: f64,
+    /// Folder for the autopilot and simulator logs.
+    #[arg(long, default_value = "out/fly")]
+    out: PathBuf,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum FlightArg {
+    /// Take off to the altitude, hold, land, disarm.
+    Hover,
+}
+
+#[derive(clap::Args, Debug)]
+struct BenchArgs {
+    /// Simulated length of the timed flight at --speed max, s.
+    #[arg(long, default_value_t = 60.0)]
+    duration: f64,
+    /// Simulated length of the paced flight at --speed 1, s (0 skips it).
+    #[arg(long, default_value_t = 10.0)]
+    pace_duration: f64,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Folder for the runs' files.
+    #[arg(long, default_value = "out/bench")]
+    out: PathBuf,
+}
+
+fn up(cfg: &Path, args: &UpArgs) -> Result<()> {
+    let mut o = args.pair.options(cfg, Some(0))?;
+    o.show_output = true;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    #[cfg(unix)]
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone()).context("installing the Ctrl-C handler")?;
+    }
+    eprintln!(
+        "sitl up: simulator on tcp:{}, autopilot GCS link on udp:{} (sends to 127.0.0.1:14550); Ctrl-C stops both",
+        o.sim_addr(),
+        o.gcs_addr()
+    );
+    let mut sitl = Sitl::start(o)?;
+    loop {
+        let (a, s) = sitl.wait_both(std::time::Duration::from_millis(100))?;
+        if a.is_some() || s.is_some() {
+            let (a, s) = sitl.stop()?;
+            eprintln!("sitl up: autopilot {a:?}, simulator {s:?}");
+            return Ok(());
+        }
+        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+            let (a, s) = sitl.stop()?;
+            eprintln!("sitl up: stopped (autopilot {a:?}, simulator {s:?})");
+            return Ok(());
+        }
+    }
+}
+
+fn fly(cfg: &Path, args: &FlyArgs) -> Result<()> {
+    let FlightArg::Hover = args.flight;
+    if !(args.altitude.is_finite() && args.altitude > 0.0 && args.altitude <= 10.0) {
+        bail!(UsageError(format!(
+            "--altitude {}: must be within (0, 10] m",
+            args.altitude
+        )));
+    }
+    if !(args.hold.is_finite() && args.hold >= 0.0) {
+        bail!(UsageError(format!("--hold {}: must be >= 0 s", args.hold)));
+    }
+    let o = args.pair.options(cfg, None)?;
+    let plan = HoverPlan {
+        altitude_m: args.altitude,
+        hold_s: args.hold,
+        out_dir: args.out.clone(),
+        wall_cap_s: 120.0,
+    };
+    let r = fly::hover(o, &plan)?;
+    let f = r.figures;
+    println!(
+        "hover at {:.2} m, hold {:.1} s (simulated)",
+        args.altitude, args.hold
+    );
+    println!(
+        "  take-off at {:.2} s, altitude reached at {:.2} s, land at {:.2} s, disarmed at {:.2} s",
+        r.times.takeoff_at_s, r.times.reached_at_s, r.times.land_at_s, r.times.disarmed_at_s
+    );
+    println!(
+        "  altitude error during the hold ({:.2}-{:.2} s): max {:.1} mm, RMS {:.1} mm",
+        f.hold_window_s.0,
+        f.hold_window_s.1,
+        f.hold_max_alt_error_m * 1e3,
+        f.hold_rms_alt_error_m * 1e3
+    );
+    println!(
+        "  estimator position error while armed: RMS {:.1} mm, max {:.1} mm",
+        f.estimator_rms_m * 1e3,
+        f.estimator_max_m * 1e3
+    );
+    println!("  real-time factor: {:.0}x", r.times.real_time_factor);
+    println!("  logs: {}", args.out.display());
+    Ok(())
+}
+
+fn bench_cmd(cfg: &Path, args: &BenchArgs) -> Result<()> {
+    if !(args.duration.is_finite() && args.duration >= 20.0) {
+        bail!(UsageError("--duration must be at least 20 s".into()));
+    }
+    let cfg = std::path::absolute(cfg).unwrap_or(cfg.to_path_buf());
+    let fast = bench::timed_run(
+        &cfg,
+        &args.out.join("max"),
+        Speed::Max,
+        args.duration,
+        args.seed,
+    )?;
+    println!(
+        "lockstep at --speed max: {:.1} s simulated in {:.3} s wall: {:.0}x real time, {:.1} us per 5 ms step",
+        fast.sim_s,
+        fast.wall_s,
+        fast.real_time_factor(),
+        fast.step_us()
+    );
+    if args.pace_duration > 0.0 {
+        let paced = bench::timed_run(
+            &cfg,
+            &args.out.join("paced"),
+            Speed::Factor(1.0),
+            args.pace_duration,
+            args.seed,
+        )?;
+        println!(
+            "pacing at --speed 1: {:.3} s simulated in {:.3} s wall: error {:+.2} % ({:+.1} ms)",
+            paced.sim_s,
+            paced.wall_s,
+            (paced.wall_s / paced.sim_s - 1.0) * 100.0,
+            (paced.wall_s - paced.sim_s) * 1e3
+        );
+    }
+    Ok(())
 }
 
 /// Command-line overrides of a scenario's engineering choices (`spec/control.md` §5).
@@ -330,6 +543,9 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Paper(args) => paper(&cfg, args),
         Command::Run(args) => run_cmd(&cfg, args),
+        Command::Up(args) => up(&cfg, args),
+        Command::Fly(args) => fly(&cfg, args),
+        Command::Bench(args) => bench_cmd(&cfg, args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

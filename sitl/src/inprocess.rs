@@ -1,0 +1,120 @@
+//! The SITL loop in one process: the simulator's [`World`] and the autopilot's
+//! [`FlightStack`] on one simulated clock, exchanging exactly the MAVLink frames the two
+//! processes exchange over TCP (encoded to bytes and decoded again, so with the same f32
+//! quantisation), in the same lockstep order:
+//!
+//! ```text
+//! sensors(t=0) → stack → motors(0) → world.step → sensors(t=Ts) → stack → …
+//! ```
+//!
+//! Given the same seed, the same world and autopilot configuration and the same scripted
+//! flight, it commands the same motors, step for step, as `simulator serve` +
+//! `autopilot run --auto-takeoff …` (checked by the end-to-end tests), and it does so without
+//! sockets or wall-clock time.
+
+use autopilot::flight::commander::{AutoFlight, AutoPilotScript};
+use autopilot::flight::stack::{FlightStack, StackConfig, Status};
+use autopilot::link::sim::{Assembled, FrameAssembler, actuator_message};
+use mavlink::MavHeader;
+use mavlink::dialects::common::MavMessage;
+use simulator::bridge::{actuator_commands, encode_frames, sensor_messages};
+use simulator::world::{World, WorldConfig, WorldError};
+
+/// One lockstep step as the simulator saw it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LockstepRecord {
+    /// Simulated time of the sensor frame the autopilot answered, µs.
+    pub time_us: u64,
+    /// The motor commands the simulator decoded from the answer (f32 on the wire).
+    pub motor_cmd: [f64; 4],
+    /// True position after the world stepped with them, NED, m.
+    pub pos_ned_m: [f64; 3],
+    /// The stack's status after the step.
+    pub status: Status,
+}
+
+/// What to fly.
+#[derive(Debug, Clone)]
+pub struct InProcessSpec {
+    /// The world (truth, sensors, wind, seed).
+    pub world: WorldConfig,
+    /// The autopilot.
+    pub stack: StackConfig,
+    /// The scripted flight (as `autopilot run --auto-takeoff`).
+    pub flight: AutoFlight,
+    /// Stop after this much simulated time, s.
+    pub duration_s: Option<f64>,
+    /// Stop once the scripted flight has landed and disarmed.
+    pub exit_after_landing: bool,
+    /// Hard cap on steps (a safety net for open-ended runs).
+    pub max_steps: u64,
+}
+
+fn round_trip(msgs: &[MavMessage], sequence: &mut u8, buf: &mut Vec<u8>) -> Vec<MavMessage> {
+    buf.clear();
+    encode_frames(msgs, sequence, buf);
+    let mut reader = mavlink::MavlinkReader::new(&buf[..]);
+    let mut out = Vec::with_capacity(msgs.len());
+    for _ in 0..msgs.len() {
+        match reader.read_any_message::<MavMessage>() {
+            Ok((_, m)) => out.push(m),
+            Err(_) => break,
+        }
+    }
+    out
+}
+
+/// Fly `spec` and return every step.
+pub fn fly(spec: &InProcessSpec) -> Result<Vec<LockstepRecord>, WorldError> {
+    let mut world = World::new(spec.world.clone())?;
+    let mut stack = FlightStack::new(spec.stack.clone());
+    let mut script = AutoPilotScript::new(spec.flight);
+    let mut assembler = FrameAssembler::new();
+    let mut records = Vec::new();
+    let (mut sim_seq, mut ap_seq) = (0u8, 0u8);
+    let mut buf = Vec::with_capacity(512);
+    let mut out = world.initial_output();
+    for _ in 0..spec.max_steps {
+        let mut answer = None;
+        for msg in round_trip(&sensor_messages(&out), &mut sim_seq, &mut buf) {
+            if let Assembled::Frame(frame) = assembler.push(&msg) {
+                let now_us = frame.time_us;
+                for cmd in script.due(now_us as f64 * 1e-6, stack.phase()) {
+                    let _ = stack.command(cmd);
+                }
+                answer = Some(stack.step(&frame, now_us));
+            }
+        }
+        let Some(output) = answer else { break };
+        let time_us = output.status.time_us;
+        let reply = actuator_message(time_us, output.motor_cmd, output.status.phase.is_armed());
+        buf.clear();
+        let header = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: ap_seq,
+        };
+        ap_seq = ap_seq.wrapping_add(1);
+        let _ = mavlink::write_v2_msg(&mut buf, header, &reply);
+        let decoded = mavlink::MavlinkReader::new(&buf[..]).read_any_message::<MavMessage>();
+        let motor_cmd = match decoded {
+            Ok((_, MavMessage::HIL_ACTUATOR_CONTROLS(d))) => actuator_commands(&d),
+            _ => [0.0; 4],
+        };
+        out = world.step(motor_cmd);
+        records.push(LockstepRecord {
+            time_us,
+            motor_cmd,
+            pos_ned_m: world.truth().pos_ned_m.into(),
+            status: output.status,
+        });
+        let t_s = time_us as f64 * 1e-6;
+        if spec.duration_s.is_some_and(|d| t_s >= d) {
+            break;
+        }
+        if spec.exit_after_landing && script.is_done() && !output.status.phase.is_armed() {
+            break;
+        }
+    }
+    Ok(records)
+}

@@ -1,0 +1,101 @@
+//! What each process does when the other dies or hangs mid-flight: it notices, says why,
+//! and ends with a non-zero code within 2 s of wall time. Nothing hangs.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::time::{Duration, Instant};
+
+use e2e::{gcs_for, options, out_dir, start};
+use sitl::gcs::{MavCmd, arm_params, takeoff_params};
+use sitl::launcher::{Sitl, pause, wait_timeout};
+
+/// Start a pair and fly it up to 0.5 m over MAVLink; returns it in flight.
+fn airborne(test: &str) -> (Sitl, std::path::PathBuf) {
+    let dir = out_dir(test);
+    let mut o = options(3, &dir);
+    o.autopilot_stderr = Some(dir.join("autopilot-stderr.txt"));
+    o.simulator_stderr = Some(dir.join("simulator-stderr.txt"));
+    let mut gcs = gcs_for(&mut o);
+    let sitl = start(o);
+    let cap = Duration::from_secs(60);
+    gcs.heartbeat().unwrap();
+    gcs.wait_until("telemetry", cap, |t| {
+        t.time_boot_ms.is_some_and(|ms| ms >= 500)
+    })
+    .unwrap();
+    gcs.command_accepted(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, arm_params(true))
+        .unwrap();
+    gcs.command_accepted(MavCmd::MAV_CMD_NAV_TAKEOFF, takeoff_params(1.0))
+        .unwrap();
+    gcs.wait_until("0.5 m", cap, |t| t.pos_ned_m.is_some_and(|p| p[2] < -0.5))
+        .unwrap();
+    (sitl, dir)
+}
+
+fn stderr_of(dir: &std::path::Path, who: &str) -> String {
+    std::fs::read_to_string(dir.join(format!("{who}-stderr.txt"))).unwrap_or_default()
+}
+
+#[test]
+fn autopilot_reports_a_killed_simulator_and_exits_with_code_3_within_2_s() {
+    let (mut sitl, dir) = airborne("kill-simulator");
+    sitl.simulator.kill().unwrap();
+    let killed = Instant::now();
+    let status = wait_timeout(&mut sitl.autopilot, "autopilot", Duration::from_secs(5))
+        .unwrap()
+        .expect("the autopilot kept running after the simulator died");
+    let took = killed.elapsed();
+    println!("autopilot ended {took:?} after the kill with {status}");
+    assert!(took <= Duration::from_secs(2), "took {took:?}");
+    assert_eq!(status.code(), Some(3));
+    assert!(
+        stderr_of(&dir, "autopilot").contains("simulator closed the connection"),
+        "stderr: {}",
+        stderr_of(&dir, "autopilot")
+    );
+}
+
+#[test]
+fn simulator_reports_a_killed_autopilot_and_exits_with_code_3_within_2_s() {
+    let (mut sitl, dir) = airborne("kill-autopilot");
+    sitl.autopilot.kill().unwrap();
+    let killed = Instant::now();
+    let status = wait_timeout(&mut sitl.simulator, "simulator", Duration::from_secs(5))
+        .unwrap()
+        .expect("the simulator kept running after the autopilot died");
+    let took = killed.elapsed();
+    println!("simulator ended {took:?} after the kill with {status}");
+    assert!(took <= Duration::from_secs(2), "took {took:?}");
+    assert_eq!(status.code(), Some(3));
+    assert!(!stderr_of(&dir, "simulator").is_empty());
+}
+
+#[test]
+fn autopilot_detects_a_hung_simulator_within_its_1_s_stall_timeout() {
+    let (mut sitl, dir) = airborne("hang-simulator");
+    pause(&sitl.simulator, true);
+    let hung = Instant::now();
+    let status = wait_timeout(&mut sitl.autopilot, "autopilot", Duration::from_secs(5))
+        .unwrap()
+        .expect("the autopilot kept waiting for a hung simulator");
+    let took = hung.elapsed();
+    pause(&sitl.simulator, false);
+    println!("autopilot ended {took:?} after the hang with {status}");
+    assert!(took <= Duration::from_secs(2), "took {took:?}");
+    assert_eq!(status.code(), Some(3));
+    assert!(stderr_of(&dir, "autopilot").contains("sent nothing"));
+}
+
+#[test]
+fn simulator_detects_a_hung_autopilot_within_2_s() {
+    let (mut sitl, _dir) = airborne("hang-autopilot");
+    pause(&sitl.autopilot, true);
+    let hung = Instant::now();
+    let status = wait_timeout(&mut sitl.simulator, "simulator", Duration::from_secs(5))
+        .unwrap()
+        .expect("the simulator kept waiting for a hung autopilot");
+    let took = hung.elapsed();
+    pause(&sitl.autopilot, false);
+    println!("simulator ended {took:?} after the hang with {status}");
+    assert!(took <= Duration::from_secs(2), "took {took:?}");
+    assert_eq!(status.code(), Some(3));
+}
