@@ -207,8 +207,7 @@ fn run(args: &RunArgs) -> Result<()> {
     };
     tracing::info!(controller = %config.controller, %sim, "autopilot starting");
     let stack = Arc::new(Mutex::new(FlightStack::new(config)));
-    // One thread: the lockstep loop and the GCS link take turns; a step's read, compute and
-    // write never hop between threads (that hand-off costs more than the step itself).
+    // The GCS link runs on this one runtime thread; the lockstep loop has a thread of its own.
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -222,7 +221,12 @@ fn run(args: &RunArgs) -> Result<()> {
         });
         let (telemetry_tx, telemetry_rx) = tokio::sync::mpsc::channel(256);
         let gcs_task = tokio::spawn(gcs::run(gcs, stack.clone(), telemetry_rx, shutdown.clone()));
-        let result = lockstep::run(lockstep, stack, script, telemetry_tx, shutdown.clone()).await;
+        let lockstep_token = shutdown.clone();
+        let result = tokio::task::spawn_blocking(move || {
+            lockstep::run(lockstep, stack, script, telemetry_tx, lockstep_token)
+        })
+        .await
+        .unwrap_or_else(|e| Err(anyhow::anyhow!("lockstep loop panicked: {e}")));
         shutdown.cancel();
         match tokio::time::timeout(Duration::from_secs(2), gcs_task).await {
             Ok(Ok(Err(e))) => tracing::warn!("GCS link: {e:#}"),

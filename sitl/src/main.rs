@@ -75,9 +75,10 @@ struct PairArgs {
     /// Instance number (TCP 4560+i, UDP 18570+i); default: 0 for `up`, a free one otherwise.
     #[arg(long)]
     instance: Option<u16>,
-    /// Simulator pacing: 1 = real time, N = N times faster, max = as fast as possible.
-    #[arg(long, default_value = "max")]
-    speed: String,
+    /// Simulator pacing: 1 = real time, N = N times faster, max = as fast as possible
+    /// (default: 1 for `up`, max for `fly`).
+    #[arg(long)]
+    speed: Option<String>,
     /// Seed of every random draw of the simulator.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -87,13 +88,18 @@ struct PairArgs {
 }
 
 impl PairArgs {
-    fn options(&self, cfg: &Path, default_instance: Option<u16>) -> Result<SitlOptions> {
+    fn options(
+        &self,
+        cfg: &Path,
+        default_instance: Option<u16>,
+        default_speed: &str,
+    ) -> Result<SitlOptions> {
         let mut o = SitlOptions::new(&std::path::absolute(cfg).unwrap_or(cfg.to_path_buf()));
         o.instance = match (self.instance, default_instance) {
             (Some(i), _) | (None, Some(i)) => i,
             (None, None) => launcher::free_instance()?,
         };
-        o.speed = parse_speed(&self.speed)?;
+        o.speed = parse_speed(self.speed.as_deref().unwrap_or(default_speed))?;
         o.seed = self.seed;
         o.controller = self.controller.map(|c| c.name().to_string());
         Ok(o)
@@ -159,7 +165,7 @@ struct BenchArgs {
 }
 
 fn up(cfg: &Path, args: &UpArgs) -> Result<()> {
-    let mut o = args.pair.options(cfg, Some(0))?;
+    let mut o = args.pair.options(cfg, Some(0), "1")?;
     o.show_output = true;
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     #[cfg(unix)]
@@ -198,7 +204,7 @@ fn fly(cfg: &Path, args: &FlyArgs) -> Result<()> {
     if !(args.hold.is_finite() && args.hold >= 0.0) {
         bail!(UsageError(format!("--hold {}: must be >= 0 s", args.hold)));
     }
-    let o = args.pair.options(cfg, None)?;
+    let o = args.pair.options(cfg, None, "max")?;
     let plan = HoverPlan {
         altitude_m: args.altitude,
         hold_s: args.hold,

@@ -14,9 +14,8 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use mavlink::dialects::common::{HEARTBEAT_DATA, MavAutopilot, MavMessage, MavState, MavType};
 use mavlink::error::MessageReadError;
-use mavlink::{AsyncMavlinkReader, MavHeader, MavlinkVersion};
-use tokio::io::AsyncWriteExt;
-use tokio::net::TcpStream;
+use mavlink::{MavHeader, MavlinkReader, MavlinkVersion};
+use std::net::TcpStream;
 use tokio::sync::mpsc;
 use tokio_util::sync::CancellationToken;
 
@@ -70,13 +69,20 @@ pub struct LinkReport {
     pub wall_time_s: f64,
 }
 
-async fn connect(options: &LockstepOptions) -> anyhow::Result<TcpStream> {
+fn connect(
+    options: &LockstepOptions,
+    shutdown: &CancellationToken,
+) -> anyhow::Result<Option<TcpStream>> {
     let deadline = Instant::now() + options.connect_timeout;
+    // Bounded by the deadline; PX4 retries the same way until the simulator is up.
     loop {
-        match TcpStream::connect(options.sim).await {
+        if shutdown.is_cancelled() {
+            return Ok(None);
+        }
+        match TcpStream::connect_timeout(&options.sim, Duration::from_millis(200)) {
             Ok(s) => {
                 s.set_nodelay(true)?;
-                return Ok(s);
+                return Ok(Some(s));
             }
             Err(e) if Instant::now() >= deadline => {
                 return Err(e).with_context(|| {
@@ -87,7 +93,7 @@ async fn connect(options: &LockstepOptions) -> anyhow::Result<TcpStream> {
                     )
                 });
             }
-            Err(_) => tokio::time::sleep(Duration::from_millis(50)).await,
+            Err(_) => std::thread::sleep(Duration::from_millis(50)),
         }
     }
 }
@@ -166,9 +172,15 @@ impl FlightLog {
     }
 }
 
+/// How long one blocking read waits before the loop checks for a shutdown request.
+const POLL: Duration = Duration::from_millis(100);
+
 /// Connect to the simulator and fly in lockstep until the simulator goes, the run is
-/// complete, or `shutdown`.
-pub async fn run(
+/// complete, or `shutdown`. This is the hot loop of the process: it runs on a thread of its
+/// own with blocking socket calls (a step's read, compute and write never wait on a
+/// scheduler), while the GCS link runs on the tokio runtime and reaches the stack through its
+/// mutex and the `telemetry` queue.
+pub fn run(
     options: LockstepOptions,
     stack: Arc<Mutex<FlightStack>>,
     mut script: Option<AutoPilotScript>,
@@ -177,15 +189,18 @@ pub async fn run(
 ) -> anyhow::Result<LinkReport> {
     let telemetry_period_us = (1e6 / options.telemetry_rate_hz.max(0.1)) as u64;
     let mut next_telemetry_us = 0u64;
-    let stream = tokio::select! {
-        s = connect(&options) => s?,
-        _ = shutdown.cancelled() => {
-            return Ok(LinkReport { end: LinkEnd::Shutdown, steps: 0, sim_time_s: 0.0, wall_time_s: 0.0 });
-        }
+    let Some(stream) = connect(&options, &shutdown)? else {
+        return Ok(LinkReport {
+            end: LinkEnd::Shutdown,
+            steps: 0,
+            sim_time_s: 0.0,
+            wall_time_s: 0.0,
+        });
     };
     tracing::info!(sim = %options.sim, "connected to the simulator");
-    let (read_half, mut write_half) = stream.into_split();
-    let mut reader = AsyncMavlinkReader::new(read_half);
+    stream.set_read_timeout(Some(POLL.min(options.stall_timeout)))?;
+    let mut write_half = stream.try_clone()?;
+    let mut reader = MavlinkReader::new(stream);
     let mut log = match &options.log {
         Some(p) => Some(FlightLog::create(p)?),
         None => None,
@@ -205,30 +220,37 @@ pub async fn run(
         }),
         &mut out,
     );
-    write_half.write_all(&out).await?;
+    write_half.write_all(&out)?;
 
     let mut assembler = FrameAssembler::new();
     let mut steps = 0u64;
     let mut sim_time_s = 0.0;
     let mut started: Option<Instant> = None;
-    let finish = |end: LinkEnd, steps: u64, sim_time_s: f64, started: Option<Instant>| LinkReport {
-        end,
-        steps,
-        sim_time_s,
-        wall_time_s: started.map_or(0.0, |s| s.elapsed().as_secs_f64()),
-    };
+    let mut last_message = Instant::now();
 
     let end = loop {
-        let read = tokio::select! {
-            r = tokio::time::timeout(options.stall_timeout, reader.read_any_message::<MavMessage>()) => r,
-            _ = shutdown.cancelled() => break LinkEnd::Shutdown,
-        };
-        let msg = match read {
-            Err(_) => break LinkEnd::SimulatorStalled,
-            Ok(Ok((_, msg))) => msg,
-            Ok(Err(MessageReadError::Io(_))) => break LinkEnd::SimulatorClosed,
+        if shutdown.is_cancelled() {
+            break LinkEnd::Shutdown;
+        }
+        let msg = match reader.read_any_message::<MavMessage>() {
+            Ok((_, msg)) => {
+                last_message = Instant::now();
+                msg
+            }
+            Err(MessageReadError::Io(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                if last_message.elapsed() >= options.stall_timeout {
+                    break LinkEnd::SimulatorStalled;
+                }
+                continue;
+            }
+            Err(MessageReadError::Io(_)) => break LinkEnd::SimulatorClosed,
             // A corrupt frame: skip it (the reader resynchronises on the next magic byte).
-            Ok(Err(_)) => continue,
+            Err(_) => continue,
         };
         let Assembled::Frame(frame) = assembler.push(&msg) else {
             continue;
@@ -252,7 +274,7 @@ pub async fn run(
             &actuator_message(now_us, output.motor_cmd, output.status.phase.is_armed()),
             &mut out,
         );
-        if write_half.write_all(&out).await.is_err() {
+        if write_half.write_all(&out).is_err() {
             break LinkEnd::SimulatorClosed;
         }
         if let Some(l) = log.as_mut() {
@@ -278,5 +300,10 @@ pub async fn run(
     if let Some(l) = log.as_mut() {
         l.flush()?;
     }
-    Ok(finish(end, steps, sim_time_s, started))
+    Ok(LinkReport {
+        end,
+        steps,
+        sim_time_s,
+        wall_time_s: started.map_or(0.0, |s| s.elapsed().as_secs_f64()),
+    })
 }

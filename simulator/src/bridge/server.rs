@@ -209,6 +209,9 @@ fn accept(listener: &TcpListener, timeout: Duration) -> Result<TcpStream, Bridge
                 tracing::info!(%peer, "autopilot connected");
                 stream.set_nonblocking(false).map_err(BridgeError::Io)?;
                 stream.set_nodelay(true).map_err(BridgeError::Io)?;
+                stream
+                    .set_read_timeout(Some(READ_POLL))
+                    .map_err(BridgeError::Io)?;
                 return Ok(stream);
             }
             Err(e) if e.kind() == ErrorKind::WouldBlock || e.kind() == ErrorKind::Interrupted => {
@@ -244,6 +247,9 @@ fn is_disconnect(kind: ErrorKind) -> bool {
     )
 }
 
+/// How long one blocking read waits before the deadline is checked again.
+const READ_POLL: Duration = Duration::from_millis(20);
+
 /// The next decodable message before `deadline` (undecodable frames are skipped).
 fn receive(
     reader: &mut MavlinkReader<TcpStream>,
@@ -254,11 +260,8 @@ fn receive(
         if now >= deadline {
             return Ok(Received::TimedOut);
         }
-        let wait = (deadline - now).max(Duration::from_millis(1));
-        reader
-            .get_ref()
-            .set_read_timeout(Some(wait))
-            .map_err(BridgeError::Io)?;
+        // The socket's read timeout (READ_POLL, set once at accept) bounds each read; the
+        // deadline is checked between reads, so a stall is seen within READ_POLL of it.
         match reader.read_any_message::<MavMessage>() {
             Ok((h, m)) => return Ok(Received::Message(h, m)),
             Err(MessageReadError::Parse(_)) => continue,
