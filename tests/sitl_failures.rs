@@ -99,3 +99,22 @@ fn simulator_detects_a_hung_autopilot_within_2_s() {
     assert!(took <= Duration::from_secs(2), "took {took:?}");
     assert_eq!(status.code(), Some(3));
 }
+
+#[test]
+fn ctrl_c_stops_both_processes_cleanly_with_their_logs_written() {
+    let (sitl, dir) = airborne("ctrl-c");
+    let asked = Instant::now();
+    let (a, s) = sitl.stop().unwrap();
+    let took = asked.elapsed();
+    println!("stopped in {took:?}: autopilot {a:?}, simulator {s:?}");
+    assert!(took <= Duration::from_secs(2), "took {took:?}");
+    assert_eq!(a.and_then(|s| s.code()), Some(0), "autopilot");
+    assert_eq!(s.and_then(|s| s.code()), Some(0), "simulator");
+    for log in ["autopilot.csv", "simulator.csv"] {
+        let rows = std::fs::read_to_string(dir.join(log))
+            .unwrap()
+            .lines()
+            .count();
+        assert!(rows > 100, "{log}: {rows} rows");
+    }
+}

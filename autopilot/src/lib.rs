@@ -6,9 +6,13 @@
 //!     the Eq. 12 position loop, the command filter and the mixer.
 //!   - [`flight::nominal`]: the nominal airframe model the controllers assume.
 //!   - [`flight::types`]: vehicle state, references and control outputs (NED/FRD, SI).
-//!
-//! The MAVLink links and the simulator link arrive with the SITL processes; they will live
-//! in `link/` and speak to `flight` only through typed values.
+//!   - [`flight::sensors`]: the sensor frame the stack receives each step.
+//!   - [`flight::estimation`]: the EKF that turns sensor frames into a state estimate.
+//!   - [`flight::commander`]: arming, take-off, hold, landing, disarm (a state machine).
+//!   - [`flight::stack`]: `FlightStack::step(sensors, now)`: estimator → commander → law →
+//!     mixer.
+//! - [`link`]: the edge. PX4's simulator API (codec and lockstep loop) and the ground-station
+//!   UDP link; they speak to `flight` only through typed values.
 
 pub mod flight;
 pub mod link;

@@ -56,12 +56,9 @@ fn a_bad_config_key_is_a_usage_error_naming_the_key() {
 
 #[test]
 fn no_simulator_is_reported_after_the_connect_timeout() {
-    // A port nobody listens on: bind one, note it, close it.
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    // Port 1: nobody listens there (and, unlike a port of the ephemeral range, the
+    // connecting socket can never be handed the same number and connect to itself).
+    let port = 1;
     let gcs_port = std::net::UdpSocket::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()

@@ -237,6 +237,12 @@ fn run_serve(args: &ServeArgs) -> ExitCode {
         log: args.log.clone(),
     };
     tracing::info!(world = %path.display(), seed = args.seed, speed = %args.speed, "simulator");
+    #[cfg(unix)]
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        if let Err(e) = signal_hook::flag::register(sig, simulator::bridge::server::stop_flag()) {
+            tracing::warn!("cannot install the Ctrl-C handler: {e}");
+        }
+    }
     match serve(world, &options) {
         Ok(r) => {
             let figures = format!(
@@ -259,6 +265,11 @@ fn run_serve(args: &ServeArgs) -> ExitCode {
                         r.sim_time_s
                     );
                     ExitCode::from(3)
+                }
+                ServeEnd::Stopped => {
+                    tracing::info!(%figures, "stopped on request");
+                    eprintln!("simulator: stopped on request ({figures})");
+                    ExitCode::SUCCESS
                 }
                 ServeEnd::PeerStalled => {
                     tracing::error!(%figures, stall_timeout_s = args.stall_timeout, "the autopilot stalled");

@@ -19,6 +19,22 @@ use mavlink::{MavHeader, MavlinkReader};
 const WORLD: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/world/mambo.toml");
 const STEP_US: u64 = 5000;
 
+/// A free TCP port outside the kernel's ephemeral range (32768 and up), so that no client
+/// socket of a parallel test can be handed the same number; a new one on each call.
+fn free_port() -> u16 {
+    use std::sync::atomic::{AtomicU16, Ordering};
+    static CALLS: AtomicU16 = AtomicU16::new(0);
+    let base = (std::process::id() % 4000) as u16;
+    for _ in 0..8000 {
+        let k = CALLS.fetch_add(1, Ordering::Relaxed);
+        let port = 22000 + (base + k.wrapping_mul(17)) % 8000;
+        if TcpListener::bind(("127.0.0.1", port)).is_ok() {
+            return port;
+        }
+    }
+    panic!("no free port in 22000..30000");
+}
+
 /// The simulator process; killed if a test ends early.
 struct Sim {
     child: Option<Child>,
@@ -27,11 +43,7 @@ struct Sim {
 
 impl Sim {
     fn start(extra: &[&str]) -> Sim {
-        let port = TcpListener::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port();
+        let port = free_port();
         let child = Command::new(env!("CARGO_BIN_EXE_simulator"))
             .arg("serve")
             .args(["--config", WORLD, "--port", &port.to_string()])
@@ -371,11 +383,7 @@ fn bad_flags_and_config_values_exit_with_code_2_naming_them() {
 
 #[test]
 fn no_autopilot_within_the_connect_timeout_exits_with_code_3() {
-    let port = TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = free_port();
     let t0 = Instant::now();
     let out = Command::new(env!("CARGO_BIN_EXE_simulator"))
         .args(["serve", "--config", WORLD, "--port", &port.to_string()])

@@ -297,10 +297,11 @@ impl Sitl {
         }
     }
 
-    /// Stop gracefully: SIGINT to the autopilot (it flushes its log and closes the link; the
-    /// simulator then sees the disconnect and exits), then kill whatever is left after 3 s.
+    /// Stop gracefully, as Ctrl-C in a terminal does: SIGINT to both (each flushes its log,
+    /// closes the link and exits 0), then kill whatever is left after 3 s.
     pub fn stop(mut self) -> Result<(Option<ExitStatus>, Option<ExitStatus>), LaunchError> {
         interrupt(&self.autopilot);
+        interrupt(&self.simulator);
         let r = self.wait_both(Duration::from_secs(3))?;
         self.kill_all();
         Ok(r)

@@ -3,7 +3,9 @@
 //!
 //! The tests start the real `simulator` and `autopilot` binaries of the same build (cargo
 //! builds them for the `autopilot` and `simulator` packages' own integration tests, into the
-//! folder above this test's executable).
+//! folder above this test's executable). Run them through `cargo test --workspace`, as the
+//! README's test command does; `cargo test -p e2e` alone would use whatever binaries were
+//! built last.
 
 use std::path::PathBuf;
 

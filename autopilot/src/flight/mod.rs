@@ -1,5 +1,6 @@
 //! The flight code: pure, clock-free, no I/O and no MAVLink types. Stepped with an
-//! explicit `dt` by the in-process harness (`sitl`) and, later, by the autopilot process.
+//! explicit `dt` (or the simulator's time stamps) by the in-process harnesses of `sitl` and
+//! by the autopilot process.
 
 pub mod commander;
 pub mod control;

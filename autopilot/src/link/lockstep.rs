@@ -297,6 +297,13 @@ pub fn run(
             break LinkEnd::Finished;
         }
     };
+    // Under a Ctrl-C both processes stop: the simulator leaving is then expected.
+    let end = match end {
+        LinkEnd::SimulatorClosed | LinkEnd::SimulatorStalled if shutdown.is_cancelled() => {
+            LinkEnd::Shutdown
+        }
+        e => e,
+    };
     if let Some(l) = log.as_mut() {
         l.flush()?;
     }

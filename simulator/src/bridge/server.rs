@@ -60,6 +60,22 @@ pub enum ServeEnd {
     PeerClosed,
     /// The autopilot sent no actuator message within the stall timeout.
     PeerStalled,
+    /// A stop was requested ([`stop_flag`], set by Ctrl-C / SIGTERM in the binary).
+    Stopped,
+}
+
+static STOP: std::sync::OnceLock<std::sync::Arc<std::sync::atomic::AtomicBool>> =
+    std::sync::OnceLock::new();
+
+/// The process-wide stop request: set it (e.g. from a signal handler) and the server ends
+/// within one read poll, with [`ServeEnd::Stopped`], after flushing its log.
+pub fn stop_flag() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+    STOP.get_or_init(Default::default).clone()
+}
+
+fn stop_requested() -> bool {
+    STOP.get()
+        .is_some_and(|f| f.load(std::sync::atomic::Ordering::Relaxed))
 }
 
 /// Figures of a finished run.
@@ -111,6 +127,9 @@ pub enum BridgeError {
         /// The connect timeout, s.
         timeout_s: f64,
     },
+    /// A stop was requested before an autopilot connected.
+    #[error("stopped on request before an autopilot connected")]
+    StoppedBeforeConnection,
     /// A socket operation failed.
     #[error("autopilot link: {0}")]
     Io(#[source] std::io::Error),
@@ -125,10 +144,12 @@ pub enum BridgeError {
 }
 
 impl BridgeError {
-    /// Process exit code: 3 when the autopilot never came, 1 for other failures.
+    /// Process exit code: 3 when the autopilot never came, 0 when stopped on request before
+    /// it did, 1 for other failures.
     pub fn exit_code(&self) -> u8 {
         match self {
             BridgeError::NoConnection { .. } | BridgeError::NoHello { .. } => 3,
+            BridgeError::StoppedBeforeConnection => 0,
             _ => 1,
         }
     }
@@ -215,6 +236,9 @@ fn accept(listener: &TcpListener, timeout: Duration) -> Result<TcpStream, Bridge
                 return Ok(stream);
             }
             Err(e) if e.kind() == ErrorKind::WouldBlock || e.kind() == ErrorKind::Interrupted => {
+                if stop_requested() {
+                    return Err(BridgeError::StoppedBeforeConnection);
+                }
                 if Instant::now() >= deadline {
                     return Err(BridgeError::NoConnection {
                         addr,
@@ -234,6 +258,7 @@ enum Received {
     Message(mavlink::MavHeader, MavMessage),
     Closed,
     TimedOut,
+    Stopped,
 }
 
 fn is_disconnect(kind: ErrorKind) -> bool {
@@ -256,6 +281,9 @@ fn receive(
     deadline: Instant,
 ) -> Result<Received, BridgeError> {
     loop {
+        if stop_requested() {
+            return Ok(Received::Stopped);
+        }
         let now = Instant::now();
         if now >= deadline {
             return Ok(Received::TimedOut);
@@ -363,6 +391,14 @@ pub fn serve_on(
                 let _ = send(&mut writer, &buf)?;
             }
         }
+        Received::Stopped => {
+            return Ok(ServeReport {
+                end: ServeEnd::Stopped,
+                steps: 0,
+                sim_time_s: 0.0,
+                wall_time_s: 0.0,
+            });
+        }
         Received::Closed | Received::TimedOut => {
             return Err(BridgeError::NoHello {
                 timeout_s: options.connect_timeout.as_secs_f64(),
@@ -406,8 +442,11 @@ pub fn serve_on(
                     }
                 }
                 Received::Message(..) => {}
+                // Under a Ctrl-C both processes stop: the autopilot leaving is then expected.
+                Received::Closed if stop_requested() => break Err(ServeEnd::Stopped),
                 Received::Closed => break Err(ServeEnd::PeerClosed),
                 Received::TimedOut => break Err(ServeEnd::PeerStalled),
+                Received::Stopped => break Err(ServeEnd::Stopped),
             }
         };
         let cmd = match cmd {
