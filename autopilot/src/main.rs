@@ -106,6 +106,11 @@ struct RunArgs {
     /// Scripted flight: exit once landed and disarmed.
     #[arg(long)]
     exit_after_landing: bool,
+    /// After each answer to the simulator, poll for its next frame without sleeping for up
+    /// to this many µs (0 = always sleep in the blocking read). Waking a sleeping process costs
+    /// more than a whole step on a small machine; the budget bounds the CPU spent.
+    #[arg(long, default_value_t = 100)]
+    spin_us: u64,
 }
 
 fn positive_secs(name: &str, v: f64) -> Result<Duration, UsageError> {
@@ -204,6 +209,7 @@ fn run(args: &RunArgs) -> Result<()> {
         duration_s: args.duration,
         exit_when_script_done: args.exit_after_landing,
         telemetry_rate_hz: args.attitude_rate_hz.max(args.position_rate_hz),
+        spin_wait: Duration::from_micros(args.spin_us),
     };
     tracing::info!(controller = %config.controller, %sim, "autopilot starting");
     let stack = Arc::new(Mutex::new(FlightStack::new(config)));

@@ -108,6 +108,11 @@ struct ServeArgs {
     /// CSV log: truth and motor commands, one row per step.
     #[arg(long)]
     log: Option<PathBuf>,
+    /// After sending a step's sensors, poll for the answer without sleeping for up to this
+    /// many µs (0 = always sleep in the blocking read). Waking a sleeping process costs
+    /// more than a whole step on a small machine; the budget bounds the CPU spent.
+    #[arg(long, default_value_t = 100)]
+    spin_us: u64,
 }
 
 #[derive(Subcommand, Debug)]
@@ -235,6 +240,7 @@ fn run_serve(args: &ServeArgs) -> ExitCode {
         stall_timeout: Duration::from_secs_f64(args.stall_timeout),
         connect_timeout: Duration::from_secs_f64(args.connect_timeout),
         log: args.log.clone(),
+        spin_wait: Duration::from_micros(args.spin_us),
     };
     tracing::info!(world = %path.display(), seed = args.seed, speed = %args.speed, "simulator");
     #[cfg(unix)]

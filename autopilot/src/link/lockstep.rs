@@ -41,6 +41,8 @@ pub struct LockstepOptions {
     pub exit_when_script_done: bool,
     /// Rate of status snapshots to the GCS link, Hz of simulated time.
     pub telemetry_rate_hz: f64,
+    /// After each answer, poll for the next frame without sleeping for this long (0: off).
+    pub spin_wait: Duration,
 }
 
 /// Why the loop ended.
@@ -172,6 +174,29 @@ impl FlightLog {
     }
 }
 
+/// Poll the socket without sleeping for up to `budget`, so that the simulator's next frame
+/// is read by a thread that is already running (waking a sleeping thread costs more than a
+/// whole step on a small VM). Falls back to the blocking read afterwards.
+fn spin_until_readable(stream: &TcpStream, budget: Duration) {
+    #[cfg(unix)]
+    {
+        use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
+        use std::os::fd::AsFd;
+        let until = Instant::now() + budget;
+        while Instant::now() < until {
+            let mut fds = [PollFd::new(stream.as_fd(), PollFlags::POLLIN)];
+            match poll(&mut fds, PollTimeout::ZERO) {
+                Ok(0) => std::hint::spin_loop(),
+                _ => return,
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = (stream, budget);
+    }
+}
+
 /// How long one blocking read waits before the loop checks for a shutdown request.
 const POLL: Duration = Duration::from_millis(100);
 
@@ -276,6 +301,9 @@ pub fn run(
         );
         if write_half.write_all(&out).is_err() {
             break LinkEnd::SimulatorClosed;
+        }
+        if options.spin_wait > Duration::ZERO {
+            spin_until_readable(&write_half, options.spin_wait);
         }
         if let Some(l) = log.as_mut() {
             l.row(&output, assembler.truth())?;

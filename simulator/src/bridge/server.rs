@@ -49,6 +49,8 @@ pub struct ServeOptions {
     pub connect_timeout: Duration,
     /// CSV log of the truth and the commands, one row per step.
     pub log: Option<PathBuf>,
+    /// After sending a step's sensors, poll for the answer without sleeping this long.
+    pub spin_wait: Duration,
 }
 
 /// How a run ended.
@@ -272,6 +274,28 @@ fn is_disconnect(kind: ErrorKind) -> bool {
     )
 }
 
+/// Poll `stream` without sleeping for up to `budget`, so that the autopilot's answer is read
+/// by a thread that is already running (waking a sleeping thread costs more than a step).
+fn spin_until_readable(stream: &TcpStream, budget: Duration) {
+    #[cfg(unix)]
+    {
+        use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
+        use std::os::fd::AsFd;
+        let until = Instant::now() + budget;
+        while Instant::now() < until {
+            let mut fds = [PollFd::new(stream.as_fd(), PollFlags::POLLIN)];
+            match poll(&mut fds, PollTimeout::ZERO) {
+                Ok(0) => std::hint::spin_loop(),
+                _ => return,
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = (stream, budget);
+    }
+}
+
 /// How long one blocking read waits before the deadline is checked again.
 const READ_POLL: Duration = Duration::from_millis(20);
 
@@ -422,6 +446,9 @@ pub fn serve_on(
     }
 
     let end = loop {
+        if options.spin_wait > Duration::ZERO {
+            spin_until_readable(reader.get_ref(), options.spin_wait);
+        }
         let deadline = Instant::now() + options.stall_timeout;
         let cmd = loop {
             match receive(&mut reader, deadline)? {
