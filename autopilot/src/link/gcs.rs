@@ -150,6 +150,13 @@ pub struct Encoder {
 }
 
 impl Encoder {
+    /// Take the next sequence number (for a frame built by hand).
+    pub fn next_sequence(&mut self) -> u8 {
+        let s = self.sequence;
+        self.sequence = self.sequence.wrapping_add(1);
+        s
+    }
+
     /// One MAVLink 2 frame.
     pub fn encode(&mut self, msg: &MavMessage) -> Vec<u8> {
         let header = MavHeader {
@@ -165,19 +172,97 @@ impl Encoder {
     }
 }
 
-/// Decode every frame of one datagram (v1 and v2), skipping garbage.
-pub fn decode_datagram(bytes: &[u8]) -> Vec<(MavHeader, MavMessage)> {
+/// One frame of a datagram.
+// Short-lived: each is handled as soon as it is decoded.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, PartialEq)]
+pub enum Inbound {
+    /// A message of the common dialect.
+    Message(MavHeader, MavMessage),
+    /// A COMMAND_LONG whose command id the dialect does not know (the typed parse refuses
+    /// it); it still gets an answer, `MAV_RESULT_UNSUPPORTED`, or MAVSDK would time out.
+    UnknownCommand {
+        /// Sender's system id.
+        system_id: u8,
+        /// Sender's component id.
+        component_id: u8,
+        /// The command id.
+        command: u16,
+    },
+}
+
+/// MAVLink id of COMMAND_LONG.
+const COMMAND_LONG_ID: u32 = 76;
+/// MAVLink id of COMMAND_ACK.
+const COMMAND_ACK_ID: u32 = 77;
+
+/// Decode every frame of one datagram (v1 and v2), skipping garbage and frames with a bad
+/// CRC.
+pub fn decode_datagram(bytes: &[u8]) -> Vec<Inbound> {
+    use mavlink::Message as _;
     let mut out = Vec::new();
     let mut reader = mavlink::MavlinkReader::new(bytes);
     // Bounded: each successful read consumes at least one frame's bytes.
     for _ in 0..64 {
-        match reader.read_any_message::<MavMessage>() {
-            Ok(m) => out.push(m),
+        let raw = match reader.read_any_raw_message::<MavMessage>() {
+            Ok(raw) => raw,
             Err(mavlink::error::MessageReadError::Io(_)) => break,
             Err(_) => continue,
+        };
+        let header = MavHeader {
+            system_id: raw.system_id(),
+            component_id: raw.component_id(),
+            sequence: raw.sequence(),
+        };
+        match MavMessage::parse(raw.version(), raw.message_id(), raw.payload()) {
+            Ok(m) => out.push(Inbound::Message(header, m)),
+            Err(_) if raw.message_id() == COMMAND_LONG_ID => {
+                // MAVLink 2 drops trailing zero bytes: pad back to the 33-byte payload.
+                let mut p = [0u8; 33];
+                let n = raw.payload().len().min(33);
+                p[..n].copy_from_slice(&raw.payload()[..n]);
+                out.push(Inbound::UnknownCommand {
+                    system_id: header.system_id as u8,
+                    component_id: header.component_id,
+                    command: u16::from_le_bytes([p[28], p[29]]),
+                });
+            }
+            Err(_) => {}
         }
     }
     out
+}
+
+/// A COMMAND_ACK frame for a command id the dialect has no name for (built by hand: the
+/// typed COMMAND_ACK cannot carry it), from system 1 / component 1.
+pub fn unsupported_ack_frame(sequence: u8, command: u16, target: (u8, u8)) -> Vec<u8> {
+    use mavlink::Message as _;
+    // COMMAND_ACK payload: command u16, result u8, then the extensions progress u8,
+    // result_param2 i32, target_system u8, target_component u8.
+    let mut payload = vec![0u8; 10];
+    payload[..2].copy_from_slice(&command.to_le_bytes());
+    payload[2] = MavResult::MAV_RESULT_UNSUPPORTED as u8;
+    payload[8] = target.0;
+    payload[9] = target.1;
+    while payload.len() > 1 && payload.last() == Some(&0) {
+        payload.pop();
+    }
+    let mut frame = vec![
+        0xFD,
+        payload.len() as u8,
+        0,
+        0,
+        sequence,
+        SYSTEM_ID,
+        COMPONENT_ID,
+        COMMAND_ACK_ID as u8,
+        0,
+        0,
+    ];
+    frame.extend_from_slice(&payload);
+    let crc = mavlink::calculate_crc(&frame[1..], MavMessage::extra_crc(COMMAND_ACK_ID));
+    frame.extend_from_slice(&crc.to_le_bytes());
+    frame
 }
 
 /// Run the GCS link until `shutdown`. `telemetry` carries status snapshots from the
@@ -240,7 +325,20 @@ pub async fn run(
             received = socket.recv_from(&mut buf) => {
                 let Ok((n, peer)) = received else { continue };
                 last_peer = Some(peer);
-                for (header, msg) in decode_datagram(&buf[..n]) {
+                for inbound in decode_datagram(&buf[..n]) {
+                    let (header, msg) = match inbound {
+                        Inbound::Message(h, m) => (h, m),
+                        Inbound::UnknownCommand { system_id, component_id, command } => {
+                            tracing::info!(command, "unknown command: UNSUPPORTED");
+                            let bytes = unsupported_ack_frame(
+                                encoder.next_sequence(),
+                                command,
+                                (system_id, component_id),
+                            );
+                            let _ = socket.try_send_to(&bytes, peer);
+                            continue;
+                        }
+                    };
                     if let MavMessage::COMMAND_LONG(cmd) = msg {
                         if cmd.target_system != 0 && cmd.target_system != SYSTEM_ID {
                             continue;
@@ -308,6 +406,51 @@ mod tests {
         bytes.extend(e.encode(&heartbeat(Phase::Hold)));
         let got = decode_datagram(&bytes);
         assert_eq!(got.len(), 2);
-        assert_eq!(got[1].0.sequence, 1);
+        let Inbound::Message(h, _) = &got[1] else {
+            panic!("{got:?}")
+        };
+        assert_eq!(h.sequence, 1);
+    }
+
+    /// A COMMAND_LONG frame from 255/190 with a raw command id.
+    fn command_long_frame(command: u16) -> Vec<u8> {
+        use mavlink::Message as _;
+        let mut payload = vec![0u8; 33];
+        payload[28..30].copy_from_slice(&command.to_le_bytes());
+        payload[30] = 1;
+        payload[31] = 1;
+        let mut frame = vec![0xFD, 33, 0, 0, 7, 255, 190, 76, 0, 0];
+        frame.extend_from_slice(&payload);
+        let crc = mavlink::calculate_crc(&frame[1..], MavMessage::extra_crc(76));
+        frame.extend_from_slice(&crc.to_le_bytes());
+        frame
+    }
+
+    #[test]
+    fn an_unknown_command_id_is_decoded_raw_and_answered_unsupported() {
+        let got = decode_datagram(&command_long_frame(42424));
+        assert_eq!(
+            got,
+            vec![Inbound::UnknownCommand {
+                system_id: 255,
+                component_id: 190,
+                command: 42424
+            }]
+        );
+        let ack = unsupported_ack_frame(3, 42424, (255, 190));
+        let mut reader = mavlink::MavlinkReader::new(&ack[..]);
+        let raw = reader.read_any_raw_message::<MavMessage>().unwrap();
+        assert_eq!(raw.message_id(), 77);
+        assert_eq!(raw.system_id(), 1);
+        let p = raw.payload();
+        assert_eq!(u16::from_le_bytes([p[0], p[1]]), 42424);
+        assert_eq!(p[2], MavResult::MAV_RESULT_UNSUPPORTED as u8);
+        assert_eq!((p[8], p[9]), (255, 190));
+        // A known command still parses as a message.
+        let known = decode_datagram(&command_long_frame(21));
+        assert!(matches!(
+            &known[..],
+            [Inbound::Message(_, MavMessage::COMMAND_LONG(c))] if c.command == MavCmd::MAV_CMD_NAV_LAND
+        ));
     }
 }
