@@ -6,6 +6,7 @@
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
+use autopilot::link::gcs::{Inbound, decode_datagram};
 use mavlink::dialects::common::{
     COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType,
 };
@@ -132,15 +133,10 @@ impl Gcs {
         loop {
             match self.socket.recv_from(&mut buf) {
                 Ok((n, _)) => {
-                    let mut reader = mavlink::MavlinkReader::new(&buf[..n]);
-                    for _ in 0..64 {
-                        match reader.read_any_message::<MavMessage>() {
-                            Ok((_, m)) => {
-                                self.observe(&m);
-                                out.push(m);
-                            }
-                            Err(mavlink::error::MessageReadError::Io(_)) => break,
-                            Err(_) => continue,
+                    for inbound in decode_datagram(&buf[..n]) {
+                        if let Inbound::Message(_, m) = inbound {
+                            self.observe(&m);
+                            out.push(m);
                         }
                     }
                 }

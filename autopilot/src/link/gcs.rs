@@ -159,16 +159,20 @@ impl Encoder {
 
     /// One MAVLink 2 frame.
     pub fn encode(&mut self, msg: &MavMessage) -> Vec<u8> {
+        let mut buf = Vec::with_capacity(64);
+        self.encode_into(msg, &mut buf);
+        buf
+    }
+
+    /// Append one MAVLink 2 frame to `out`.
+    pub fn encode_into(&mut self, msg: &MavMessage, out: &mut Vec<u8>) {
         let header = MavHeader {
             system_id: SYSTEM_ID.into(),
             component_id: COMPONENT_ID,
-            sequence: self.sequence,
+            sequence: self.next_sequence(),
         };
-        self.sequence = self.sequence.wrapping_add(1);
-        let mut buf = Vec::with_capacity(64);
         // Writing to a Vec cannot fail.
-        let _ = mavlink::write_versioned_msg(&mut buf, MavlinkVersion::V2, header, msg);
-        buf
+        let _ = mavlink::write_versioned_msg(out, MavlinkVersion::V2, header, msg);
     }
 }
 

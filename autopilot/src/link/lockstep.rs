@@ -5,21 +5,21 @@
 //! `stall_timeout` of wall time, the loop ends with [`LinkEnd::SimulatorClosed`] or
 //! [`LinkEnd::SimulatorStalled`]; the binary logs it and exits with code 3.
 
+use std::fmt::Write as _;
 use std::io::Write;
-use std::net::SocketAddr;
+use std::net::{SocketAddr, TcpStream};
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use mavlink::MavlinkReader;
 use mavlink::dialects::common::{HEARTBEAT_DATA, MavAutopilot, MavMessage, MavState, MavType};
 use mavlink::error::MessageReadError;
-use mavlink::{MavHeader, MavlinkReader, MavlinkVersion};
-use std::net::TcpStream;
 use tokio::sync::mpsc;
 use tokio_util::sync::CancellationToken;
 
-use super::gcs::{COMPONENT_ID, SYSTEM_ID, lock};
+use super::gcs::{Encoder, lock};
 use super::sim::{Assembled, FrameAssembler, Truth, actuator_message};
 use crate::flight::commander::AutoPilotScript;
 use crate::flight::stack::{FlightStack, StackOutput, Status};
@@ -100,16 +100,6 @@ fn connect(
     }
 }
 
-fn encode(sequence: &mut u8, msg: &MavMessage, out: &mut Vec<u8>) {
-    let header = MavHeader {
-        system_id: SYSTEM_ID.into(),
-        component_id: COMPONENT_ID,
-        sequence: *sequence,
-    };
-    *sequence = sequence.wrapping_add(1);
-    let _ = mavlink::write_versioned_msg(out, MavlinkVersion::V2, header, msg);
-}
-
 /// The CSV flight log: estimate, reference, inputs, outputs, and truth for evaluation.
 pub struct FlightLog {
     out: std::io::BufWriter<std::fs::File>,
@@ -162,8 +152,7 @@ impl FlightLog {
             .chain(&ta)
             .chain(std::iter::once(&err))
         {
-            line.push(',');
-            line.push_str(&format!("{v:?}"));
+            let _ = write!(line, ",{v:?}");
         }
         writeln!(self.out, "{line}")
     }
@@ -230,11 +219,10 @@ pub fn run(
         Some(p) => Some(FlightLog::create(p)?),
         None => None,
     };
-    let mut sequence = 0u8;
+    let mut encoder = Encoder::default();
     let mut out = Vec::with_capacity(256);
     // PX4 speaks first: a HEARTBEAT starts the simulator's sensor stream.
-    encode(
-        &mut sequence,
+    encoder.encode_into(
         &MavMessage::HEARTBEAT(HEARTBEAT_DATA {
             custom_mode: 0,
             mavtype: MavType::MAV_TYPE_QUADROTOR,
@@ -294,8 +282,7 @@ pub fn run(
             stack.step(&frame, now_us)
         };
         out.clear();
-        encode(
-            &mut sequence,
+        encoder.encode_into(
             &actuator_message(now_us, output.motor_cmd, output.status.phase.is_armed()),
             &mut out,
         );

@@ -220,17 +220,6 @@ pub fn actuator_message(time_us: u64, motor_cmd: [f64; 4], armed: bool) -> MavMe
     })
 }
 
-/// The motor commands as the simulator will apply them: f32 on the wire, back to f64.
-pub fn quantised_motor_cmd(motor_cmd: [f64; 4]) -> [f64; 4] {
-    motor_cmd.map(|m| {
-        if m.is_finite() {
-            f64::from(m.clamp(0.0, 1.0) as f32)
-        } else {
-            0.0
-        }
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -300,7 +289,6 @@ mod tests {
         assert_eq!(&d.controls[..4], &[0.5, 1.0, 0.0, 0.0]);
         assert!(d.mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED));
         assert_eq!(d.flags.bits(), 1);
-        assert_eq!(quantised_motor_cmd([0.1, 2.0, 0.0, 0.3])[1], 1.0);
     }
 
     #[test]

@@ -14,6 +14,7 @@
 //! reached ([`ServeEnd::Finished`]), the autopilot closes the link ([`ServeEnd::PeerClosed`])
 //! or stops answering ([`ServeEnd::PeerStalled`]). Every wait is bounded.
 
+use std::fmt::Write as _;
 use std::io::{BufWriter, ErrorKind, Write};
 use std::net::{IpAddr, SocketAddr, TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
@@ -203,8 +204,7 @@ impl TruthLog {
             .chain(&t.rate_frd_rad_s)
             .chain(motor_cmd)
         {
-            line.push(',');
-            line.push_str(&format!("{v:?}"));
+            let _ = write!(line, ",{v:?}");
         }
         writeln!(self.out, "{line}").map_err(|e| self.err(e))
     }
