@@ -41,8 +41,10 @@ fn sitl_takes_off_holds_1_m_within_5_cm_lands_and_disarms_with_the_estimator_und
         f.estimator_rms_m * 1e3
     );
     assert!(r.times.disarmed_at_s > r.times.land_at_s);
-    // Landing at 0.2 m/s from 1 m takes about 5 s, then 2 s to the auto-disarm.
-    let landing_s = r.times.disarmed_at_s - r.times.land_at_s;
+    // Landing at 0.2 m/s from 1 m takes about 5 s, then 2 s to the auto-disarm. Timed from
+    // the flight log (exact simulated time): the ground station sees simulated time only
+    // as finely as it polls, which at --speed max is seconds.
+    let landing_s = f.landing_s;
     assert!(
         (5.0..15.0).contains(&landing_s),
         "landing took {landing_s:.1} s"

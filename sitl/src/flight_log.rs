@@ -141,6 +141,8 @@ pub struct HoverFigures {
     pub estimator_max_m: f64,
     /// Steps while armed.
     pub armed_steps: usize,
+    /// From the start of the landing to the disarm, simulated s (NaN if either is missing).
+    pub landing_s: f64,
     /// Simulated time at the last row, s.
     pub end_s: f64,
 }
@@ -186,9 +188,16 @@ pub fn hover_figures(
     let mut hold = (f64::NAN, f64::NAN);
     let (mut max_alt, mut sum_alt, mut n_alt) = (0.0f64, 0.0, 0usize);
     let (mut max_est, mut sum_est, mut n_est) = (0.0f64, 0.0, 0usize);
+    let (mut landing_from, mut disarmed_at) = (f64::NAN, f64::NAN);
     for k in 0..t.len() {
         let ts = t[k] as f64 * 1e-6;
         let p = phase[k].as_str();
+        if p == "Landing" && landing_from.is_nan() {
+            landing_from = ts;
+        }
+        if p == "Disarmed" && landing_from.is_finite() && disarmed_at.is_nan() {
+            disarmed_at = ts;
+        }
         if p == "Hold" {
             if hold.0.is_nan() {
                 hold.0 = ts;
@@ -227,6 +236,7 @@ pub fn hover_figures(
         estimator_rms_m: rms(sum_est, n_est),
         estimator_max_m: if n_est > 0 { max_est } else { f64::NAN },
         armed_steps: n_est,
+        landing_s: disarmed_at - landing_from,
         end_s: t.last().map_or(0.0, |v| *v as f64 * 1e-6),
     })
 }

@@ -218,9 +218,10 @@ fn fly(cfg: &Path, args: &FlyArgs) -> Result<()> {
         args.altitude, args.hold
     );
     println!(
-        "  take-off at {:.2} s, altitude reached at {:.2} s, land at {:.2} s, disarmed at {:.2} s",
+        "  as the ground station saw it: take-off at {:.2} s, altitude reached at {:.2} s, land at {:.2} s, disarmed at {:.2} s",
         r.times.takeoff_at_s, r.times.reached_at_s, r.times.land_at_s, r.times.disarmed_at_s
     );
+    println!("  landing to disarm (flight log): {:.2} s", f.landing_s);
     println!(
         "  altitude error during the hold ({:.2}-{:.2} s): max {:.1} mm, RMS {:.1} mm",
         f.hold_window_s.0,
