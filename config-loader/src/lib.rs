@@ -110,6 +110,15 @@ impl<'a> Validator<'a> {
         }
     }
 
+    /// `lo <= value <= hi` (and finite).
+    pub fn within(&self, key: &str, value: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
+        if value.is_finite() && value >= lo && value <= hi {
+            Ok(())
+        } else {
+            Err(self.invalid(key, format!("must be within {lo}..={hi}, got {value}")))
+        }
+    }
+
     /// A failure with a free-form reason.
     pub fn fail(&self, key: &str, reason: &str) -> ConfigError {
         self.invalid(key, reason.to_string())

@@ -15,6 +15,7 @@ use super::commander::{Command, Commander, CommanderConfig, MotorPolicy, Phase, 
 use super::control::mixer::Mixer;
 use super::control::{Controller, ControllerConfig, ControllerKind};
 use super::estimation::{Estimate, Estimator, EstimatorConfig};
+use super::navigation::{FailsafeConfig, GuidanceConfig, HomeConfig};
 use super::nominal::NominalModel;
 use super::sensors::SensorFrame;
 use super::types::{PositionReference, VehicleState};
@@ -38,6 +39,15 @@ pub struct AutopilotFile {
     /// Estimator settings.
     #[serde(default)]
     pub estimator: EstimatorConfig,
+    /// Guidance settings.
+    #[serde(default)]
+    pub guidance: GuidanceConfig,
+    /// Failsafe settings.
+    #[serde(default)]
+    pub failsafe: FailsafeConfig,
+    /// Where the local origin is on the Earth.
+    #[serde(default)]
+    pub home: HomeConfig,
 }
 
 /// Everything the stack needs, loaded and validated.
@@ -53,6 +63,12 @@ pub struct StackConfig {
     pub commander: CommanderConfig,
     /// Estimator settings.
     pub estimator: EstimatorConfig,
+    /// Guidance settings.
+    pub guidance: GuidanceConfig,
+    /// Failsafe settings.
+    pub failsafe: FailsafeConfig,
+    /// Where the local origin is on the Earth.
+    pub home: HomeConfig,
 }
 
 impl StackConfig {
@@ -64,6 +80,9 @@ impl StackConfig {
         let nominal = NominalModel::load(&dir.join(&file.nominal))?;
         file.commander.validate(path)?;
         file.estimator.validate(path)?;
+        file.guidance.validate(path)?;
+        file.failsafe.validate(path)?;
+        file.home.validate(path)?;
         if nominal.limits.is_none() {
             return Err(Validator::new(path).fail(
                 "nominal",
@@ -76,6 +95,9 @@ impl StackConfig {
             nominal,
             commander: file.commander,
             estimator: file.estimator,
+            guidance: file.guidance,
+            failsafe: file.failsafe,
+            home: file.home,
         })
     }
 }
