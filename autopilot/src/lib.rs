@@ -11,11 +11,14 @@
 //!   - [`flight::commander`]: arming, take-off, hold, landing, disarm (a state machine).
 //!   - [`flight::stack`]: `FlightStack::step(sensors, now)`: estimator → commander → law →
 //!     mixer.
+//! - [`params`]: PX4-style parameters as views of the stack config, the MAVLink parameter
+//!   service (PARAM_* with bytewise encoding) and the `--params` file.
 //! - [`link`]: the edge. PX4's simulator API (codec and lockstep loop) and the ground-station
 //!   UDP link; they speak to `flight` only through typed values.
 
 pub mod flight;
 pub mod link;
+pub mod params;
 
 pub use flight::control::{Controller, ControllerConfig, ControllerKind};
 pub use flight::nominal::NominalModel;

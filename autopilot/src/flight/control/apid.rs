@@ -37,6 +37,27 @@ pub struct ApidChannelParams {
     pub phi_f: f64,
     /// sgn(g) of Eq. 31, +1 or −1.
     pub sgn_g: f64,
+    /// Override of the initial gain k̂p(0); None = the preset's value for this channel
+    /// (in the units of the output mapping's gains).
+    #[serde(default)]
+    pub kp0: Option<f64>,
+    /// Override of the initial gain k̂i(0); None = the preset's value.
+    #[serde(default)]
+    pub ki0: Option<f64>,
+    /// Override of the initial gain k̂d(0); None = the preset's value.
+    #[serde(default)]
+    pub kd0: Option<f64>,
+}
+
+impl ApidChannelParams {
+    /// The gains the channel starts from: each override that is set, else `preset`'s value.
+    pub fn initial_gains(&self, preset: PidGains) -> PidGains {
+        PidGains {
+            kp: self.kp0.unwrap_or(preset.kp),
+            ki: self.ki0.unwrap_or(preset.ki),
+            kd: self.kd0.unwrap_or(preset.kd),
+        }
+    }
 }
 
 /// What to do with a negative ηr (Table 4 prints negative values; Eq. 49 needs ηr > 0).
@@ -133,7 +154,8 @@ pub struct ApidChannel {
 }
 
 impl ApidChannel {
-    /// A channel starting from `initial` gains and r̂ = 0.
+    /// A channel starting from `initial` gains (the preset's), replaced by the per-channel
+    /// overrides `params.kp0`, `ki0`, `kd0` where they are set, and r̂ = 0.
     pub fn new(
         params: ApidChannelParams,
         initial: PidGains,
@@ -148,7 +170,7 @@ impl ApidChannel {
             params,
             eta_r,
             projection,
-            gains: initial,
+            gains: params.initial_gains(initial),
             r_hat: 0.0,
             integral: 0.0,
             last_s: 0.0,
@@ -211,6 +233,9 @@ mod tests {
             eta_r: 0.1,
             phi_f: 1.0,
             sgn_g: 1.0,
+            kp0: None,
+            ki0: None,
+            kd0: None,
         }
     }
 
@@ -302,6 +327,15 @@ mod tests {
         }
         let gains = c.gains();
         assert!(gains.kp >= 0.0 && gains.ki >= 0.0 && gains.kd >= 0.0);
+    }
+
+    #[test]
+    fn set_overrides_replace_only_their_own_initial_gain() {
+        let mut p = params();
+        p.kp0 = Some(3.5);
+        p.kd0 = Some(-0.25);
+        let c = ApidChannel::new(p, g(2.0, 0.5, 0.75), EtaSignPolicy::Literal, false);
+        assert_eq!(c.gains(), g(3.5, 0.5, -0.25));
     }
 
     #[test]

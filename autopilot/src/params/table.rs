@@ -1,0 +1,596 @@
+//! The parameter table: PX4-style named values, each a view of one field of
+//! [`StackConfig`] (there is no second copy of the values). Pure: no MAVLink types, no I/O.
+//!
+//! # Names
+//! At most 16 characters (the MAVLink `param_id`), upper case. The APID channel parameters
+//! are `APID_<CH>_<FIELD>` with the channel codes `X`, `Y`, `Z`, `ROLL`, `PTCH`, `YAW` (at
+//! most four letters, so the longest name, `APID_ROLL_BETA_P`, is exactly 16) and the fields
+//! `BETA_P`, `BETA_I`, `BETA_D`, `K1`, `K2`, `ETA_R`, `PHI_F`, `KP0`, `KI0`, `KD0`.
+//! The others keep PX4's names (`MIS_TAKEOFF_ALT`, `RTL_RETURN_ALT`, … ;
+//! `spec/mavlink.md` §1.3 and §1.6), plus `CTRL_LAW` for the control law.
+//!
+//! # Order
+//! The table is sorted by name (byte order); a parameter's index is its position in that
+//! order, so indices are stable for a given build.
+//!
+//! # Values
+//! Getters and setters work in `f64`, the type of the configuration fields. A Real32 value
+//! from the wire is widened to `f64` exactly; an Int32 value is stored as the integral
+//! `f64`. A refused set leaves the configuration exactly as it was (every check happens
+//! before the one field is written).
+
+use std::fmt;
+use std::sync::LazyLock;
+
+use crate::flight::control::apid::{ApidChannelParams, PidGains};
+use crate::flight::control::{Axis, ControllerKind};
+use crate::flight::navigation::LinkLossAction;
+use crate::flight::stack::StackConfig;
+
+/// Longest parameter name, characters (MAVLink's 16-byte `param_id`).
+pub const MAX_NAME_LEN: usize = 16;
+
+/// How a parameter's value is typed on the wire.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ParamType {
+    /// 32-bit float (`MAV_PARAM_TYPE_REAL32`).
+    Real32,
+    /// 32-bit signed integer (`MAV_PARAM_TYPE_INT32`).
+    Int32,
+}
+
+impl fmt::Display for ParamType {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Self::Real32 => "REAL32",
+            Self::Int32 => "INT32",
+        })
+    }
+}
+
+/// A typed parameter value.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ParamValue {
+    /// A float value.
+    Real32(f32),
+    /// An integer value.
+    Int32(i32),
+}
+
+impl ParamValue {
+    /// The value's type.
+    pub fn kind(self) -> ParamType {
+        match self {
+            Self::Real32(_) => ParamType::Real32,
+            Self::Int32(_) => ParamType::Int32,
+        }
+    }
+
+    /// The value widened to `f64` (exact for both types).
+    pub fn as_f64(self) -> f64 {
+        match self {
+            Self::Real32(v) => f64::from(v),
+            Self::Int32(v) => f64::from(v),
+        }
+    }
+}
+
+/// Why a parameter could not be set (or decoded).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum ParamError {
+    /// No parameter has that name (or index).
+    #[error("unknown parameter")]
+    UnknownName,
+    /// The value's type is not the parameter's type.
+    #[error("wrong type, expected {expected}")]
+    WrongType {
+        /// The parameter's own type.
+        expected: ParamType,
+    },
+    /// The value is NaN or infinite.
+    #[error("value not finite")]
+    NotFinite,
+    /// The value is outside the parameter's range.
+    #[error("out of range {}{min}, {max}]", if *min_exclusive { "(" } else { "[" })]
+    OutOfRange {
+        /// Lower bound.
+        min: f64,
+        /// Upper bound (inclusive).
+        max: f64,
+        /// True when the lower bound itself is not allowed.
+        min_exclusive: bool,
+    },
+    /// The parameter may only change while disarmed.
+    #[error("not while armed")]
+    NotWhileArmed,
+    /// The wire type is one this autopilot does not use (only REAL32 and INT32).
+    #[error("unsupported wire type")]
+    UnsupportedType,
+}
+
+/// The allowed interval of a value, computed from the current configuration (some upper
+/// bounds are other configuration fields, e.g. `commander.max_altitude_m`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Bounds {
+    min: f64,
+    max: f64,
+    min_exclusive: bool,
+}
+
+impl Bounds {
+    const fn closed(min: f64, max: f64) -> Self {
+        Self {
+            min,
+            max,
+            min_exclusive: false,
+        }
+    }
+
+    const fn left_open(min: f64, max: f64) -> Self {
+        Self {
+            min,
+            max,
+            min_exclusive: true,
+        }
+    }
+
+    fn contains(&self, x: f64) -> bool {
+        let above = if self.min_exclusive {
+            x > self.min
+        } else {
+            x >= self.min
+        };
+        above && x <= self.max
+    }
+
+    fn error(&self) -> ParamError {
+        ParamError::OutOfRange {
+            min: self.min,
+            max: self.max,
+            min_exclusive: self.min_exclusive,
+        }
+    }
+}
+
+/// One row of the table.
+#[derive(Clone, Copy)]
+pub(crate) struct ParamDef {
+    name: &'static str,
+    kind: ParamType,
+    unit: &'static str,
+    range_text: &'static str,
+    description: &'static str,
+    while_armed: bool,
+    bounds: fn(&StackConfig) -> Bounds,
+    get: fn(&StackConfig) -> f64,
+    set: fn(&mut StackConfig, f64),
+}
+
+impl fmt::Debug for ParamDef {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("ParamDef")
+            .field("name", &self.name)
+            .field("kind", &self.kind)
+            .finish_non_exhaustive()
+    }
+}
+
+impl ParamDef {
+    /// The parameter's name.
+    pub(crate) fn name(&self) -> &'static str {
+        self.name
+    }
+
+    /// The parameter's type.
+    pub(crate) fn kind(&self) -> ParamType {
+        self.kind
+    }
+
+    /// The unit and description, for comments.
+    pub(crate) fn comment(&self) -> (&'static str, &'static str, &'static str) {
+        (self.unit, self.range_text, self.description)
+    }
+
+    /// The field's value as stored (`f64`).
+    pub(crate) fn get_f64(&self, config: &StackConfig) -> f64 {
+        (self.get)(config)
+    }
+
+    /// The value as the parameter's type.
+    pub(crate) fn value(&self, config: &StackConfig) -> ParamValue {
+        let x = (self.get)(config);
+        match self.kind {
+            ParamType::Real32 => ParamValue::Real32(x as f32),
+            // A saturating cast; the setters only ever store integers here.
+            ParamType::Int32 => ParamValue::Int32(x.round() as i32),
+        }
+    }
+
+    /// Check `x` (already of the right type) and write it.
+    pub(crate) fn apply(
+        &self,
+        config: &mut StackConfig,
+        x: f64,
+        armed: bool,
+    ) -> Result<(), ParamError> {
+        if armed && !self.while_armed {
+            return Err(ParamError::NotWhileArmed);
+        }
+        if !x.is_finite() {
+            return Err(ParamError::NotFinite);
+        }
+        let b = (self.bounds)(config);
+        if !b.contains(x) {
+            return Err(b.error());
+        }
+        (self.set)(config, x);
+        Ok(())
+    }
+}
+
+/// What [`ParamTable::describe`] lists for each parameter (for documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ParamInfo {
+    /// Name, ≤ 16 characters.
+    pub name: &'static str,
+    /// Wire type.
+    pub kind: ParamType,
+    /// Unit ("" for a dimensionless value or a code).
+    pub unit: &'static str,
+    /// The allowed values, as text (e.g. `(0, 10]`).
+    pub range: &'static str,
+    /// One-line description.
+    pub description: &'static str,
+    /// Whether it may change while armed.
+    pub while_armed: bool,
+}
+
+/// The parameter table (free functions over a static, name-sorted table).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ParamTable;
+
+impl ParamTable {
+    /// Number of parameters.
+    pub fn count() -> u16 {
+        // The table has well under 65535 rows (a test checks the count).
+        TABLE.len() as u16
+    }
+
+    /// The name at `index`.
+    pub fn name(index: u16) -> Option<&'static str> {
+        TABLE.get(usize::from(index)).map(|d| d.name)
+    }
+
+    /// The type at `index`.
+    pub fn kind(index: u16) -> Option<ParamType> {
+        TABLE.get(usize::from(index)).map(|d| d.kind)
+    }
+
+    /// The index of `name` (exact, case-sensitive match).
+    pub fn index_of(name: &str) -> Option<u16> {
+        TABLE
+            .binary_search_by(|d| d.name.cmp(name))
+            .ok()
+            .map(|i| i as u16)
+    }
+
+    /// The value at `index` in `config`.
+    pub fn get(config: &StackConfig, index: u16) -> Option<ParamValue> {
+        TABLE.get(usize::from(index)).map(|d| d.value(config))
+    }
+
+    /// The value of `name` in `config`.
+    pub fn get_by_name(config: &StackConfig, name: &str) -> Option<ParamValue> {
+        Self::index_of(name).and_then(|i| Self::get(config, i))
+    }
+
+    /// Set `name` to `value`; `armed` refuses the parameters that may only change on the
+    /// ground. Returns the value now stored. A refusal leaves `config` unchanged.
+    pub fn set(
+        config: &mut StackConfig,
+        name: &str,
+        value: ParamValue,
+        armed: bool,
+    ) -> Result<ParamValue, ParamError> {
+        let def = Self::def(name).ok_or(ParamError::UnknownName)?;
+        if value.kind() != def.kind {
+            return Err(ParamError::WrongType { expected: def.kind });
+        }
+        def.apply(config, value.as_f64(), armed)?;
+        Ok(def.value(config))
+    }
+
+    /// Every parameter in index order, for documentation.
+    pub fn describe() -> impl Iterator<Item = ParamInfo> {
+        TABLE.iter().map(|d| ParamInfo {
+            name: d.name,
+            kind: d.kind,
+            unit: d.unit,
+            range: d.range_text,
+            description: d.description,
+            while_armed: d.while_armed,
+        })
+    }
+
+    /// The row of `name`.
+    pub(crate) fn def(name: &str) -> Option<&'static ParamDef> {
+        Self::index_of(name).map(|i| &TABLE[usize::from(i)])
+    }
+
+    /// Every row in index order.
+    pub(crate) fn defs() -> &'static [ParamDef] {
+        &TABLE
+    }
+}
+
+static TABLE: LazyLock<Vec<ParamDef>> = LazyLock::new(|| {
+    let mut t = Vec::with_capacity(70);
+    t.extend(general());
+    for ch in [
+        apid_x(),
+        apid_y(),
+        apid_z(),
+        apid_roll(),
+        apid_pitch(),
+        apid_yaw(),
+    ] {
+        t.extend(ch);
+    }
+    t.sort_by(|a, b| a.name.cmp(b.name));
+    t
+});
+
+fn controller_code(kind: ControllerKind) -> f64 {
+    match kind {
+        ControllerKind::Apid => 0.0,
+        ControllerKind::Sta => 1.0,
+        ControllerKind::Tanh => 2.0,
+    }
+}
+
+fn controller_from_code(code: f64) -> Option<ControllerKind> {
+    match code as i32 {
+        0 => Some(ControllerKind::Apid),
+        1 => Some(ControllerKind::Sta),
+        2 => Some(ControllerKind::Tanh),
+        _ => None,
+    }
+}
+
+fn general() -> [ParamDef; 8] {
+    [
+        ParamDef {
+            name: "CTRL_LAW",
+            kind: ParamType::Int32,
+            unit: "",
+            range_text: "0 apid, 1 sta, 2 tanh",
+            description: "control law flown from the next take-off",
+            while_armed: false,
+            bounds: |_| Bounds::closed(0.0, 2.0),
+            get: |c| controller_code(c.controller),
+            set: |c, x| {
+                if let Some(k) = controller_from_code(x) {
+                    c.controller = k;
+                }
+            },
+        },
+        ParamDef {
+            name: "MIS_TAKEOFF_ALT",
+            kind: ParamType::Real32,
+            unit: "m",
+            range_text: "(0, commander.max_altitude_m]",
+            description: "take-off altitude when NAV_TAKEOFF gives none",
+            while_armed: true,
+            bounds: |c| Bounds::left_open(0.0, c.commander.max_altitude_m),
+            get: |c| c.commander.takeoff_altitude_m,
+            set: |c, x| c.commander.takeoff_altitude_m = x,
+        },
+        ParamDef {
+            name: "RTL_RETURN_ALT",
+            kind: ParamType::Real32,
+            unit: "m",
+            range_text: "(0, 10]",
+            description: "return-to-launch climbs to this above home first",
+            while_armed: true,
+            bounds: |_| Bounds::left_open(0.0, 10.0),
+            get: |c| c.guidance.rtl_return_alt_m,
+            set: |c, x| c.guidance.rtl_return_alt_m = x,
+        },
+        ParamDef {
+            name: "MPC_XY_CRUISE",
+            kind: ParamType::Real32,
+            unit: "m/s",
+            range_text: "(0, guidance.max_speed_m_s]",
+            description: "horizontal cruise speed of missions, orbits and returns",
+            while_armed: true,
+            bounds: |c| Bounds::left_open(0.0, c.guidance.max_speed_m_s),
+            get: |c| c.guidance.cruise_speed_m_s,
+            set: |c, x| c.guidance.cruise_speed_m_s = x,
+        },
+        ParamDef {
+            name: "COM_DL_LOSS_T",
+            kind: ParamType::Int32,
+            unit: "s",
+            range_text: "[5, 300]",
+            description: "ground-station heartbeats missing this long = link lost",
+            while_armed: true,
+            bounds: |_| Bounds::closed(5.0, 300.0),
+            get: |c| c.failsafe.gcs_loss_timeout_s,
+            set: |c, x| c.failsafe.gcs_loss_timeout_s = x,
+        },
+        ParamDef {
+            name: "NAV_DLL_ACT",
+            kind: ParamType::Int32,
+            unit: "",
+            range_text: "0 disabled, 1 hold, 2 return, 3 land",
+            description: "action on a lost ground-station link",
+            while_armed: true,
+            bounds: |_| Bounds::closed(0.0, 3.0),
+            get: |c| f64::from(c.failsafe.gcs_loss_action.px4_code()),
+            set: |c, x| {
+                if let Some(a) = LinkLossAction::from_px4_code(x as i32) {
+                    c.failsafe.gcs_loss_action = a;
+                }
+            },
+        },
+        ParamDef {
+            name: "COM_DISARM_LAND",
+            kind: ParamType::Real32,
+            unit: "s",
+            range_text: "[0, 60]",
+            description: "disarm this long after touchdown",
+            while_armed: true,
+            bounds: |_| Bounds::closed(0.0, 60.0),
+            get: |c| c.commander.disarm_after_landing_s,
+            set: |c, x| c.commander.disarm_after_landing_s = x,
+        },
+        ParamDef {
+            name: "COM_DISARM_PRFLT",
+            kind: ParamType::Real32,
+            unit: "s",
+            range_text: "[0, 600]",
+            description: "disarm this long after arming without take-off (0 never)",
+            while_armed: true,
+            bounds: |_| Bounds::closed(0.0, 600.0),
+            get: |c| c.commander.disarm_preflight_s,
+            set: |c, x| c.commander.disarm_preflight_s = x,
+        },
+    ]
+}
+
+/// The preset's initial gains of `axis` under the configured mapping.
+fn preset(c: &StackConfig, axis: Axis) -> PidGains {
+    let a = &c.controller_config.apid;
+    a.initial_gains.gains(axis, a.mapping)
+}
+
+/// The ten rows of one APID channel. `$field` is the `PerAxis` field, `$axis` the
+/// [`Axis`], `$code` the name's channel code.
+macro_rules! apid_channel {
+    ($fn_name:ident, $field:ident, $axis:expr, $code:literal) => {
+        fn $fn_name() -> [ParamDef; 10] {
+            fn ch(c: &StackConfig) -> &ApidChannelParams {
+                &c.controller_config.apid.channels.$field
+            }
+            fn ch_mut(c: &mut StackConfig) -> &mut ApidChannelParams {
+                &mut c.controller_config.apid.channels.$field
+            }
+            let row = |name: &'static str,
+                       unit: &'static str,
+                       range_text: &'static str,
+                       description: &'static str,
+                       bounds: fn(&StackConfig) -> Bounds,
+                       get: fn(&StackConfig) -> f64,
+                       set: fn(&mut StackConfig, f64)| ParamDef {
+                name,
+                kind: ParamType::Real32,
+                unit,
+                range_text,
+                description,
+                while_armed: false,
+                bounds,
+                get,
+                set,
+            };
+            [
+                row(
+                    concat!("APID_", $code, "_BETA_P"),
+                    "",
+                    "[0, 10000]",
+                    "learning rate beta_p of k_p (Eq. 31)",
+                    |_| Bounds::closed(0.0, 1e4),
+                    |c| ch(c).beta_p,
+                    |c, x| ch_mut(c).beta_p = x,
+                ),
+                row(
+                    concat!("APID_", $code, "_BETA_I"),
+                    "",
+                    "[0, 10000]",
+                    "learning rate beta_i of k_i (Eq. 31)",
+                    |_| Bounds::closed(0.0, 1e4),
+                    |c| ch(c).beta_i,
+                    |c, x| ch_mut(c).beta_i = x,
+                ),
+                row(
+                    concat!("APID_", $code, "_BETA_D"),
+                    "",
+                    "[0, 10000]",
+                    "learning rate beta_d of k_d (Eq. 31)",
+                    |_| Bounds::closed(0.0, 1e4),
+                    |c| ch(c).beta_d,
+                    |c, x| ch_mut(c).beta_d = x,
+                ),
+                row(
+                    concat!("APID_", $code, "_K1"),
+                    "1/s",
+                    "(0, 10000]",
+                    "sliding constant k1, weight of e in s (Eq. 18)",
+                    |_| Bounds::left_open(0.0, 1e4),
+                    |c| ch(c).k1,
+                    |c, x| ch_mut(c).k1 = x,
+                ),
+                row(
+                    concat!("APID_", $code, "_K2"),
+                    "1/s^2",
+                    "[0, 10000]",
+                    "sliding constant k2, weight of the integral of e (Eq. 18)",
+                    |_| Bounds::closed(0.0, 1e4),
+                    |c| ch(c).k2,
+                    |c, x| ch_mut(c).k2 = x,
+                ),
+                row(
+                    concat!("APID_", $code, "_ETA_R"),
+                    "",
+                    "[-1000, 1000]",
+                    "fuzzy-compensator learning rate eta_r, signed (Eq. 51)",
+                    |_| Bounds::closed(-1e3, 1e3),
+                    |c| ch(c).eta_r,
+                    |c, x| ch_mut(c).eta_r = x,
+                ),
+                row(
+                    concat!("APID_", $code, "_PHI_F"),
+                    "",
+                    "(0, 1000]",
+                    "membership breakpoint phi_f = s_a = -s_b, units of s",
+                    |_| Bounds::left_open(0.0, 1e3),
+                    |c| ch(c).phi_f,
+                    |c, x| ch_mut(c).phi_f = x,
+                ),
+                row(
+                    concat!("APID_", $code, "_KP0"),
+                    "",
+                    "[-10000, 10000]",
+                    "initial k_p (default: the preset's value)",
+                    |_| Bounds::closed(-1e4, 1e4),
+                    |c| ch(c).kp0.unwrap_or_else(|| preset(c, $axis).kp),
+                    |c, x| ch_mut(c).kp0 = Some(x),
+                ),
+                row(
+                    concat!("APID_", $code, "_KI0"),
+                    "",
+                    "[-10000, 10000]",
+                    "initial k_i (default: the preset's value)",
+                    |_| Bounds::closed(-1e4, 1e4),
+                    |c| ch(c).ki0.unwrap_or_else(|| preset(c, $axis).ki),
+                    |c, x| ch_mut(c).ki0 = Some(x),
+                ),
+                row(
+                    concat!("APID_", $code, "_KD0"),
+                    "",
+                    "[-10000, 10000]",
+                    "initial k_d (default: the preset's value)",
+                    |_| Bounds::closed(-1e4, 1e4),
+                    |c| ch(c).kd0.unwrap_or_else(|| preset(c, $axis).kd),
+                    |c, x| ch_mut(c).kd0 = Some(x),
+                ),
+            ]
+        }
+    };
+}
+
+apid_channel!(apid_x, x, Axis::X, "X");
+apid_channel!(apid_y, y, Axis::Y, "Y");
+apid_channel!(apid_z, z, Axis::Z, "Z");
+apid_channel!(apid_roll, roll, Axis::Roll, "ROLL");
+apid_channel!(apid_pitch, pitch, Axis::Pitch, "PTCH");
+apid_channel!(apid_yaw, yaw, Axis::Yaw, "YAW");
