@@ -13,9 +13,12 @@
 //!     mixer.
 //! - [`link`]: the edge. PX4's simulator API (codec and lockstep loop) and the ground-station
 //!   UDP link; they speak to `flight` only through typed values.
+//! - [`mission`]: the MAVLink mission protocol (upload/download/clear of mission, fence and
+//!   rally plans, item validation, QGC WPL files); pure, driven with wall-clock ms.
 
 pub mod flight;
 pub mod link;
+pub mod mission;
 
 pub use flight::control::{Controller, ControllerConfig, ControllerKind};
 pub use flight::nominal::NominalModel;

@@ -1,0 +1,561 @@
+//! The mission-protocol server: upload, download, clear and set-current for the three plan
+//! types, driven by the caller with wall-clock milliseconds (no clock, no sockets).
+//!
+//! Protocol rules: mavlink.md §5 (atomic upload, re-request of out-of-sequence items, count 0
+//! = clear, 250 ms / 5 retries), §1.4 (MAVSDK: REQUEST_INT only, ACK after the last item,
+//! COUNT resent on timeout), §3 (pymavlink: legacy MISSION_ITEM / MISSION_REQUEST, target 0),
+//! §4 (MAVProxy bursts all REQUEST_INTs of a download at once).
+
+// MISSION_ITEM / MISSION_REQUEST / MISSION_SET_CURRENT are deprecated in common.xml, but
+// pymavlink and MAVProxy still use them (mavlink.md §3, §5).
+#![allow(deprecated)]
+
+use mavlink::dialects::common::{
+    MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_REQUEST_DATA, MISSION_REQUEST_INT_DATA,
+    MavMessage, MavMissionResult, MavMissionType, MavSeverity, STATUSTEXT_DATA,
+};
+
+use super::item::{Item, Plan, PlanKind, mav_cmd_from_id, mav_frame_from_id};
+use super::validate::{Limits, validate};
+
+/// Server settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ServerConfig {
+    /// Our MAVLink system id (messages targeted elsewhere are ignored; 0 is accepted).
+    pub system_id: u8,
+    /// Our MAVLink component id (0 is accepted too).
+    pub component_id: u8,
+    /// Maximum items per plan, indexed by `PlanKind::index()` (mission, fence, rally).
+    pub capacity: [usize; 3],
+    /// Time without the expected item before a request is re-sent, ms (spec: 250).
+    pub retry_ms: u64,
+    /// Re-sends without progress before the upload is cancelled (spec: 5).
+    pub retries: u32,
+    /// Limits items are validated against.
+    pub limits: Limits,
+}
+
+impl ServerConfig {
+    /// The defaults of mavlink.md §5: capacity 1000 / 64 / 32, 250 ms, 5 retries.
+    pub fn with_defaults(system_id: u8, component_id: u8, limits: Limits) -> Self {
+        ServerConfig {
+            system_id,
+            component_id,
+            capacity: [1000, 64, 32],
+            retry_ms: 250,
+            retries: 5,
+            limits,
+        }
+    }
+}
+
+/// Where a message came from: the link index (the caller's numbering) and the sender ids.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Peer {
+    /// The caller's link index; replies go back on it.
+    pub link: usize,
+    /// Sender system id.
+    pub system_id: u8,
+    /// Sender component id.
+    pub component_id: u8,
+}
+
+/// One message to send, already addressed to the peer (target_system/component set).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reply {
+    /// Link index to send on.
+    pub link: usize,
+    /// The message.
+    pub msg: MavMessage,
+}
+
+/// Something the rest of the autopilot must react to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Event {
+    /// A plan was replaced by a completed upload.
+    Replaced(PlanKind),
+    /// A plan was cleared.
+    Cleared(PlanKind),
+    /// MISSION_SET_CURRENT to this (valid) mission seq: the caller broadcasts MISSION_CURRENT.
+    SetCurrent(u16),
+}
+
+/// A MISSION_ITEM (39) or MISSION_ITEM_INT (73) the typed parser refused (unknown command id
+/// or frame value, `ParserError::InvalidEnum`), as read from the raw payload.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct UnparsedItem {
+    /// Item sequence number.
+    pub seq: u16,
+    /// Raw command id.
+    pub command: u16,
+    /// Raw frame value.
+    pub frame: u8,
+    /// Raw mission_type (0 when a MAVLink 1 frame or truncation dropped it).
+    pub mission_type: u8,
+    /// Addressed system id.
+    pub target_system: u8,
+    /// Addressed component id.
+    pub target_component: u8,
+}
+
+/// MAVLink id of MISSION_ITEM.
+const MISSION_ITEM_ID: u32 = 39;
+/// MAVLink id of MISSION_ITEM_INT.
+const MISSION_ITEM_INT_ID: u32 = 73;
+/// Full payload length of both item messages (with the mission_type extension), bytes.
+const ITEM_PAYLOAD_LEN: usize = 38;
+
+/// Read an item the typed parser refused from its raw payload (zero-padded to 38 bytes, as
+/// MAVLink 2 truncates trailing zeros). Layout for both ids: param1..4 f32 @0..16, x @16,
+/// y @20, z @24, seq u16 @28, command u16 @30, target_system @32, target_component @33,
+/// frame @34, current @35, autocontinue @36, mission_type @37. `None` for other ids.
+pub fn decode_unparsed_item(message_id: u32, payload: &[u8]) -> Option<UnparsedItem> {
+    if message_id != MISSION_ITEM_ID && message_id != MISSION_ITEM_INT_ID {
+        return None;
+    }
+    let mut p = [0u8; ITEM_PAYLOAD_LEN];
+    let n = payload.len().min(ITEM_PAYLOAD_LEN);
+    p[..n].copy_from_slice(&payload[..n]);
+    Some(UnparsedItem {
+        seq: u16::from_le_bytes([p[28], p[29]]),
+        command: u16::from_le_bytes([p[30], p[31]]),
+        target_system: p[32],
+        target_component: p[33],
+        frame: p[34],
+        mission_type: p[37],
+    })
+}
+
+/// An upload in progress.
+#[derive(Debug, Clone)]
+struct Upload {
+    peer: Peer,
+    kind: PlanKind,
+    count: u16,
+    items: Vec<Item>,
+    /// The uploader sent a legacy float MISSION_ITEM: request with legacy MISSION_REQUEST.
+    legacy: bool,
+    /// When the expected item was last requested, ms.
+    last_request_ms: u64,
+    /// Re-sends since the last progress.
+    resends: u32,
+}
+
+impl Upload {
+    fn expected(&self) -> u16 {
+        // items.len() < count ≤ u16::MAX while the upload runs.
+        self.items.len() as u16
+    }
+}
+
+/// The upload that finished last, to re-ACK a repeated final item (the client missed the ACK).
+#[derive(Debug, Clone, Copy)]
+struct Finished {
+    peer: Peer,
+    kind: PlanKind,
+    last: Item,
+    id: u32,
+}
+
+/// The mission-protocol server for the mission, fence and rally plans.
+#[derive(Debug, Clone)]
+pub struct MissionServer {
+    config: ServerConfig,
+    plans: [Plan; 3],
+    upload: Option<Upload>,
+    finished: Option<Finished>,
+    events: Vec<Event>,
+    last_id: u32,
+}
+
+type Res = MavMissionResult;
+
+fn mission_type_from_u8(v: u8) -> MavMissionType {
+    match v {
+        1 => MavMissionType::MAV_MISSION_TYPE_FENCE,
+        2 => MavMissionType::MAV_MISSION_TYPE_RALLY,
+        255 => MavMissionType::MAV_MISSION_TYPE_ALL,
+        _ => MavMissionType::MAV_MISSION_TYPE_MISSION,
+    }
+}
+
+impl MissionServer {
+    /// A server with three empty plans (id 0).
+    pub fn new(config: ServerConfig) -> Self {
+        MissionServer {
+            config,
+            plans: [Plan::default(), Plan::default(), Plan::default()],
+            upload: None,
+            finished: None,
+            events: Vec::new(),
+            last_id: 0,
+        }
+    }
+
+    /// The stored plan of one kind.
+    pub fn plan(&self, kind: PlanKind) -> &Plan {
+        &self.plans[kind.index()]
+    }
+
+    /// Events since the last call, oldest first.
+    pub fn take_events(&mut self) -> Vec<Event> {
+        std::mem::take(&mut self.events)
+    }
+
+    /// Replace the validation limits (applies to items received from now on).
+    pub fn set_limits(&mut self, limits: Limits) {
+        self.config.limits = limits;
+    }
+
+    /// Whether an upload is in progress.
+    pub fn upload_in_progress(&self) -> bool {
+        self.upload.is_some()
+    }
+
+    /// Handle one parsed message from `from` at `now_ms`. Non-mission messages, and messages
+    /// addressed to another system or component, give no reply.
+    pub fn handle(&mut self, from: Peer, msg: &MavMessage, now_ms: u64) -> Vec<Reply> {
+        use mavlink::Message as _;
+        let (Some(ts), Some(tc)) = (msg.target_system_id(), msg.target_component_id()) else {
+            return Vec::new();
+        };
+        if !self.addressed(ts, tc) {
+            return Vec::new();
+        }
+        match msg {
+            MavMessage::MISSION_COUNT(d) => self.on_count(from, d, now_ms),
+            MavMessage::MISSION_ITEM_INT(d) => {
+                self.on_item(from, Item::from_int(d), d.mission_type, false, now_ms)
+            }
+            MavMessage::MISSION_ITEM(d) => {
+                self.on_item(from, Item::from_float(d), d.mission_type, true, now_ms)
+            }
+            MavMessage::MISSION_REQUEST_LIST(d) => self.on_request_list(from, d.mission_type),
+            MavMessage::MISSION_REQUEST_INT(d) => {
+                self.on_request(from, d.seq, d.mission_type, false)
+            }
+            MavMessage::MISSION_REQUEST(d) => self.on_request(from, d.seq, d.mission_type, true),
+            MavMessage::MISSION_ACK(d) => {
+                // From a downloader: nothing to do. From the uploader: a cancel ends it.
+                if d.mavtype == Res::MAV_MISSION_OPERATION_CANCELLED
+                    && self.upload.as_ref().is_some_and(|u| u.peer == from)
+                {
+                    self.upload = None;
+                }
+                Vec::new()
+            }
+            MavMessage::MISSION_CLEAR_ALL(d) => self.on_clear_all(from, d.mission_type),
+            MavMessage::MISSION_SET_CURRENT(d) => self.on_set_current(from, d.seq),
+            _ => Vec::new(),
+        }
+    }
+
+    /// Handle an item the typed parser refused (see [`decode_unparsed_item`]). At the
+    /// expected seq of the sender's upload it ends the upload with UNSUPPORTED (unknown
+    /// command) or UNSUPPORTED_FRAME (unknown frame); other seqs follow the usual rules.
+    pub fn handle_unparsed_item(
+        &mut self,
+        from: Peer,
+        item: UnparsedItem,
+        now_ms: u64,
+    ) -> Vec<Reply> {
+        if !self.addressed(item.target_system, item.target_component) {
+            return Vec::new();
+        }
+        let mission_type = mission_type_from_u8(item.mission_type);
+        let Some(up) = self.upload.as_mut().filter(|u| u.peer == from) else {
+            return vec![self.ack(from, Res::MAV_MISSION_INVALID_SEQUENCE, mission_type, 0)];
+        };
+        let kind = up.kind;
+        if item.mission_type as usize != kind.index() {
+            self.upload = None;
+            return vec![self.ack(from, Res::MAV_MISSION_ERROR, kind.into(), 0)];
+        }
+        if item.seq >= up.count {
+            self.upload = None;
+            return vec![self.ack(from, Res::MAV_MISSION_INVALID_SEQUENCE, kind.into(), 0)];
+        }
+        if item.seq != up.expected() {
+            up.last_request_ms = now_ms;
+            return vec![Self::request(up)];
+        }
+        let code = if mav_cmd_from_id(item.command).is_none() {
+            Res::MAV_MISSION_UNSUPPORTED
+        } else if mav_frame_from_id(item.frame).is_none() {
+            Res::MAV_MISSION_UNSUPPORTED_FRAME
+        } else {
+            Res::MAV_MISSION_ERROR
+        };
+        self.upload = None;
+        vec![self.ack(from, code, kind.into(), 0)]
+    }
+
+    /// Re-send the pending request after `retry_ms` without the expected item; after
+    /// `retries` re-sends without progress, ACK OPERATION_CANCELLED and drop the upload
+    /// (the stored plan is untouched). Call it every few tens of ms.
+    pub fn poll(&mut self, now_ms: u64) -> Vec<Reply> {
+        let Some(up) = self.upload.as_mut() else {
+            return Vec::new();
+        };
+        if now_ms < up.last_request_ms.saturating_add(self.config.retry_ms) {
+            return Vec::new();
+        }
+        if up.resends >= self.config.retries {
+            let (peer, kind) = (up.peer, up.kind);
+            self.upload = None;
+            return vec![self.ack(peer, Res::MAV_MISSION_OPERATION_CANCELLED, kind.into(), 0)];
+        }
+        up.resends += 1;
+        up.last_request_ms = now_ms;
+        vec![Self::request(up)]
+    }
+
+    fn addressed(&self, target_system: u8, target_component: u8) -> bool {
+        (target_system == 0 || target_system == self.config.system_id)
+            && (target_component == 0 || target_component == self.config.component_id)
+    }
+
+    /// A fresh non-zero plan id.
+    fn next_id(&mut self) -> u32 {
+        self.last_id = self.last_id.wrapping_add(1).max(1);
+        self.last_id
+    }
+
+    fn ack(&self, to: Peer, result: Res, mission_type: MavMissionType, opaque_id: u32) -> Reply {
+        Reply {
+            link: to.link,
+            msg: MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+                target_system: to.system_id,
+                target_component: to.component_id,
+                mavtype: result,
+                mission_type,
+                opaque_id,
+            }),
+        }
+    }
+
+    /// The request for the upload's expected item (legacy once the uploader sent floats).
+    fn request(up: &Upload) -> Reply {
+        let (seq, target_system, target_component) =
+            (up.expected(), up.peer.system_id, up.peer.component_id);
+        let mission_type = up.kind.into();
+        let msg = if up.legacy {
+            MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
+                seq,
+                target_system,
+                target_component,
+                mission_type,
+            })
+        } else {
+            MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+                seq,
+                target_system,
+                target_component,
+                mission_type,
+            })
+        };
+        Reply {
+            link: up.peer.link,
+            msg,
+        }
+    }
+
+    /// Empty one plan with a new id and report it.
+    fn clear(&mut self, kind: PlanKind) -> u32 {
+        let id = self.next_id();
+        self.plans[kind.index()] = Plan {
+            items: Vec::new(),
+            id,
+        };
+        if self.finished.is_some_and(|f| f.kind == kind) {
+            self.finished = None;
+        }
+        self.events.push(Event::Cleared(kind));
+        id
+    }
+
+    fn on_count(&mut self, from: Peer, d: &MISSION_COUNT_DATA, now_ms: u64) -> Vec<Reply> {
+        let Ok(kind) = PlanKind::try_from(d.mission_type) else {
+            return vec![self.ack(from, Res::MAV_MISSION_ERROR, d.mission_type, 0)];
+        };
+        if let Some(up) = self.upload.as_mut() {
+            if up.peer != from {
+                return vec![self.ack(from, Res::MAV_MISSION_DENIED, d.mission_type, 0)];
+            }
+            if up.kind == kind && up.count == d.count && up.items.is_empty() {
+                // The client resent COUNT (it missed our request): request again.
+                up.last_request_ms = now_ms;
+                return vec![Self::request(up)];
+            }
+            // Otherwise the same peer restarts its upload.
+            self.upload = None;
+        }
+        if d.count == 0 {
+            let id = self.clear(kind);
+            return vec![self.ack(from, Res::MAV_MISSION_ACCEPTED, d.mission_type, id)];
+        }
+        if usize::from(d.count) > self.config.capacity[kind.index()] {
+            return vec![self.ack(from, Res::MAV_MISSION_NO_SPACE, d.mission_type, 0)];
+        }
+        if self.finished.is_some_and(|f| f.peer == from) {
+            self.finished = None;
+        }
+        let up = Upload {
+            peer: from,
+            kind,
+            count: d.count,
+            items: Vec::with_capacity(usize::from(d.count)),
+            legacy: false,
+            last_request_ms: now_ms,
+            resends: 0,
+        };
+        let reply = Self::request(&up);
+        self.upload = Some(up);
+        vec![reply]
+    }
+
+    fn on_item(
+        &mut self,
+        from: Peer,
+        item: Item,
+        mission_type: MavMissionType,
+        legacy: bool,
+        now_ms: u64,
+    ) -> Vec<Reply> {
+        let limits = self.config.limits;
+        let Some(up) = self.upload.as_mut().filter(|u| u.peer == from) else {
+            // No upload from this peer: a repeat of the last item of its finished upload
+            // means our final ACK was lost.
+            if let Some(f) = self.finished.filter(|f| {
+                f.peer == from && mission_type == f.kind.into() && f.last.same_bits(&item)
+            }) {
+                return vec![self.ack(from, Res::MAV_MISSION_ACCEPTED, mission_type, f.id)];
+            }
+            return vec![self.ack(from, Res::MAV_MISSION_INVALID_SEQUENCE, mission_type, 0)];
+        };
+        up.legacy |= legacy;
+        let kind = up.kind;
+        if mission_type != kind.into() {
+            self.upload = None;
+            return vec![self.ack(from, Res::MAV_MISSION_ERROR, kind.into(), 0)];
+        }
+        if item.seq >= up.count {
+            self.upload = None;
+            return vec![self.ack(from, Res::MAV_MISSION_INVALID_SEQUENCE, kind.into(), 0)];
+        }
+        if item.seq != up.expected() {
+            // Duplicate or out of order: dropped, the expected seq requested again.
+            up.last_request_ms = now_ms;
+            return vec![Self::request(up)];
+        }
+        if let Err(code) = validate(&item, kind, &limits) {
+            self.upload = None;
+            return vec![self.ack(from, code, kind.into(), 0)];
+        }
+        up.items.push(item);
+        up.resends = 0;
+        up.last_request_ms = now_ms;
+        if up.items.len() < usize::from(up.count) {
+            return vec![Self::request(up)];
+        }
+        // Last item: replace the plan atomically.
+        let Some(done) = self.upload.take() else {
+            return Vec::new();
+        };
+        let id = self.next_id();
+        self.finished = Some(Finished {
+            peer: from,
+            kind,
+            last: item,
+            id,
+        });
+        self.plans[kind.index()] = Plan {
+            items: done.items,
+            id,
+        };
+        self.events.push(Event::Replaced(kind));
+        vec![self.ack(from, Res::MAV_MISSION_ACCEPTED, kind.into(), id)]
+    }
+
+    fn on_request_list(&mut self, from: Peer, mission_type: MavMissionType) -> Vec<Reply> {
+        let Ok(kind) = PlanKind::try_from(mission_type) else {
+            return vec![self.ack(from, Res::MAV_MISSION_ERROR, mission_type, 0)];
+        };
+        let plan = self.plan(kind);
+        vec![Reply {
+            link: from.link,
+            msg: MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                // Capacity ≤ u16::MAX items can be uploaded, so this never saturates.
+                count: u16::try_from(plan.items.len()).unwrap_or(u16::MAX),
+                target_system: from.system_id,
+                target_component: from.component_id,
+                mission_type,
+                opaque_id: plan.id,
+            }),
+        }]
+    }
+
+    fn on_request(
+        &mut self,
+        from: Peer,
+        seq: u16,
+        mission_type: MavMissionType,
+        legacy: bool,
+    ) -> Vec<Reply> {
+        let Ok(kind) = PlanKind::try_from(mission_type) else {
+            return vec![self.ack(from, Res::MAV_MISSION_ERROR, mission_type, 0)];
+        };
+        let Some(item) = self.plan(kind).items.get(usize::from(seq)) else {
+            return vec![self.ack(from, Res::MAV_MISSION_INVALID_SEQUENCE, mission_type, 0)];
+        };
+        let target = (from.system_id, from.component_id);
+        let msg = if legacy {
+            MavMessage::MISSION_ITEM(item.to_float(kind, target))
+        } else {
+            MavMessage::MISSION_ITEM_INT(item.to_int(kind, target))
+        };
+        vec![Reply {
+            link: from.link,
+            msg,
+        }]
+    }
+
+    fn on_clear_all(&mut self, from: Peer, mission_type: MavMissionType) -> Vec<Reply> {
+        let kinds: Vec<PlanKind> = match PlanKind::try_from(mission_type) {
+            Ok(kind) => vec![kind],
+            Err(_) => PlanKind::ALL.to_vec(),
+        };
+        let running = self
+            .upload
+            .as_ref()
+            .filter(|u| kinds.contains(&u.kind))
+            .map(|u| u.peer);
+        match running {
+            Some(peer) if peer != from => {
+                return vec![self.ack(from, Res::MAV_MISSION_DENIED, mission_type, 0)];
+            }
+            Some(_) => self.upload = None,
+            None => {}
+        }
+        let ids: Vec<u32> = kinds.iter().map(|&k| self.clear(k)).collect();
+        let id = ids.first().copied().unwrap_or(0);
+        vec![self.ack(from, Res::MAV_MISSION_ACCEPTED, mission_type, id)]
+    }
+
+    fn on_set_current(&mut self, from: Peer, seq: u16) -> Vec<Reply> {
+        if usize::from(seq) < self.plan(PlanKind::Mission).items.len() {
+            self.events.push(Event::SetCurrent(seq));
+            return Vec::new();
+        }
+        let text = format!("mission: no item {seq}");
+        vec![Reply {
+            link: from.link,
+            msg: MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                severity: MavSeverity::MAV_SEVERITY_WARNING,
+                text: text.as_str().into(),
+                id: 0,
+                chunk_seq: 0,
+            }),
+        }]
+    }
+}
