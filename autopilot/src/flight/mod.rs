@@ -5,6 +5,7 @@
 pub mod commander;
 pub mod control;
 pub mod estimation;
+pub mod guidance;
 pub mod navigation;
 pub mod nominal;
 pub mod sensors;

@@ -1,0 +1,55 @@
+//! Guidance: where to fly next, as a point in the local NED frame (`spec/control.md` §6).
+//!
+//! - [`geo`]: the home point and the projection between the local NED frame (metres from
+//!   home) and WGS84 latitude, longitude and altitude (azimuthal-equidistant on a sphere).
+//! - [`orbit`]: the UAV Orbit Follower of §6.2 (circle about a centre, lookahead point,
+//!   turn counter).
+//! - [`waypoint`]: the UAV Waypoint Follower of §6.3 (lookahead point on the current leg,
+//!   transition radius, finished flag).
+//!
+//! Everything here is pure and clock-free: each follower is stepped with the current
+//! position and course over ground and returns a lookahead point for the position loop.
+//! All positions are NED (x north, y east, z down) in metres; angles are radians, measured
+//! from north towards east (so a course of +π/2 is due east).
+
+pub mod geo;
+pub mod orbit;
+pub mod waypoint;
+
+#[cfg(test)]
+mod tests;
+
+pub use geo::{GeoPoint, LocalFrame};
+pub use orbit::{OrbitFollower, OrbitOutput, TurnDirection};
+pub use waypoint::{WaypointFollower, WaypointOutput};
+
+/// Horizontal (north, east) difference `a − b`, m.
+fn sub2(a: [f64; 3], b: [f64; 3]) -> [f64; 2] {
+    [a[0] - b[0], a[1] - b[1]]
+}
+
+/// 3-D difference `a − b`, m.
+fn sub3(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+/// 3-D dot product.
+fn dot3(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// 3-D Euclidean norm.
+fn norm3(a: [f64; 3]) -> f64 {
+    dot3(a, a).sqrt()
+}
+
+/// Horizontal difference `a − b` of two (north, east) points, m.
+fn sub2h(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    [a[0] - b[0], a[1] - b[1]]
+}
+
+/// An angle wrapped into [−π, π), rad.
+fn wrap_pi(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    (a + PI).rem_euclid(TAU) - PI
+}
