@@ -11,7 +11,7 @@
 //! parameter set, validates them, and prints what the controllers will use: Eq. 4's
 //! coefficients, the hover point through the mixer, and each law's starting gains.
 
-use std::net::SocketAddr;
+use std::net::{IpAddr, SocketAddr};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::{Arc, Mutex};
@@ -24,8 +24,10 @@ use autopilot::flight::commander::{AutoFlight, AutoPilotScript};
 use autopilot::flight::control::mixer::Mixer;
 use autopilot::flight::control::{Axis, ControllerConfig};
 use autopilot::flight::stack::{FlightStack, StackConfig};
-use autopilot::link::gcs::{self, GcsOptions};
+use autopilot::link::gcs::telemetry::LinkProfile;
+use autopilot::link::gcs::{self, LinkSpec, ServiceConfig};
 use autopilot::link::lockstep::{self, LinkEnd, LockstepOptions};
+use autopilot::params::file as param_file;
 use clap::{Parser, Subcommand};
 use tokio_util::sync::CancellationToken;
 
@@ -70,18 +72,24 @@ struct RunArgs {
     /// Override the configured control law: apid, sta or tanh.
     #[arg(long)]
     controller: Option<ControllerKind>,
-    /// Where to send GCS traffic unprompted.
+    /// Address the ground-station links bind to (loopback unless told otherwise).
+    #[arg(long, default_value = "127.0.0.1")]
+    bind: IpAddr,
+    /// Where the GCS link sends unprompted (QGroundControl, MAVProxy, pymavlink).
     #[arg(long, default_value = "127.0.0.1:14550")]
     gcs_remote: SocketAddr,
-    /// GCS bind port (default 18570 + instance).
+    /// GCS link bind port (default 18570 + instance).
     #[arg(long)]
     gcs_port: Option<u16>,
-    /// ATTITUDE stream rate in simulated time, Hz.
-    #[arg(long, default_value_t = 20.0)]
-    attitude_rate_hz: f64,
-    /// LOCAL_POSITION_NED stream rate in simulated time, Hz.
-    #[arg(long, default_value_t = 20.0)]
-    position_rate_hz: f64,
+    /// Where the API link sends unprompted (MAVSDK; default 127.0.0.1:14540 + instance).
+    #[arg(long)]
+    api_remote: Option<SocketAddr>,
+    /// API link bind port (default 14580 + instance).
+    #[arg(long)]
+    api_port: Option<u16>,
+    /// Parameter file: loaded at start if it exists, written after every accepted PARAM_SET.
+    #[arg(long)]
+    params: Option<PathBuf>,
     /// Wall seconds without a simulator message before it is declared stalled.
     #[arg(long, default_value_t = 1.0)]
     stall_timeout: f64,
@@ -153,13 +161,12 @@ fn run(args: &RunArgs) -> Result<()> {
     let sim = parse_sim(args.sim.as_deref(), args.instance)?;
     let stall = positive_secs("stall-timeout", args.stall_timeout)?;
     let connect = positive_secs("connect-timeout", args.connect_timeout)?;
-    for (name, v) in [
-        ("attitude-rate-hz", args.attitude_rate_hz),
-        ("position-rate-hz", args.position_rate_hz),
-    ] {
-        positive_secs(name, v)?;
-    }
     let mut config = StackConfig::load(&args.config).map_err(|e| UsageError(format!("{e}")))?;
+    if let Some(path) = &args.params {
+        let n = param_file::load(path, &mut config)
+            .map_err(|e| UsageError(format!("--params {}: {e}", path.display())))?;
+        tracing::info!(applied = n, file = %path.display(), "parameters loaded");
+    }
     if let Some(c) = args.controller {
         config.controller = c;
     }
@@ -189,17 +196,41 @@ fn run(args: &RunArgs) -> Result<()> {
         }
         None => None,
     };
+    let offset = |base: u16| {
+        base.checked_add(args.instance)
+            .ok_or_else(|| UsageError("--instance too large".into()))
+    };
+    let system_id = u8::try_from(args.instance + 1)
+        .map_err(|_| UsageError("--instance must be at most 254 (system id 1 + i)".into()))?;
     let gcs_port = match args.gcs_port {
         Some(p) => p,
-        None => 18570u16
-            .checked_add(args.instance)
-            .ok_or_else(|| UsageError("--instance too large".into()))?,
+        None => offset(18570)?,
     };
-    let gcs = GcsOptions {
-        bind: SocketAddr::from(([127, 0, 0, 1], gcs_port)),
-        remote: args.gcs_remote,
-        attitude_rate_hz: args.attitude_rate_hz,
-        position_rate_hz: args.position_rate_hz,
+    let api_port = match args.api_port {
+        Some(p) => p,
+        None => offset(14580)?,
+    };
+    let api_remote = match args.api_remote {
+        Some(a) => a,
+        None => SocketAddr::from(([127, 0, 0, 1], offset(14540)?)),
+    };
+    let gcs = ServiceConfig {
+        system_id,
+        links: vec![
+            LinkSpec {
+                name: "gcs",
+                bind: SocketAddr::new(args.bind, gcs_port),
+                remote: args.gcs_remote,
+                profile: LinkProfile::Normal,
+            },
+            LinkSpec {
+                name: "api",
+                bind: SocketAddr::new(args.bind, api_port),
+                remote: api_remote,
+                profile: LinkProfile::Onboard,
+            },
+        ],
+        params_file: args.params.clone(),
     };
     let lockstep = LockstepOptions {
         sim,
@@ -208,7 +239,7 @@ fn run(args: &RunArgs) -> Result<()> {
         log: args.log.clone(),
         duration_s: args.duration,
         exit_when_script_done: args.exit_after_landing,
-        telemetry_rate_hz: args.attitude_rate_hz.max(args.position_rate_hz),
+        telemetry_rate_hz: 10.0,
         spin_wait: Duration::from_micros(args.spin_us),
     };
     tracing::info!(controller = %config.controller, %sim, "autopilot starting");

@@ -5,7 +5,9 @@
 //! ```text
 //!   Disarmed --Arm--> Idle (armed, on the ground, motors at idle)
 //!   Idle --Takeoff(h)--> Takeoff --|alt − h| < tol--> Hold
-//!   Takeoff | Hold --Land--> Landing --touchdown--> Landed --disarm delay--> Disarmed
+//!   Hold | Track --track(r)--> Track (flying a reference the navigator gives each step)
+//!   Track | Landing --Hold--> Hold (where the vehicle is)
+//!   Takeoff | Hold | Track --Land--> Landing --touchdown--> Landed --disarm delay--> Disarmed
 //!   Idle --preflight timeout--> Disarmed          any --Disarm (landed) or Kill--> Disarmed
 //! ```
 //! Take-off moves the altitude reference up from the ground at the take-off point at
@@ -112,6 +114,8 @@ pub enum Command {
     },
     /// Land where the vehicle is.
     Land,
+    /// Stop and hold the position where the vehicle is (in flight).
+    Hold,
 }
 
 /// Why a command was refused.
@@ -135,6 +139,9 @@ pub enum Refusal {
     /// A parameter is out of range (e.g. take-off altitude).
     #[error("parameter out of range")]
     BadParameter,
+    /// Mission mode without a mission.
+    #[error("no mission uploaded")]
+    NoMission,
 }
 
 /// The commander's state.
@@ -148,6 +155,8 @@ pub enum Phase {
     Takeoff,
     /// Holding position.
     Hold,
+    /// Flying a reference given each step by the navigator (missions, orbits, returns).
+    Track,
     /// Descending with the paper's landing logic.
     Landing,
     /// On the ground after touchdown, motors at minimum, waiting to disarm.
@@ -162,7 +171,10 @@ impl Phase {
 
     /// True while the controllers fly the vehicle.
     pub fn is_flying(self) -> bool {
-        matches!(self, Phase::Takeoff | Phase::Hold | Phase::Landing)
+        matches!(
+            self,
+            Phase::Takeoff | Phase::Hold | Phase::Track | Phase::Landing
+        )
     }
 }
 
@@ -289,11 +301,11 @@ impl Commander {
                         Ok(())
                     }
                     Phase::Takeoff => Err(Refusal::AlreadyThere),
-                    Phase::Hold | Phase::Landing => Err(Refusal::NotLanded),
+                    Phase::Hold | Phase::Track | Phase::Landing => Err(Refusal::NotLanded),
                 }
             }
             Command::Land => match self.phase {
-                Phase::Takeoff | Phase::Hold => {
+                Phase::Takeoff | Phase::Hold | Phase::Track => {
                     self.reference.pos_ned_m[0] = state.pos_ned_m[0];
                     self.reference.pos_ned_m[1] = state.pos_ned_m[1];
                     self.reference.pos_ned_m[2] = state.pos_ned_m[2].min(self.ground_z_ned_m);
@@ -305,7 +317,50 @@ impl Commander {
                 Phase::Landing | Phase::Landed => Err(Refusal::AlreadyThere),
                 Phase::Disarmed | Phase::Idle => Err(Refusal::NotFlying),
             },
+            Command::Hold => match self.phase {
+                Phase::Track | Phase::Landing => {
+                    self.reference = PositionReference {
+                        pos_ned_m: [
+                            state.pos_ned_m[0],
+                            state.pos_ned_m[1],
+                            self.reference.pos_ned_m[2],
+                        ],
+                        yaw_rad: self.reference.yaw_rad,
+                        ..PositionReference::default()
+                    };
+                    self.enter(Phase::Hold);
+                    Ok(())
+                }
+                Phase::Hold | Phase::Takeoff => Err(Refusal::AlreadyThere),
+                Phase::Disarmed | Phase::Idle | Phase::Landed => Err(Refusal::NotFlying),
+            },
         }
+    }
+
+    /// Fly `reference` from the next step on (the navigator calls this every step while it
+    /// guides). Only in flight, after the take-off has completed.
+    pub fn track(&mut self, reference: PositionReference) -> Result<(), Refusal> {
+        match self.phase {
+            Phase::Hold | Phase::Track | Phase::Landing => {
+                if self.phase != Phase::Track {
+                    self.enter(Phase::Track);
+                }
+                self.reference = reference;
+                Ok(())
+            }
+            Phase::Takeoff => Err(Refusal::NotFlying),
+            Phase::Disarmed | Phase::Idle | Phase::Landed => Err(Refusal::NotFlying),
+        }
+    }
+
+    /// Replace the settings (a parameter changed); the phase and reference are kept.
+    pub fn set_config(&mut self, config: CommanderConfig) {
+        self.config = config;
+    }
+
+    /// Ground level at the last take-off, NED z, m.
+    pub fn ground_z_ned_m(&self) -> f64 {
+        self.ground_z_ned_m
     }
 
     /// Advance to simulated time `now_s` (s) with the latest estimate; returns what the
@@ -354,7 +409,7 @@ impl Commander {
                 }
                 MotorPolicy::Fly(self.reference)
             }
-            Phase::Hold => MotorPolicy::Fly(self.reference),
+            Phase::Hold | Phase::Track => MotorPolicy::Fly(self.reference),
             Phase::Landing => {
                 let z = self.reference.pos_ned_m[2] + c.descent_speed_m_s * dt;
                 if z < self.ground_z_ned_m {

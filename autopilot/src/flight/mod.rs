@@ -2,11 +2,13 @@
 //! explicit `dt` (or the simulator's time stamps) by the in-process harnesses of `sitl` and
 //! by the autopilot process.
 
+pub mod battery;
 pub mod commander;
 pub mod control;
 pub mod estimation;
 pub mod guidance;
 pub mod navigation;
+pub mod navigator;
 pub mod nominal;
 pub mod sensors;
 pub mod stack;

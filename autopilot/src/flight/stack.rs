@@ -11,11 +11,13 @@ use std::path::{Path, PathBuf};
 use config_loader::{ConfigError, Validator, load_toml};
 use serde::{Deserialize, Serialize};
 
+use super::battery::{Battery, BatteryModel, BatteryState};
 use super::commander::{Command, Commander, CommanderConfig, MotorPolicy, Phase, Refusal};
 use super::control::mixer::Mixer;
 use super::control::{Controller, ControllerConfig, ControllerKind};
 use super::estimation::{Estimate, Estimator, EstimatorConfig};
 use super::navigation::{FailsafeConfig, GuidanceConfig, HomeConfig};
+use super::navigator::{MissionItem, MissionState, Mode, NavCommand, NavEvent, Navigator};
 use super::nominal::NominalModel;
 use super::sensors::SensorFrame;
 use super::types::{PositionReference, VehicleState};
@@ -109,6 +111,8 @@ pub struct Status {
     pub time_us: u64,
     /// The commander's phase.
     pub phase: Phase,
+    /// The navigator's mode.
+    pub mode: Mode,
     /// The state estimate.
     pub estimate: Estimate,
     /// The reference flown this step (None on the ground).
@@ -117,6 +121,8 @@ pub struct Status {
     pub u: [f64; 4],
     /// True when the mixer could not meet U within the rotor limits.
     pub saturated: bool,
+    /// The battery estimate.
+    pub battery: BatteryState,
 }
 
 /// The output of one step.
@@ -134,6 +140,8 @@ pub struct FlightStack {
     config: StackConfig,
     estimator: Estimator,
     commander: Commander,
+    navigator: Navigator,
+    battery: Battery,
     controller: Controller,
     mixer: Mixer,
     idle_cmd: f64,
@@ -149,6 +157,8 @@ impl FlightStack {
         Self {
             estimator: Estimator::new(config.estimator),
             commander: Commander::new(config.commander),
+            navigator: Navigator::new(config.guidance),
+            battery: Battery::new(BatteryModel::default()),
             controller: Controller::new(
                 config.controller,
                 &config.controller_config,
@@ -189,9 +199,61 @@ impl FlightStack {
 
     /// Apply a command now; it takes effect at the next step.
     pub fn command(&mut self, cmd: Command) -> Result<(), Refusal> {
+        self.navigate(NavCommand::Basic(cmd))
+    }
+
+    /// Apply a navigation command (mode, mission, orbit …) now.
+    pub fn navigate(&mut self, cmd: NavCommand) -> Result<(), Refusal> {
         let est = self.estimator.estimate();
         let state: VehicleState = est.state;
-        self.commander.command(cmd, &state, est.is_valid())
+        self.navigator
+            .command(cmd, &mut self.commander, &state, est.is_valid())
+    }
+
+    /// Replace the mission (local items).
+    pub fn set_mission(&mut self, items: Vec<MissionItem>) {
+        let state = self.estimator.estimate().state;
+        self.navigator
+            .set_mission(items, &mut self.commander, &state);
+    }
+
+    /// The navigator's mode.
+    pub fn mode(&self) -> Mode {
+        self.navigator.mode()
+    }
+
+    /// Where the mission is.
+    pub fn mission_state(&self) -> MissionState {
+        self.navigator.mission_state()
+    }
+
+    /// Sequence number of the current mission item.
+    pub fn mission_current(&self) -> u16 {
+        self.navigator.current_seq()
+    }
+
+    /// Home, NED, m.
+    pub fn home_ned_m(&self) -> [f64; 3] {
+        self.navigator.home_ned_m()
+    }
+
+    /// The navigator's events since the last call.
+    pub fn take_events(&mut self) -> Vec<NavEvent> {
+        self.navigator.take_events()
+    }
+
+    /// The running control law (to read the APID's adapted gains).
+    pub fn controller(&self) -> &Controller {
+        &self.controller
+    }
+
+    /// Replace the configuration (a parameter changed). The control law and its gains take
+    /// the new values at the next take-off; the commander's and the navigator's settings at
+    /// once.
+    pub fn set_config(&mut self, config: StackConfig) {
+        self.commander.set_config(config.commander);
+        self.navigator.set_config(config.guidance);
+        self.config = config;
     }
 
     /// One step on the frame `sensors` taken at simulated time `now_us` (µs).
@@ -204,6 +266,8 @@ impl FlightStack {
         let now_s = now_us as f64 * 1e-6;
         let landed = self.commander.on_ground();
         let estimate = self.estimator.update(sensors, dt, landed);
+        self.navigator
+            .update(now_s, &estimate.state, &mut self.commander);
         let policy = self.commander.update(now_s, &estimate.state);
         if self.commander.take_flight_started() {
             self.controller = Controller::new(
@@ -221,13 +285,17 @@ impl FlightStack {
                 (m.motor_cmd, out.u, Some(r), m.saturated)
             }
         };
+        self.battery
+            .update(u[0], self.commander.phase().is_armed(), dt);
         let status = Status {
             time_us: now_us,
             phase: self.commander.phase(),
+            mode: self.navigator.mode(),
             estimate,
             reference,
             u,
             saturated,
+            battery: self.battery.state(),
         };
         self.last = Some(status);
         StackOutput { motor_cmd, status }

@@ -1,0 +1,111 @@
+//! The ground-station links, with PX4 SITL's port convention (`spec/mavlink.md` §3, §7):
+//! - GCS link: binds 127.0.0.1:(18570 + i), speaks first to 127.0.0.1:14550 (QGroundControl,
+//!   MAVProxy, pymavlink `udpin:0.0.0.0:14550`), PX4's "normal" stream rates;
+//! - API link: binds 127.0.0.1:(14580 + i), speaks first to 127.0.0.1:(14540 + i) (MAVSDK
+//!   `udpin://0.0.0.0:14540`), PX4's "onboard" stream rates.
+//!
+//! Each link also answers whoever last sent to it. Identity: system 1 + i, component 1,
+//! `MAV_TYPE_QUADROTOR`, `MAV_AUTOPILOT_PX4`, PX4 custom modes. MAVLink 2 out; 1 and 2 in.
+//! The services themselves are in [`service`]; this module only moves datagrams.
+
+pub mod codec;
+pub mod mission_glue;
+pub mod service;
+pub mod telemetry;
+
+use std::net::SocketAddr;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use tokio::net::UdpSocket;
+use tokio::sync::mpsc;
+use tokio_util::sync::CancellationToken;
+
+pub use codec::{COMPONENT_ID, Encoder, Inbound, SYSTEM_ID, decode_datagram, lock};
+pub use service::{Dest, LinkSpec, Outgoing, Service, ServiceConfig};
+
+use crate::flight::stack::{FlightStack, Status};
+
+/// How often the links look for due telemetry, ms (the fastest stream is 100 Hz).
+const TICK_MS: u64 = 2;
+
+/// Run the links until `shutdown`. `telemetry` only tells when the lockstep loop has ended.
+pub async fn run(
+    config: ServiceConfig,
+    stack: Arc<Mutex<FlightStack>>,
+    mut telemetry: mpsc::Receiver<Status>,
+    shutdown: CancellationToken,
+) -> anyhow::Result<()> {
+    let mut sockets = Vec::new();
+    for l in &config.links {
+        let s = UdpSocket::bind(l.bind)
+            .await
+            .map_err(|e| anyhow::anyhow!("{} link: cannot bind {}: {e}", l.name, l.bind))?;
+        tracing::info!(link = l.name, bind = %l.bind, remote = %l.remote, "link up");
+        sockets.push(s);
+    }
+    let remotes: Vec<SocketAddr> = config.links.iter().map(|l| l.remote).collect();
+    let mut service = Service::new(config, &lock(&stack));
+    let start = Instant::now();
+    let now_ms = || start.elapsed().as_secs_f64() * 1000.0;
+    let mut tick = tokio::time::interval(Duration::from_millis(TICK_MS));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut bufs: Vec<Vec<u8>> = sockets.iter().map(|_| vec![0u8; 4096]).collect();
+    let mut lockstep_done = false;
+
+    let send = |service: &Service, sockets: &[UdpSocket], out: Vec<Outgoing>| {
+        for o in out {
+            let Some(socket) = sockets.get(o.link) else {
+                continue;
+            };
+            match o.dest {
+                Dest::To(addr) => {
+                    let _ = socket.try_send_to(&o.bytes, addr);
+                }
+                Dest::Broadcast => {
+                    let remote = remotes[o.link];
+                    let _ = socket.try_send_to(&o.bytes, remote);
+                    if let Some(p) = service.last_peer(o.link).filter(|p| *p != remote) {
+                        let _ = socket.try_send_to(&o.bytes, p);
+                    }
+                }
+            }
+        }
+    };
+
+    loop {
+        // Receive on whichever socket has a datagram (at most two links).
+        let recv_any = async {
+            match sockets.as_slice() {
+                [a] => (0, a.recv_from(&mut bufs[0]).await),
+                [a, b, ..] => {
+                    let (b0, rest) = bufs.split_at_mut(1);
+                    tokio::select! {
+                        r = a.recv_from(&mut b0[0]) => (0, r),
+                        r = b.recv_from(&mut rest[0]) => (1, r),
+                    }
+                }
+                [] => std::future::pending().await,
+            }
+        };
+        tokio::select! {
+            _ = shutdown.cancelled() => return Ok(()),
+            _ = tick.tick() => {
+                let out = service.on_tick(now_ms(), &mut lock(&stack));
+                send(&service, &sockets, out);
+            }
+            snapshot = telemetry.recv(), if !lockstep_done => {
+                if snapshot.is_none() {
+                    // The lockstep loop has ended; keep answering until shutdown.
+                    lockstep_done = true;
+                }
+            }
+            (link, received) = recv_any => {
+                let Ok((n, peer)) = received else { continue };
+                let bytes = bufs[link][..n].to_vec();
+                let out = service.on_datagram(link, peer, &bytes, now_ms(), &mut lock(&stack));
+                send(&service, &sockets, out);
+            }
+        }
+    }
+}

@@ -1,0 +1,858 @@
+//! The MAVLink services of the vehicle, without sockets: what to answer to each datagram and
+//! what to send on each tick. `run` (in `mod.rs`) only moves bytes. Times are wall-clock
+//! milliseconds since the service started, passed in by the caller.
+//!
+//! Services: heartbeat and telemetry streams per link; commands (COMMAND_LONG and
+//! COMMAND_INT, idempotent ACKs); the mission protocol (`crate::mission`); parameters
+//! (`crate::params`); the GCS-loss failsafe.
+
+// Real clients still send the deprecated PING, GET_HOME_POSITION, REQUEST_AUTOPILOT_
+// CAPABILITIES and the *_INT global frames: they must be understood.
+#![allow(deprecated)]
+
+use std::collections::VecDeque;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+use mavlink::MavHeader;
+use mavlink::dialects::common::{
+    COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA, MavCmd, MavFrame, MavMessage, MavResult,
+    MavType, PING_DATA,
+};
+
+use super::codec::{COMPONENT_ID, Encoder, Inbound, decode_datagram, unsupported_ack_frame};
+use super::mission_glue::{Anchor, nav_mission};
+use super::telemetry::{self, LinkProfile, Schedule, Snapshot, Stream};
+use crate::flight::commander::{Command, Phase, Refusal};
+use crate::flight::guidance::geo::{GeoPoint, LocalFrame};
+use crate::flight::navigation::LinkLossAction;
+use crate::flight::navigator::{Mode, NavCommand, NavEvent, OrbitRequest, Severity};
+use crate::flight::stack::FlightStack;
+use crate::mission::{Event as MissionEvent, Limits, MissionServer, Peer, PlanKind, ServerConfig};
+use crate::params::{ParamService, file as param_file};
+
+/// `param2` of COMPONENT_ARM_DISARM that forces a disarm in flight.
+pub const FORCE_DISARM_MAGIC: f32 = 21196.0;
+
+/// How long a command's answer is replayed for a duplicate instead of acting again, ms.
+const DUPLICATE_WINDOW_MS: f64 = 3000.0;
+
+/// One link's settings.
+#[derive(Debug, Clone)]
+pub struct LinkSpec {
+    /// A name for logs ("gcs", "api").
+    pub name: &'static str,
+    /// Local address to bind.
+    pub bind: SocketAddr,
+    /// Where to send unprompted.
+    pub remote: SocketAddr,
+    /// Which default rates.
+    pub profile: LinkProfile,
+}
+
+/// Where a datagram goes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dest {
+    /// To the link's remote and to its last peer.
+    Broadcast,
+    /// To one address.
+    To(SocketAddr),
+}
+
+/// A datagram to send.
+#[derive(Debug, Clone)]
+pub struct Outgoing {
+    /// Link index.
+    pub link: usize,
+    /// Where.
+    pub dest: Dest,
+    /// The frames.
+    pub bytes: Vec<u8>,
+}
+
+#[derive(Debug)]
+struct LinkState {
+    schedule: Schedule,
+    last_peer: Option<SocketAddr>,
+}
+
+/// A command's identity, for duplicate detection.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct CommandKey {
+    sender: (u8, u8),
+    command: u16,
+    params: [u32; 7],
+}
+
+/// A command in one form for COMMAND_LONG and COMMAND_INT.
+#[derive(Debug, Clone, Copy)]
+struct Cmd {
+    command: MavCmd,
+    p: [f32; 4],
+    /// x, y: degrees (COMMAND_INT global frames), or param5/6 of COMMAND_LONG.
+    x: f64,
+    y: f64,
+    z: f32,
+    frame: Option<MavFrame>,
+    /// x/y were INT32_MAX ("current position") in a COMMAND_INT.
+    xy_unset: bool,
+}
+
+impl Cmd {
+    fn from_long(c: &COMMAND_LONG_DATA) -> Self {
+        Self {
+            command: c.command,
+            p: [c.param1, c.param2, c.param3, c.param4],
+            x: f64::from(c.param5),
+            y: f64::from(c.param6),
+            z: c.param7,
+            frame: None,
+            xy_unset: !c.param5.is_finite() || !c.param6.is_finite(),
+        }
+    }
+
+    fn from_int(c: &COMMAND_INT_DATA) -> Self {
+        let unset = c.x == i32::MAX || c.y == i32::MAX;
+        let local = matches!(
+            c.frame,
+            MavFrame::MAV_FRAME_LOCAL_NED | MavFrame::MAV_FRAME_LOCAL_OFFSET_NED
+        );
+        let scale = if local { 1e4 } else { 1e7 };
+        Self {
+            command: c.command,
+            p: [c.param1, c.param2, c.param3, c.param4],
+            x: f64::from(c.x) / scale,
+            y: f64::from(c.y) / scale,
+            z: c.z,
+            frame: Some(c.frame),
+            xy_unset: unset,
+        }
+    }
+
+    fn key(&self, sender: (u8, u8)) -> CommandKey {
+        CommandKey {
+            sender,
+            command: self.command as u16,
+            params: [
+                self.p[0].to_bits(),
+                self.p[1].to_bits(),
+                self.p[2].to_bits(),
+                self.p[3].to_bits(),
+                (self.x as f32).to_bits(),
+                (self.y as f32).to_bits(),
+                self.z.to_bits(),
+            ],
+        }
+    }
+}
+
+/// The service settings.
+#[derive(Debug, Clone)]
+pub struct ServiceConfig {
+    /// Our system id (1 + instance).
+    pub system_id: u8,
+    /// The links, in order (index = link id).
+    pub links: Vec<LinkSpec>,
+    /// Save parameters here after every accepted change.
+    pub params_file: Option<PathBuf>,
+}
+
+/// The services.
+pub struct Service {
+    config: ServiceConfig,
+    encoder: Encoder,
+    links: Vec<LinkState>,
+    missions: MissionServer,
+    params: ParamService,
+    frame: LocalFrame,
+    recent: VecDeque<(CommandKey, MavResult, f64)>,
+    next_heartbeat_ms: f64,
+    last_heartbeat: Option<(Phase, Mode)>,
+    last_home: Option<[f64; 3]>,
+    last_mission: Option<(u16, u16, u32, u8)>,
+    gcs_seen_ms: Option<f64>,
+    link_lost: bool,
+}
+
+fn limits(stack: &FlightStack) -> Limits {
+    let c = stack.config();
+    Limits {
+        max_alt_m: c.commander.max_altitude_m,
+        max_speed_m_s: c.guidance.max_speed_m_s,
+        home_alt_amsl_m: c.home.alt_amsl_m,
+    }
+}
+
+impl Service {
+    /// Services for `stack`.
+    pub fn new(config: ServiceConfig, stack: &FlightStack) -> Self {
+        let home = stack.config().home;
+        let links = config
+            .links
+            .iter()
+            .map(|l| LinkState {
+                schedule: Schedule::new(l.profile),
+                last_peer: None,
+            })
+            .collect();
+        let missions = MissionServer::new(ServerConfig {
+            system_id: config.system_id,
+            component_id: COMPONENT_ID,
+            capacity: [1000, 64, 32],
+            retry_ms: 250,
+            retries: 5,
+            limits: limits(stack),
+        });
+        Self {
+            encoder: Encoder::new(config.system_id),
+            params: ParamService::new(config.system_id, COMPONENT_ID),
+            links,
+            missions,
+            frame: LocalFrame::new(GeoPoint {
+                lat_deg: home.lat_deg,
+                lon_deg: home.lon_deg,
+                alt_amsl_m: home.alt_amsl_m,
+            }),
+            recent: VecDeque::new(),
+            next_heartbeat_ms: 0.0,
+            last_heartbeat: None,
+            last_home: None,
+            last_mission: None,
+            gcs_seen_ms: None,
+            link_lost: false,
+            config,
+        }
+    }
+
+    /// The configured links.
+    pub fn links(&self) -> &[LinkSpec] {
+        &self.config.links
+    }
+
+    /// The last peer heard on `link`.
+    pub fn last_peer(&self, link: usize) -> Option<SocketAddr> {
+        self.links.get(link).and_then(|l| l.last_peer)
+    }
+
+    fn frame_bytes(&mut self, msg: &MavMessage) -> Vec<u8> {
+        self.encoder.encode(msg)
+    }
+
+    fn reply(&mut self, link: usize, peer: SocketAddr, msg: &MavMessage) -> Outgoing {
+        Outgoing {
+            link,
+            dest: Dest::To(peer),
+            bytes: self.frame_bytes(msg),
+        }
+    }
+
+    fn broadcast(&mut self, msg: &MavMessage, out: &mut Vec<Outgoing>) {
+        let bytes = self.frame_bytes(msg);
+        for link in 0..self.links.len() {
+            out.push(Outgoing {
+                link,
+                dest: Dest::Broadcast,
+                bytes: bytes.clone(),
+            });
+        }
+    }
+
+    fn addressed_to_us(&self, target_system: u8, target_component: u8) -> bool {
+        (target_system == 0 || target_system == self.config.system_id)
+            && (target_component == 0 || target_component == COMPONENT_ID)
+    }
+
+    /// Handle one datagram from `peer` on `link`.
+    pub fn on_datagram(
+        &mut self,
+        link: usize,
+        peer: SocketAddr,
+        bytes: &[u8],
+        now_ms: f64,
+        stack: &mut FlightStack,
+    ) -> Vec<Outgoing> {
+        if let Some(l) = self.links.get_mut(link) {
+            l.last_peer = Some(peer);
+        }
+        let mut out = Vec::new();
+        for inbound in decode_datagram(bytes) {
+            match inbound {
+                Inbound::Message(header, msg) => {
+                    self.on_message(link, peer, header, &msg, now_ms, stack, &mut out);
+                }
+                Inbound::UnknownCommand {
+                    system_id,
+                    component_id,
+                    command,
+                    target_system,
+                } => {
+                    if target_system != 0 && target_system != self.config.system_id {
+                        continue;
+                    }
+                    tracing::info!(command, "unknown command: UNSUPPORTED");
+                    let seq = self.encoder.next_sequence();
+                    out.push(Outgoing {
+                        link,
+                        dest: Dest::To(peer),
+                        bytes: unsupported_ack_frame(
+                            self.config.system_id,
+                            seq,
+                            command,
+                            (system_id, component_id),
+                        ),
+                    });
+                }
+                Inbound::UnknownMissionItem(header, item) => {
+                    let from = Peer {
+                        link,
+                        system_id: header.system_id as u8,
+                        component_id: header.component_id,
+                    };
+                    let replies = self
+                        .missions
+                        .handle_unparsed_item(from, item, now_ms as u64);
+                    for r in replies {
+                        let o = self.reply(r.link, peer, &r.msg);
+                        out.push(o);
+                    }
+                }
+            }
+        }
+        self.after_mission_events(stack, &mut out);
+        out
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn on_message(
+        &mut self,
+        link: usize,
+        peer: SocketAddr,
+        header: MavHeader,
+        msg: &MavMessage,
+        now_ms: f64,
+        stack: &mut FlightStack,
+        out: &mut Vec<Outgoing>,
+    ) {
+        let sender = (header.system_id as u8, header.component_id);
+        match msg {
+            MavMessage::HEARTBEAT(h) => {
+                if h.mavtype == MavType::MAV_TYPE_GCS {
+                    self.gcs_seen_ms = Some(now_ms);
+                    if self.link_lost {
+                        self.link_lost = false;
+                        let m = telemetry::status_text(Severity::Info, "ground station regained");
+                        self.broadcast(&m, out);
+                    }
+                }
+            }
+            MavMessage::COMMAND_LONG(c) => {
+                if self.addressed_to_us(c.target_system, c.target_component) {
+                    let cmd = Cmd::from_long(c);
+                    self.on_command(link, peer, sender, cmd, now_ms, stack, out);
+                }
+            }
+            MavMessage::COMMAND_INT(c) => {
+                if self.addressed_to_us(c.target_system, c.target_component) {
+                    let cmd = Cmd::from_int(c);
+                    self.on_command(link, peer, sender, cmd, now_ms, stack, out);
+                }
+            }
+            MavMessage::PING(p) => {
+                if p.target_system == 0 && p.target_component == 0 {
+                    let m = MavMessage::PING(PING_DATA {
+                        time_usec: p.time_usec,
+                        seq: p.seq,
+                        target_system: sender.0,
+                        target_component: sender.1,
+                    });
+                    let o = self.reply(link, peer, &m);
+                    out.push(o);
+                }
+            }
+            MavMessage::PARAM_REQUEST_LIST(_)
+            | MavMessage::PARAM_REQUEST_READ(_)
+            | MavMessage::PARAM_SET(_) => {
+                let mut config = stack.config().clone();
+                let armed = stack.phase().is_armed();
+                let reply = self.params.handle(&mut config, armed, msg);
+                if let Some(name) = reply.changed {
+                    tracing::info!(param = name, "parameter changed");
+                    stack.set_config(config);
+                    self.missions.set_limits(limits(stack));
+                    if let Some(path) = self.config.params_file.clone()
+                        && let Err(e) = param_file::save(&path, stack.config())
+                    {
+                        tracing::warn!("saving parameters to {}: {e}", path.display());
+                        let m = telemetry::status_text(
+                            Severity::Warning,
+                            "parameter file could not be written",
+                        );
+                        let o = self.reply(link, peer, &m);
+                        out.push(o);
+                    }
+                }
+                for m in reply.messages {
+                    let o = self.reply(link, peer, &m);
+                    out.push(o);
+                }
+            }
+            _ => {
+                let from = Peer {
+                    link,
+                    system_id: sender.0,
+                    component_id: sender.1,
+                };
+                let replies = self.missions.handle(from, msg, now_ms as u64);
+                for r in replies {
+                    let o = self.reply(r.link, peer, &r.msg);
+                    out.push(o);
+                }
+            }
+        }
+    }
+
+    /// Apply the mission server's events to the stack.
+    fn after_mission_events(&mut self, stack: &mut FlightStack, out: &mut Vec<Outgoing>) {
+        for e in self.missions.take_events() {
+            match e {
+                MissionEvent::Replaced(PlanKind::Mission)
+                | MissionEvent::Cleared(PlanKind::Mission) => {
+                    let anchor = Anchor {
+                        frame: &self.frame,
+                        home_ned_m: stack.home_ned_m(),
+                        default_speed_m_s: stack.config().guidance.cruise_speed_m_s,
+                    };
+                    let items = nav_mission(&self.missions.plan(PlanKind::Mission).items, &anchor);
+                    stack.set_mission(items);
+                }
+                MissionEvent::Replaced(_) | MissionEvent::Cleared(_) => {}
+                MissionEvent::SetCurrent(seq) => {
+                    if let Err(e) = stack.navigate(NavCommand::SetCurrent(seq)) {
+                        let m = telemetry::status_text(
+                            Severity::Warning,
+                            &format!("set current {seq}: {e}"),
+                        );
+                        self.broadcast(&m, out);
+                    }
+                }
+            }
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn on_command(
+        &mut self,
+        link: usize,
+        peer: SocketAddr,
+        sender: (u8, u8),
+        cmd: Cmd,
+        now_ms: f64,
+        stack: &mut FlightStack,
+        out: &mut Vec<Outgoing>,
+    ) {
+        let key = cmd.key(sender);
+        self.recent
+            .retain(|(_, _, t)| now_ms - *t <= DUPLICATE_WINDOW_MS);
+        let replayed = self
+            .recent
+            .iter()
+            .find(|(k, _, _)| *k == key)
+            .map(|(_, r, _)| *r);
+        let result = match replayed {
+            Some(r) => r,
+            None => {
+                let r = self.execute(link, peer, cmd, stack, out);
+                // Requests for messages are answered every time; actions only once.
+                if !matches!(
+                    cmd.command,
+                    MavCmd::MAV_CMD_REQUEST_MESSAGE
+                        | MavCmd::MAV_CMD_GET_HOME_POSITION
+                        | MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
+                ) {
+                    self.recent.push_back((key, r, now_ms));
+                    if self.recent.len() > 32 {
+                        self.recent.pop_front();
+                    }
+                }
+                tracing::info!(command = ?cmd.command, ?r, "command");
+                r
+            }
+        };
+        let ack = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+            command: cmd.command,
+            result,
+            progress: 0,
+            result_param2: 0,
+            target_system: sender.0,
+            target_component: sender.1,
+        });
+        let o = self.reply(link, peer, &ack);
+        out.push(o);
+    }
+
+    /// The NED point of a command's x, y, z (COMMAND_INT frames; COMMAND_LONG: AMSL).
+    fn command_point(&self, cmd: &Cmd, stack: &FlightStack) -> Option<[f64; 3]> {
+        let home = stack.home_ned_m();
+        let here = stack.estimate().state.pos_ned_m;
+        let frame = cmd.frame.unwrap_or(MavFrame::MAV_FRAME_GLOBAL);
+        let local = matches!(frame, MavFrame::MAV_FRAME_LOCAL_NED);
+        let relative = matches!(
+            frame,
+            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+        );
+        let global = matches!(
+            frame,
+            MavFrame::MAV_FRAME_GLOBAL
+                | MavFrame::MAV_FRAME_GLOBAL_INT
+                | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
+                | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+        );
+        if !(local || global) {
+            return None;
+        }
+        let z = f64::from(cmd.z);
+        let mut p = if cmd.xy_unset {
+            here
+        } else if local {
+            [cmd.x, cmd.y, z]
+        } else {
+            let o = self.frame.origin();
+            let alt = if relative {
+                o.alt_amsl_m - home[2] + z
+            } else {
+                z
+            };
+            self.frame.to_ned(GeoPoint {
+                lat_deg: cmd.x,
+                lon_deg: cmd.y,
+                alt_amsl_m: alt,
+            })
+        };
+        if !z.is_finite() {
+            p[2] = f64::NAN;
+        } else if cmd.xy_unset {
+            p[2] = if local {
+                z
+            } else if relative {
+                home[2] - z
+            } else {
+                self.frame.origin().alt_amsl_m - z
+            };
+        }
+        Some(p)
+    }
+
+    fn execute(
+        &mut self,
+        link: usize,
+        peer: SocketAddr,
+        cmd: Cmd,
+        stack: &mut FlightStack,
+        out: &mut Vec<Outgoing>,
+    ) -> MavResult {
+        let p = cmd.p;
+        let nav = |stack: &mut FlightStack, c: NavCommand| refusal_result(stack.navigate(c));
+        match cmd.command {
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
+                if p[0] == 1.0 {
+                    nav(stack, NavCommand::Basic(Command::Arm))
+                } else if p[0] == 0.0 {
+                    nav(
+                        stack,
+                        NavCommand::Basic(Command::Disarm {
+                            force: p[1] == FORCE_DISARM_MAGIC,
+                        }),
+                    )
+                } else {
+                    MavResult::MAV_RESULT_DENIED
+                }
+            }
+            MavCmd::MAV_CMD_DO_SET_MODE => {
+                // Only the custom-mode bit matters (pymavlink sends 29, MAVSDK 1 | 128).
+                if (p[0] as u32) & 1 == 0 {
+                    return MavResult::MAV_RESULT_DENIED;
+                }
+                match telemetry::mode_from_px4(p[1] as u32, p[2] as u32) {
+                    Some(mode) => nav(stack, NavCommand::SetMode(mode)),
+                    None => MavResult::MAV_RESULT_DENIED,
+                }
+            }
+            MavCmd::MAV_CMD_MISSION_START => {
+                let first = (p[0].is_finite() && p[0] > 0.0).then_some(p[0] as u16);
+                nav(stack, NavCommand::StartMission { first })
+            }
+            MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT => {
+                if !(p[0].is_finite() && p[0] >= 0.0) {
+                    return MavResult::MAV_RESULT_DENIED;
+                }
+                let r = nav(stack, NavCommand::SetCurrent(p[0] as u16));
+                if r == MavResult::MAV_RESULT_ACCEPTED {
+                    self.last_mission = None;
+                }
+                r
+            }
+            MavCmd::MAV_CMD_NAV_TAKEOFF => {
+                // PX4: param7 is the altitude AMSL; NaN (MAVSDK) = MIS_TAKEOFF_ALT.
+                let altitude_m = if cmd.z.is_finite() {
+                    let ground_amsl = self.frame.origin().alt_amsl_m - stack.home_ned_m()[2];
+                    Some(f64::from(cmd.z) - ground_amsl)
+                } else {
+                    None
+                };
+                nav(stack, NavCommand::Basic(Command::Takeoff { altitude_m }))
+            }
+            MavCmd::MAV_CMD_NAV_LAND => nav(stack, NavCommand::Basic(Command::Land)),
+            MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => nav(stack, NavCommand::SetMode(Mode::Return)),
+            MavCmd::MAV_CMD_DO_ORBIT => {
+                let radius = if p[0].is_finite() {
+                    f64::from(p[0])
+                } else {
+                    1.0
+                };
+                if radius == 0.0 {
+                    return MavResult::MAV_RESULT_DENIED;
+                }
+                let speed = (p[1].is_finite() && p[1] != 0.0).then(|| f64::from(p[1].abs()));
+                let turns = if p[3].is_finite() && p[3] > 0.0 {
+                    Some(f64::from(p[3]) / std::f64::consts::TAU)
+                } else {
+                    None
+                };
+                let Some(center) = self.command_point(&cmd, stack) else {
+                    return MavResult::MAV_RESULT_DENIED;
+                };
+                nav(
+                    stack,
+                    NavCommand::Orbit(OrbitRequest {
+                        center_ned_m: Some(center),
+                        radius_m: radius.abs(),
+                        clockwise: radius > 0.0,
+                        speed_m_s: speed,
+                        turns,
+                    }),
+                )
+            }
+            MavCmd::MAV_CMD_DO_REPOSITION => {
+                if p[0].is_finite() && p[0] > 0.0 {
+                    let r = nav(stack, NavCommand::ChangeSpeed(Some(f64::from(p[0]))));
+                    if r != MavResult::MAV_RESULT_ACCEPTED {
+                        return r;
+                    }
+                }
+                let Some(target) = self.command_point(&cmd, stack) else {
+                    return MavResult::MAV_RESULT_DENIED;
+                };
+                nav(stack, NavCommand::Reposition { pos_ned_m: target })
+            }
+            MavCmd::MAV_CMD_DO_CHANGE_SPEED => {
+                if p[1] == -1.0 {
+                    MavResult::MAV_RESULT_ACCEPTED
+                } else if p[1] == -2.0 {
+                    nav(stack, NavCommand::ChangeSpeed(None))
+                } else {
+                    nav(stack, NavCommand::ChangeSpeed(Some(f64::from(p[1]))))
+                }
+            }
+            MavCmd::MAV_CMD_REQUEST_MESSAGE => {
+                if !p[0].is_finite() || p[0] < 0.0 {
+                    return MavResult::MAV_RESULT_DENIED;
+                }
+                match self.message_by_id(p[0] as u32, stack) {
+                    Some(msgs) => {
+                        for m in msgs {
+                            let o = self.reply(link, peer, &m);
+                            out.push(o);
+                        }
+                        MavResult::MAV_RESULT_ACCEPTED
+                    }
+                    None => MavResult::MAV_RESULT_DENIED,
+                }
+            }
+            MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
+                let m = telemetry::autopilot_version(self.config.system_id);
+                let o = self.reply(link, peer, &m);
+                out.push(o);
+                MavResult::MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_GET_HOME_POSITION => {
+                let snap = Snapshot::take(stack);
+                let m = telemetry::home_position(&snap, &self.frame);
+                let o = self.reply(link, peer, &m);
+                out.push(o);
+                MavResult::MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+                let Some(stream) = (p[0] >= 0.0)
+                    .then(|| Stream::from_message_id(p[0] as u32))
+                    .flatten()
+                else {
+                    return MavResult::MAV_RESULT_DENIED;
+                };
+                if !p[1].is_finite() {
+                    return MavResult::MAV_RESULT_DENIED;
+                }
+                if let Some(l) = self.links.get_mut(link) {
+                    l.schedule.set_interval(stream, p[1], 0.0);
+                }
+                MavResult::MAV_RESULT_ACCEPTED
+            }
+            _ => MavResult::MAV_RESULT_UNSUPPORTED,
+        }
+    }
+
+    /// The messages REQUEST_MESSAGE can ask for.
+    fn message_by_id(&self, id: u32, stack: &FlightStack) -> Option<Vec<MavMessage>> {
+        if id == 148 {
+            return Some(vec![telemetry::autopilot_version(self.config.system_id)]);
+        }
+        let snap = Snapshot::take(stack);
+        let stream = Stream::from_message_id(id)?;
+        Some(self.stream_messages(stream, &snap))
+    }
+
+    fn stream_messages(&self, stream: Stream, snap: &Snapshot) -> Vec<MavMessage> {
+        let plan = self.missions.plan(PlanKind::Mission);
+        match stream {
+            Stream::SysStatus => vec![telemetry::sys_status(snap)],
+            Stream::Attitude => telemetry::attitude(snap).into_iter().collect(),
+            Stream::AttitudeQuaternion => {
+                telemetry::attitude_quaternion(snap).into_iter().collect()
+            }
+            Stream::LocalPosition => telemetry::local_position(snap).into_iter().collect(),
+            Stream::GlobalPosition => telemetry::global_position(snap, &self.frame)
+                .into_iter()
+                .collect(),
+            Stream::MissionCurrent => vec![telemetry::mission_current(
+                snap,
+                plan.items.len().min(usize::from(u16::MAX)) as u16,
+                plan.id,
+            )],
+            Stream::Battery => vec![telemetry::battery_status(snap)],
+            Stream::Home => vec![telemetry::home_position(snap, &self.frame)],
+            Stream::ExtendedSysState => vec![telemetry::extended_sys_state(snap)],
+            Stream::Gains => telemetry::gains(snap),
+        }
+    }
+
+    /// Everything due at `now_ms`: heartbeats (1 Hz, and at once on a mode or arming
+    /// change), the streams of each link, the navigator's events, mission re-requests and the
+    /// GCS-loss failsafe.
+    pub fn on_tick(&mut self, now_ms: f64, stack: &mut FlightStack) -> Vec<Outgoing> {
+        let mut out = Vec::new();
+        // Mission upload re-requests.
+        for r in self.missions.poll(now_ms as u64) {
+            if let Some(peer) = self.last_peer(r.link) {
+                let o = self.reply(r.link, peer, &r.msg);
+                out.push(o);
+            }
+        }
+        self.after_mission_events(stack, &mut out);
+        self.failsafe(now_ms, stack, &mut out);
+
+        let events = stack.take_events();
+        let snap = Snapshot::take(stack);
+        let hb_key = (snap.phase, snap.mode);
+        if now_ms >= self.next_heartbeat_ms || self.last_heartbeat != Some(hb_key) {
+            self.next_heartbeat_ms = now_ms + 1000.0;
+            self.last_heartbeat = Some(hb_key);
+            self.broadcast(&telemetry::heartbeat(&snap), &mut out);
+        }
+        for e in events {
+            match e {
+                NavEvent::ItemReached(seq) => {
+                    self.broadcast(&telemetry::item_reached(seq), &mut out);
+                }
+                NavEvent::CurrentChanged(_) => self.last_mission = None,
+                NavEvent::ModeChanged(_) => {}
+                NavEvent::Text(sev, text) => {
+                    self.broadcast(&telemetry::status_text(sev, &text), &mut out);
+                }
+            }
+        }
+        // MISSION_CURRENT and HOME_POSITION at once when they change.
+        let plan = self.missions.plan(PlanKind::Mission);
+        let mission_key = (
+            snap.mission_current,
+            plan.items.len() as u16,
+            plan.id,
+            snap.mission_state as u8,
+        );
+        let mut forced = Vec::new();
+        if self.last_mission != Some(mission_key) {
+            self.last_mission = Some(mission_key);
+            forced.push(Stream::MissionCurrent);
+        }
+        if self.last_home != Some(snap.home_ned_m) {
+            self.last_home = Some(snap.home_ned_m);
+            forced.push(Stream::Home);
+        }
+        for stream in forced {
+            for m in self.stream_messages(stream, &snap) {
+                self.broadcast(&m, &mut out);
+            }
+        }
+        for link in 0..self.links.len() {
+            let due = self.links[link].schedule.due(now_ms);
+            let mut bytes = Vec::new();
+            for stream in due {
+                for m in self.stream_messages(stream, &snap) {
+                    self.encoder.encode_into(&m, &mut bytes);
+                }
+            }
+            if !bytes.is_empty() {
+                out.push(Outgoing {
+                    link,
+                    dest: Dest::Broadcast,
+                    bytes,
+                });
+            }
+        }
+        out
+    }
+
+    /// PX4's data-link-loss failsafe: after a ground station (MAV_TYPE_GCS heartbeats) has
+    /// been seen, COM_DL_LOSS_T seconds of wall time without one trigger NAV_DLL_ACT, in
+    /// flight only.
+    fn failsafe(&mut self, now_ms: f64, stack: &mut FlightStack, out: &mut Vec<Outgoing>) {
+        let fs = stack.config().failsafe;
+        let Some(seen) = self.gcs_seen_ms else { return };
+        if self.link_lost || fs.gcs_loss_action == LinkLossAction::Disabled {
+            return;
+        }
+        if now_ms - seen < fs.gcs_loss_timeout_s * 1000.0 {
+            return;
+        }
+        self.link_lost = true;
+        let flying = stack.phase().is_flying() && stack.phase() != Phase::Landing;
+        let text = format!("ground station lost: {:?}", fs.gcs_loss_action);
+        tracing::warn!("{text}");
+        self.broadcast(&telemetry::status_text(Severity::Warning, &text), out);
+        if !flying {
+            return;
+        }
+        let mode = match fs.gcs_loss_action {
+            LinkLossAction::Hold => Mode::Hold,
+            LinkLossAction::Return => Mode::Return,
+            LinkLossAction::Land => Mode::Land,
+            LinkLossAction::Disabled => return,
+        };
+        if let Err(e) = stack.navigate(NavCommand::SetMode(mode)) {
+            tracing::warn!("failsafe {mode:?} refused: {e}");
+        }
+    }
+}
+
+/// A refusal as a MAVLink command result.
+pub fn refusal_result(r: Result<(), Refusal>) -> MavResult {
+    match r {
+        Ok(()) | Err(Refusal::AlreadyThere) => MavResult::MAV_RESULT_ACCEPTED,
+        Err(Refusal::EstimateInvalid) => MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+        Err(
+            Refusal::BadParameter
+            | Refusal::NoMission
+            | Refusal::NotArmed
+            | Refusal::NotLanded
+            | Refusal::NotFlying,
+        ) => MavResult::MAV_RESULT_DENIED,
+    }
+}
