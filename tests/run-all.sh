@@ -20,4 +20,6 @@ if [ ! -x .venv/bin/python ]; then
   python3 -m venv .venv
 fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r gcs-scripts/requirements.txt
-SITL_BIN="$PWD/target/release/sitl" .venv/bin/python -m pytest gcs-scripts/tests -q
+# Each test starts its own `sitl up` (instances 40+, --speed max; flights at --speed 5) and
+# stops it with SIGINT; the whole Python suite takes about 45 s.
+SITL_BIN="$PWD/target/release/sitl" .venv/bin/python -m pytest gcs-scripts/tests -q -p no:cacheprovider

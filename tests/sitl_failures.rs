@@ -24,7 +24,7 @@ fn airborne(test: &str) -> (Sitl, std::path::PathBuf) {
     .unwrap();
     gcs.command_accepted(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, arm_params(true))
         .unwrap();
-    gcs.command_accepted(MavCmd::MAV_CMD_NAV_TAKEOFF, takeoff_params(1.0))
+    gcs.command_accepted(MavCmd::MAV_CMD_NAV_TAKEOFF, takeoff_params(f32::NAN))
         .unwrap();
     gcs.wait_until("0.5 m", cap, |t| t.pos_ned_m.is_some_and(|p| p[2] < -0.5))
         .unwrap();

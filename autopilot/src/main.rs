@@ -200,8 +200,11 @@ fn run(args: &RunArgs) -> Result<()> {
         base.checked_add(args.instance)
             .ok_or_else(|| UsageError("--instance too large".into()))
     };
+    // System id 1 + i; 255 is the ground stations' own.
     let system_id = u8::try_from(args.instance + 1)
-        .map_err(|_| UsageError("--instance must be at most 254 (system id 1 + i)".into()))?;
+        .ok()
+        .filter(|&s| s < 255)
+        .ok_or_else(|| UsageError("--instance must be at most 253 (system id 1 + i)".into()))?;
     let gcs_port = match args.gcs_port {
         Some(p) => p,
         None => offset(18570)?,

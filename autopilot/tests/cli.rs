@@ -64,6 +64,11 @@ fn no_simulator_is_reported_after_the_connect_timeout() {
         .local_addr()
         .unwrap()
         .port();
+    let api_port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
     let start = Instant::now();
     let (code, err) = run(&[
         "run",
@@ -71,6 +76,8 @@ fn no_simulator_is_reported_after_the_connect_timeout() {
         &format!("tcp:127.0.0.1:{port}"),
         "--gcs-port",
         &gcs_port.to_string(),
+        "--api-port",
+        &api_port.to_string(),
         "--connect-timeout",
         "0.5",
     ]);

@@ -79,9 +79,14 @@ pub fn fly_hover(
     let cap = Duration::from_secs_f64(plan.wall_cap_s);
     gcs.heartbeat()?;
     // First telemetry: the lockstep loop runs and the estimator has had 0.5 s.
-    gcs.wait_until("first LOCAL_POSITION_NED", cap, |t| {
-        t.time_boot_ms.is_some_and(|ms| ms >= 500)
+    gcs.wait_until("first telemetry", cap, |t| {
+        t.time_boot_ms.is_some_and(|ms| ms >= 500) && t.system_id.is_some()
     })?;
+    // Simulated time is read from the streams: ask for them often.
+    gcs.set_rate(32, 50.0)?;
+    gcs.set_rate(30, 50.0)?;
+    gcs.wait_until("HOME_POSITION", cap, |t| t.home_alt_amsl_m.is_some())?;
+    let home_amsl = gcs.telemetry().home_alt_amsl_m.unwrap_or(0.0);
     let wall_start = Instant::now();
     let sim_start_s = sim_s(gcs);
     // Arm (retried while the estimator is not ready yet), then take off.
@@ -103,7 +108,7 @@ pub fn fly_hover(
     }
     gcs.command_accepted(
         MavCmd::MAV_CMD_NAV_TAKEOFF,
-        takeoff_params(plan.altitude_m as f32),
+        takeoff_params((home_amsl + plan.altitude_m) as f32),
     )?;
     let takeoff_at_s = sim_s(gcs);
     let reach = -(plan.altitude_m - 0.05) as f32;

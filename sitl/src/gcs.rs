@@ -8,7 +8,8 @@ use std::time::{Duration, Instant};
 
 use autopilot::link::gcs::{Inbound, decode_datagram};
 use mavlink::dialects::common::{
-    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType,
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, MISSION_COUNT_DATA, MavAutopilot, MavMessage,
+    MavMissionResult, MavMissionType, MavModeFlag, MavState, MavType,
 };
 pub use mavlink::dialects::common::{MavCmd, MavResult};
 use mavlink::{MavHeader, MavlinkVersion};
@@ -65,6 +66,16 @@ pub struct Telemetry {
     pub attitude_rad: Option<[f32; 3]>,
     /// HEARTBEATs seen.
     pub heartbeats: u64,
+    /// The vehicle's system id (from its HEARTBEAT).
+    pub system_id: Option<u8>,
+    /// Home altitude, m AMSL (HOME_POSITION).
+    pub home_alt_amsl_m: Option<f64>,
+    /// Last MISSION_CURRENT: (seq, total, mission_state).
+    pub mission: Option<(u16, u16, u8)>,
+    /// Highest MISSION_ITEM_REACHED seq seen.
+    pub reached: Option<u16>,
+    /// Last EXTENDED_SYS_STATE landed state (1 on ground, 2 in air, 3 take-off, 4 landing).
+    pub landed_state: Option<u8>,
 }
 
 /// A UDP ground station bound to 127.0.0.1.
@@ -73,6 +84,7 @@ pub struct Gcs {
     vehicle: SocketAddr,
     sequence: u8,
     telemetry: Telemetry,
+    vehicle_system_id: u8,
 }
 
 impl Gcs {
@@ -85,6 +97,7 @@ impl Gcs {
             vehicle,
             sequence: 0,
             telemetry: Telemetry::default(),
+            vehicle_system_id: 0,
         })
     }
 
@@ -134,7 +147,11 @@ impl Gcs {
             match self.socket.recv_from(&mut buf) {
                 Ok((n, _)) => {
                     for inbound in decode_datagram(&buf[..n]) {
-                        if let Inbound::Message(_, m) = inbound {
+                        if let Inbound::Message(h, m) = inbound {
+                            if matches!(&m, MavMessage::HEARTBEAT(hb) if hb.mavtype != MavType::MAV_TYPE_GCS)
+                            {
+                                self.vehicle_system_id = h.system_id as u8;
+                            }
                             self.observe(&m);
                             out.push(m);
                         }
@@ -156,19 +173,31 @@ impl Gcs {
     fn observe(&mut self, m: &MavMessage) {
         let t = &mut self.telemetry;
         match m {
-            MavMessage::HEARTBEAT(h) => {
+            MavMessage::HEARTBEAT(h) if h.mavtype != MavType::MAV_TYPE_GCS => {
                 t.armed = Some(
                     h.base_mode
                         .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
                 );
                 t.custom_mode = Some(h.custom_mode);
                 t.heartbeats += 1;
+                t.system_id = Some(self.vehicle_system_id);
             }
             MavMessage::LOCAL_POSITION_NED(p) => {
-                t.time_boot_ms = Some(p.time_boot_ms);
+                t.time_boot_ms = Some(t.time_boot_ms.unwrap_or(0).max(p.time_boot_ms));
                 t.pos_ned_m = Some([p.x, p.y, p.z]);
             }
-            MavMessage::ATTITUDE(a) => t.attitude_rad = Some([a.roll, a.pitch, a.yaw]),
+            MavMessage::ATTITUDE(a) => {
+                t.time_boot_ms = Some(t.time_boot_ms.unwrap_or(0).max(a.time_boot_ms));
+                t.attitude_rad = Some([a.roll, a.pitch, a.yaw]);
+            }
+            MavMessage::HOME_POSITION(h) => t.home_alt_amsl_m = Some(f64::from(h.altitude) * 1e-3),
+            MavMessage::MISSION_CURRENT(m) => {
+                t.mission = Some((m.seq, m.total, m.mission_state as u8));
+            }
+            MavMessage::MISSION_ITEM_REACHED(r) => {
+                t.reached = Some(t.reached.map_or(r.seq, |s| s.max(r.seq)));
+            }
+            MavMessage::EXTENDED_SYS_STATE(e) => t.landed_state = Some(e.landed_state as u8),
             _ => {}
         }
     }
@@ -186,7 +215,7 @@ impl Gcs {
                 param6: params[5],
                 param7: params[6],
                 command,
-                target_system: 1,
+                target_system: self.vehicle_system_id,
                 target_component: 1,
                 confirmation: confirmation as u8,
             }))?;
@@ -242,6 +271,64 @@ impl Gcs {
     }
 }
 
+impl Gcs {
+    /// Ask for `message_id` at `rate_hz` of wall time (SET_MESSAGE_INTERVAL).
+    pub fn set_rate(&mut self, message_id: u32, rate_hz: f32) -> Result<(), GcsError> {
+        self.command_accepted(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [message_id as f32, 1e6 / rate_hz, 0.0, 0.0, 0.0, 0.0, 0.0],
+        )
+    }
+
+    /// Upload a mission (MISSION_COUNT, then a MISSION_ITEM_INT for each MISSION_REQUEST_INT
+    /// or MISSION_REQUEST, until the MISSION_ACK); returns the ACK's result.
+    pub fn upload_mission(
+        &mut self,
+        items: &[autopilot::mission::Item],
+        wall_cap: Duration,
+    ) -> Result<MavMissionResult, GcsError> {
+        use autopilot::mission::PlanKind;
+        let target = (self.vehicle_system_id, 1u8);
+        let count = MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: items.len() as u16,
+            target_system: target.0,
+            target_component: target.1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            opaque_id: 0,
+        });
+        self.send(&count)?;
+        let deadline = Instant::now() + wall_cap;
+        let mut last_progress = Instant::now();
+        while Instant::now() < deadline {
+            for m in self.poll(Duration::from_millis(20))? {
+                let seq = match &m {
+                    MavMessage::MISSION_REQUEST_INT(r) => Some(r.seq),
+                    #[allow(deprecated)]
+                    MavMessage::MISSION_REQUEST(r) => Some(r.seq),
+                    MavMessage::MISSION_ACK(a) => return Ok(a.mavtype),
+                    _ => None,
+                };
+                if let Some(seq) = seq
+                    && let Some(item) = items.get(usize::from(seq))
+                {
+                    last_progress = Instant::now();
+                    let msg = MavMessage::MISSION_ITEM_INT(item.to_int(PlanKind::Mission, target));
+                    self.send(&msg)?;
+                }
+            }
+            // MAVSDK resends MISSION_COUNT when nothing comes back.
+            if last_progress.elapsed() > Duration::from_millis(500) {
+                last_progress = Instant::now();
+                self.send(&count)?;
+            }
+        }
+        Err(GcsError::Timeout {
+            what: "MISSION_ACK".into(),
+            wall_s: wall_cap.as_secs_f64(),
+        })
+    }
+}
+
 /// NaN for the parameters a command leaves at their default.
 pub const UNSET: f32 = f32::NAN;
 
@@ -250,9 +337,10 @@ pub fn arm_params(arm: bool) -> [f32; 7] {
     [if arm { 1.0 } else { 0.0 }, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 }
 
-/// NAV_TAKEOFF to `altitude_m` above the take-off point (param7).
-pub fn takeoff_params(altitude_m: f32) -> [f32; 7] {
-    [0.0, 0.0, 0.0, UNSET, UNSET, UNSET, altitude_m]
+/// NAV_TAKEOFF to `altitude_amsl_m` (param7 is the altitude above mean sea level, as in
+/// PX4; NaN = MIS_TAKEOFF_ALT above home).
+pub fn takeoff_params(altitude_amsl_m: f32) -> [f32; 7] {
+    [0.0, 0.0, 0.0, UNSET, UNSET, UNSET, altitude_amsl_m]
 }
 
 /// NAV_LAND where the vehicle is.

@@ -66,22 +66,53 @@ fn round_trip(msgs: &[MavMessage], sequence: &mut u8, buf: &mut Vec<u8>) -> Vec<
 
 /// Fly `spec` and return every step.
 pub fn fly(spec: &InProcessSpec) -> Result<Vec<LockstepRecord>, WorldError> {
-    let mut world = World::new(spec.world.clone())?;
-    let mut stack = FlightStack::new(spec.stack.clone());
     let mut script = AutoPilotScript::new(spec.flight);
+    let exit_after_landing = spec.exit_after_landing;
+    let duration = spec.duration_s;
+    fly_with(
+        spec.world.clone(),
+        spec.stack.clone(),
+        spec.max_steps,
+        |t_s, stack, status| {
+            if let Some(status) = status {
+                if duration.is_some_and(|d| t_s >= d) {
+                    return false;
+                }
+                if exit_after_landing && script.is_done() && !status.phase.is_armed() {
+                    return false;
+                }
+                return true;
+            }
+            for cmd in script.due(t_s, stack.phase()) {
+                let _ = stack.command(cmd);
+            }
+            true
+        },
+    )
+}
+
+/// Fly with `hook` driving the stack: it is called before each step with `None` (to give
+/// commands at simulated time `t_s`) and after it with the step's status (return false to
+/// stop). At most `max_steps` steps.
+pub fn fly_with(
+    world: WorldConfig,
+    stack: StackConfig,
+    max_steps: u64,
+    mut hook: impl FnMut(f64, &mut FlightStack, Option<&Status>) -> bool,
+) -> Result<Vec<LockstepRecord>, WorldError> {
+    let mut world = World::new(world)?;
+    let mut stack = FlightStack::new(stack);
     let mut assembler = FrameAssembler::new();
     let mut records = Vec::new();
     let (mut sim_seq, mut ap_seq) = (0u8, 0u8);
     let mut buf = Vec::with_capacity(512);
     let mut out = world.initial_output();
-    for _ in 0..spec.max_steps {
+    for _ in 0..max_steps {
         let mut answer = None;
         for msg in round_trip(&sensor_messages(&out), &mut sim_seq, &mut buf) {
             if let Assembled::Frame(frame) = assembler.push(&msg) {
                 let now_us = frame.time_us;
-                for cmd in script.due(now_us as f64 * 1e-6, stack.phase()) {
-                    let _ = stack.command(cmd);
-                }
+                hook(now_us as f64 * 1e-6, &mut stack, None);
                 answer = Some(stack.step(&frame, now_us));
             }
         }
@@ -108,11 +139,7 @@ pub fn fly(spec: &InProcessSpec) -> Result<Vec<LockstepRecord>, WorldError> {
             pos_ned_m: world.truth().pos_ned_m.into(),
             status: output.status,
         });
-        let t_s = time_us as f64 * 1e-6;
-        if spec.duration_s.is_some_and(|d| t_s >= d) {
-            break;
-        }
-        if spec.exit_after_landing && script.is_done() && !output.status.phase.is_armed() {
+        if !hook(time_us as f64 * 1e-6, &mut stack, Some(&output.status)) {
             break;
         }
     }

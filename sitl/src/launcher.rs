@@ -76,8 +76,10 @@ pub fn free_instance() -> Result<u16, LaunchError> {
     static CALLS: std::sync::atomic::AtomicU16 = std::sync::atomic::AtomicU16::new(0);
     let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let start = (std::process::id() % 1000) as u16;
-    for k in 0..1000u16 {
-        let i = 100 + (start + call.wrapping_mul(13) + k * 7) % 1000;
+    // Instances 100..=239: the system id 1 + i stays clear of MAVSDK's own 245 and of the
+    // ground stations' 255, and far from the instances people start by hand (0, 1, 2 …).
+    for k in 0..140u16 {
+        let i = 100 + (start + call.wrapping_mul(13) + k * 7) % 140;
         let tcp = TcpListener::bind(("127.0.0.1", 4560 + i));
         let udp = UdpSocket::bind(("127.0.0.1", 18570 + i));
         if tcp.is_ok() && udp.is_ok() {

@@ -14,11 +14,13 @@
 //! - [`fly`]: the hover flight over MAVLink; [`flight_log`]: reading the SITL logs back.
 //! - [`inprocess`]: the SITL lockstep loop (world + flight stack + MAVLink codec) in one
 //!   process, for determinism checks and fast runs.
+//! - [`scenario`]: the paper's §4.3 orbit and square as MAVLink missions.
 //! - [`bench`]: the lockstep real-time factor and the pacing error.
 
 pub mod bench;
 pub mod flight_log;
 pub mod fly;
+pub mod fly_mission;
 pub mod gcs;
 pub mod harness;
 pub mod inprocess;
@@ -27,5 +29,6 @@ pub mod metrics;
 pub mod paper;
 pub mod paths;
 pub mod report;
+pub mod scenario;
 pub mod scenarios;
 pub mod trace;

@@ -122,6 +122,15 @@ fn parse_speed(s: &str) -> Result<Speed> {
 struct UpArgs {
     #[command(flatten)]
     pair: PairArgs,
+    /// Where the autopilot's GCS link sends unprompted (default 127.0.0.1:14550).
+    #[arg(long)]
+    gcs_remote: Option<std::net::SocketAddr>,
+    /// Autopilot parameter file (loaded if present, saved on every change).
+    #[arg(long)]
+    params: Option<PathBuf>,
+    /// Stop both after this many simulated seconds.
+    #[arg(long)]
+    duration: Option<f64>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -137,15 +146,22 @@ struct FlyArgs {
     /// Hold time at altitude, simulated s.
     #[arg(long, default_value_t = 10.0)]
     hold: f64,
-    /// Folder for the autopilot and simulator logs.
+    /// Folder for the autopilot and simulator logs (and the figures).
     #[arg(long, default_value = "out/fly")]
     out: PathBuf,
+    /// Print the report of an orbit or square flight as one JSON object.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
 enum FlightArg {
     /// Take off to the altitude, hold, land, disarm.
     Hover,
+    /// The paper's orbit mission (radius 0.5 m clockwise at 1 m), uploaded over MAVLink.
+    Orbit,
+    /// The paper's waypoint square (1.5 m × 1.5 m at 1 m), uploaded over MAVLink.
+    Square,
 }
 
 #[derive(clap::Args, Debug)]
@@ -167,15 +183,34 @@ struct BenchArgs {
 fn up(cfg: &Path, args: &UpArgs) -> Result<()> {
     let mut o = args.pair.options(cfg, Some(0), "1")?;
     o.show_output = true;
+    o.gcs_remote = args.gcs_remote;
+    if let Some(p) = &args.params {
+        o.autopilot_args.push("--params".into());
+        o.autopilot_args.push(
+            std::path::absolute(p)
+                .unwrap_or(p.clone())
+                .display()
+                .to_string(),
+        );
+    }
+    if let Some(d) = args.duration {
+        o.autopilot_args.push("--duration".into());
+        o.autopilot_args.push(d.to_string());
+    }
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     #[cfg(unix)]
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, stop.clone()).context("installing the Ctrl-C handler")?;
     }
     eprintln!(
-        "sitl up: simulator on tcp:{}, autopilot GCS link on udp:{} (sends to 127.0.0.1:14550); Ctrl-C stops both",
+        "sitl up: simulator on tcp:{}, autopilot system {} with its GCS link on udp:{} (sends to {}) and its API link on udp:127.0.0.1:{} (sends to 127.0.0.1:{}); Ctrl-C stops both",
         o.sim_addr(),
-        o.gcs_addr()
+        o.instance + 1,
+        o.gcs_addr(),
+        o.gcs_remote
+            .map_or("127.0.0.1:14550".to_string(), |a| a.to_string()),
+        14580 + o.instance,
+        14540 + o.instance,
     );
     let mut sitl = Sitl::start(o)?;
     loop {
@@ -193,8 +228,64 @@ fn up(cfg: &Path, args: &UpArgs) -> Result<()> {
     }
 }
 
+fn fly_scenario(cfg: &Path, args: &FlyArgs, s: sitl::scenario::Scenario) -> Result<()> {
+    let o = args.pair.options(cfg, None, "max")?;
+    let stack = autopilot::flight::stack::StackConfig::load(&cfg.join("autopilot/mambo.toml"))?;
+    let out = args.out.join(s.name());
+    let r = sitl::fly_mission::fly_mission(s, o, &stack.home, &out, 300.0)?;
+    if args.json {
+        let v = serde_json::json!({
+            "scenario": r.scenario,
+            "iae": r.iae,
+            "paper_table5": r.paper_table5,
+            "mission_finished": r.mission_finished,
+            "landed": r.landed,
+        });
+        println!("{v}");
+        return Ok(());
+    }
+    println!(
+        "{}: mission uploaded over MAVLink and flown in {:.1} s (simulated, {:.0}x real time)",
+        r.scenario, r.flight_s, r.real_time_factor
+    );
+    println!(
+        "  mission finished: {}, landed and disarmed: {}",
+        r.mission_finished, r.landed
+    );
+    if let Some(rms) = r.radius_error_rms_m {
+        println!(
+            "  orbit radius error once on the circle: RMS {:.1} mm",
+            rms * 1e3
+        );
+    }
+    if let Some(c) = &r.corner_distances_m {
+        let txt: Vec<String> = c.iter().map(|d| format!("{:.0} mm", d * 1e3)).collect();
+        println!("  closest approach to the corners: {}", txt.join(", "));
+    }
+    println!("  IAE        x        y        z      roll     pitch      yaw");
+    let row = |name: &str, i: &sitl::fly_mission::Iae| {
+        println!(
+            "  {name:<7}{:>8.4} {:>8.4} {:>8.4} {:>9.5} {:>9.5} {:>9.5}",
+            i.x, i.y, i.z, i.roll, i.pitch, i.yaw
+        )
+    };
+    row("ours", &r.iae);
+    row("Table 5", &r.paper_table5);
+    for f in &r.figures {
+        println!("  wrote {}", f.display());
+    }
+    Ok(())
+}
+
 fn fly(cfg: &Path, args: &FlyArgs) -> Result<()> {
-    let FlightArg::Hover = args.flight;
+    let scenario = match args.flight {
+        FlightArg::Hover => None,
+        FlightArg::Orbit => Some(sitl::scenario::Scenario::Orbit),
+        FlightArg::Square => Some(sitl::scenario::Scenario::Square),
+    };
+    if let Some(s) = scenario {
+        return fly_scenario(cfg, args, s);
+    }
     if !(args.altitude.is_finite() && args.altitude > 0.0 && args.altitude <= 10.0) {
         bail!(UsageError(format!(
             "--altitude {}: must be within (0, 10] m",

@@ -119,6 +119,8 @@ pub struct Status {
     pub reference: Option<PositionReference>,
     /// U1..U4 of the control law this step (zeros on the ground).
     pub u: [f64; 4],
+    /// The attitude reference of this step (φd, θd of Eq. 12, ψd), rad; None on the ground.
+    pub att_ref_rad: Option<[f64; 3]>,
     /// True when the mixer could not meet U within the rotor limits.
     pub saturated: bool,
     /// The battery estimate.
@@ -276,13 +278,19 @@ impl FlightStack {
                 self.config.nominal,
             );
         }
-        let (motor_cmd, u, reference, saturated) = match policy {
-            MotorPolicy::Off => ([0.0; 4], [0.0; 4], None, false),
-            MotorPolicy::Idle => ([self.idle_cmd; 4], [0.0; 4], None, false),
+        let (motor_cmd, u, reference, saturated, att_ref_rad) = match policy {
+            MotorPolicy::Off => ([0.0; 4], [0.0; 4], None, false, None),
+            MotorPolicy::Idle => ([self.idle_cmd; 4], [0.0; 4], None, false, None),
             MotorPolicy::Fly(r) => {
                 let out = self.controller.update(&estimate.state, &r, dt);
                 let m = self.mixer.mix(out.u);
-                (m.motor_cmd, out.u, Some(r), m.saturated)
+                (
+                    m.motor_cmd,
+                    out.u,
+                    Some(r),
+                    m.saturated,
+                    Some(out.att_ref_rad),
+                )
             }
         };
         self.battery
@@ -294,6 +302,7 @@ impl FlightStack {
             estimate,
             reference,
             u,
+            att_ref_rad,
             saturated,
             battery: self.battery.state(),
         };

@@ -110,7 +110,7 @@ pub struct FlightLog {
 pub const LOG_HEADER: &str = "time_us,phase,est_n_m,est_e_m,est_d_m,est_vn_m_s,est_ve_m_s,est_vd_m_s,\
 est_roll_rad,est_pitch_rad,est_yaw_rad,ref_n_m,ref_e_m,ref_d_m,u1_n,u2_n,u3_n,u4_n_m,\
 m1,m2,m3,m4,truth_n_m,truth_e_m,truth_d_m,truth_roll_rad,truth_pitch_rad,truth_yaw_rad,\
-est_pos_err_m";
+est_pos_err_m,ref_roll_rad,ref_pitch_rad,ref_yaw_rad,mode";
 
 impl FlightLog {
     /// Create (truncate) the log at `path`.
@@ -151,9 +151,11 @@ impl FlightLog {
             .chain(&tp)
             .chain(&ta)
             .chain(std::iter::once(&err))
+            .chain(&s.att_ref_rad.unwrap_or([f64::NAN; 3]))
         {
             let _ = write!(line, ",{v:?}");
         }
+        let _ = write!(line, ",{:?}", s.mode);
         writeln!(self.out, "{line}")
     }
 

@@ -191,6 +191,7 @@ pub fn lock(stack: &Mutex<FlightStack>) -> std::sync::MutexGuard<'_, FlightStack
 mod tests {
     use super::*;
 
+    #[allow(deprecated)]
     fn ping(seq: u32) -> MavMessage {
         MavMessage::PING(mavlink::dialects::common::PING_DATA {
             time_usec: 0,
