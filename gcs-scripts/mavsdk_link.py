@@ -1,0 +1,62 @@
+"""MAVSDK 4.1.0 (native binding) connection and waiting helpers shared by fly_*.py.
+
+MAVSDK 4 is not the old gRPC MAVSDK-Python: `System()` cannot be built directly; the
+ground station is `Mavsdk(Configuration.create_with_component_type(GROUND_STATION))` and
+the vehicle comes from `first_autopilot(timeout)`. The autopilot's API link sends to
+127.0.0.1:(14540 + instance), so the URL is `udpin://127.0.0.1:14540` for instance 0.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Callable
+
+from mavsdk import ComponentType, Configuration, ConnectionResult, LogLevel, Mavsdk
+from mavsdk import log_subscribe
+
+DEFAULT_URL = "udpin://127.0.0.1:14540"
+
+
+class FlightError(Exception):
+    """A step of a flight did not happen in time."""
+
+
+def quiet_mavsdk_logs(min_level: LogLevel = LogLevel.WARN) -> None:
+    """Drop MAVSDK's own log lines below `min_level` (it prints DEBUG/INFO by default)."""
+    def handler(level, message, file, line):
+        if level >= min_level:
+            print(f"mavsdk [{level.name}] {message}", file=sys.stderr)
+        return True
+    log_subscribe(handler)
+
+
+def connect(url: str = DEFAULT_URL, timeout: float = 15.0):
+    """(mavsdk, system) once an autopilot is seen on `url`. Call mavsdk.destroy() at the end."""
+    mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    result = mavsdk.add_any_connection(url)
+    if result != ConnectionResult.SUCCESS:
+        mavsdk.destroy()
+        raise FlightError(f"add_any_connection({url}) failed: {ConnectionResult(result).name}")
+    system = mavsdk.first_autopilot(timeout)
+    if system is None:
+        mavsdk.destroy()
+        raise FlightError(f"no autopilot on {url} within {timeout} s")
+    return mavsdk, system
+
+
+def wait_for(what: str, predicate: Callable[[], bool], timeout: float,
+             period: float = 0.05, progress: Callable[[], None] | None = None,
+             progress_every: float = 1.0) -> float:
+    """Poll `predicate` until true; seconds waited. Raises FlightError after `timeout`."""
+    t0 = time.monotonic()
+    last = t0
+    while not predicate():
+        now = time.monotonic()
+        if now - t0 > timeout:
+            raise FlightError(f"timed out after {timeout} s waiting for {what}")
+        if progress and now - last >= progress_every:
+            progress()
+            last = now
+        time.sleep(period)
+    return time.monotonic() - t0

@@ -1,0 +1,163 @@
+"""The mission protocol over the wire with pymavlink (upload_mission.py's functions)."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+
+import pytest
+
+from conftest import mission_path
+import upload_mission as um
+
+mavlink = um.mavlink
+
+
+def _assert_same(sent, got, legacy):
+    diff = um.differences(sent, got, legacy)
+    assert not diff, "\n".join(diff)
+
+
+@pytest.mark.parametrize("legacy", [True, False], ids=["MISSION_ITEM", "MISSION_ITEM_INT"])
+def test_square_uploads_and_reads_back_field_by_field(sitl, legacy):
+    items = um.load_mission(mission_path("square.waypoints"))
+    assert len(items) == 7 and items[0].command == 22
+    requests = []
+    um.upload(sitl.mav, items, legacy=legacy, timeout=10,
+              progress=lambda seq, n: requests.append(seq))
+    assert sorted(set(requests)) == list(range(len(items)))
+    got = um.download(sitl.mav, legacy=legacy, timeout=10)
+    assert len(got) == 7
+    _assert_same(items, got, legacy)
+    if legacy:
+        # float32-exact: the latitude came back as the float32 we sent, not via 1e7 ints.
+        sent = um.as_sent(items, True)
+        assert all(g.x == s.x and g.y == s.y for g, s in zip(got, sent))
+    else:
+        assert [g.int_xy() for g in got] == [s.int_xy() for s in items]
+
+
+def test_plan_file_uploads_the_same_square(sitl):
+    plan = um.load_mission(mission_path("square.plan"))
+    wpl = um.load_mission(mission_path("square.waypoints"))
+    _assert_same(wpl, plan, False)
+    um.upload(sitl.mav, plan, timeout=10)
+    _assert_same(plan, um.download(sitl.mav, timeout=10), False)
+
+
+def test_hundred_items_download_equal_to_the_upload(sitl):
+    items = um.load_mission(mission_path("hundred.waypoints"))
+    assert len(items) == 100
+    um.upload(sitl.mav, items, timeout=20)
+    got = um.download(sitl.mav, timeout=20)
+    assert len(got) == 100
+    _assert_same(items, got, False)
+
+
+def _wait_upload_abandoned(mav, timeout):
+    """Messages from the autopilot until it has been silent on the mission protocol for 1 s."""
+    seen, last = [], time.monotonic()
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and time.monotonic() - last < 1.0:
+        m = mav.recv_match(type=["MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"],
+                           blocking=True, timeout=0.2)
+        if m is not None:
+            seen.append((time.monotonic(), m))
+            last = time.monotonic()
+    return seen
+
+
+def test_interrupted_upload_leaves_the_previous_mission(sitl):
+    mav = sitl.mav
+    square = um.load_mission(mission_path("square.waypoints"))
+    um.upload(mav, square, timeout=10)
+    other = um.load_mission(mission_path("hundred.waypoints"))[:10]
+    mav.mav.mission_count_send(mav.target_system, mav.target_component, len(other), 0)
+    answered = 0
+    t0 = time.monotonic()
+    while answered < len(other) // 2 and time.monotonic() - t0 < 5:
+        m = um._recv(mav, ["MISSION_REQUEST_INT", "MISSION_REQUEST"], t0 + 5, 1.0)
+        assert m is not None, "no MISSION_REQUEST_INT after MISSION_COUNT"
+        um.send_item(mav, other[m.seq], legacy=False)
+        answered += 1
+    silent_from = time.monotonic()
+    seen = _wait_upload_abandoned(mav, 5.0)
+    rerequests = [m for _, m in seen if m.get_type() != "MISSION_ACK"]
+    assert rerequests, "the autopilot never re-requested the missing item"
+    assert all(m.seq == len(other) // 2 for m in rerequests)
+    assert len(rerequests) <= 6
+    gave_up = (seen[-1][0] - silent_from) if seen else 0.0
+    assert 1.0 < gave_up < 3.0, f"gave up {gave_up:.2f} s after the uploader went silent"
+    acks = [m for _, m in seen if m.get_type() == "MISSION_ACK"]
+    assert all(a.type != mavlink.MAV_MISSION_ACCEPTED for a in acks)
+    got = um.download(mav, timeout=10)
+    _assert_same(square, got, False)
+
+
+BAD = [
+    ("unknown command 31999", dict(command=31999), False, mavlink.MAV_MISSION_UNSUPPORTED),
+    ("frame 10", dict(frame=10), False, mavlink.MAV_MISSION_UNSUPPORTED_FRAME),
+    ("NaN latitude", dict(x=float("nan")), True, mavlink.MAV_MISSION_INVALID_PARAM5_X),
+]
+
+
+@pytest.mark.parametrize("what,change,legacy,code", BAD, ids=[b[0] for b in BAD])
+def test_bad_item_is_refused_with_its_code_and_the_mission_kept(sitl, what, change, legacy, code):
+    square = um.load_mission(mission_path("square.waypoints"))
+    um.upload(sitl.mav, square, timeout=10)
+    bad = list(square)
+    bad[2] = replace(bad[2], **change)
+    with pytest.raises(um.MissionRefused) as err:
+        um.upload(sitl.mav, bad, legacy=legacy, timeout=10)
+    assert err.value.result == code, f"{what}: got {err.value.name}, want {um.result_name(code)}"
+    _assert_same(square, um.download(sitl.mav, timeout=10), False)
+
+
+def test_count_5000_is_no_space_and_the_mission_kept(sitl):
+    mav = sitl.mav
+    square = um.load_mission(mission_path("square.waypoints"))
+    um.upload(mav, square, timeout=10)
+    mav.mav.mission_count_send(mav.target_system, mav.target_component, 5000, 0)
+    m = um._recv(mav, ["MISSION_ACK", "MISSION_REQUEST_INT", "MISSION_REQUEST"],
+                 time.monotonic() + 5, 5)
+    assert m is not None, "no answer to MISSION_COUNT 5000"
+    assert m.get_type() == "MISSION_ACK", f"expected MISSION_ACK, got {m}"
+    assert m.type == mavlink.MAV_MISSION_NO_SPACE, um.result_name(m.type)
+    _assert_same(square, um.download(mav, timeout=10), False)
+
+
+def test_cli_reports_the_refusal_name_and_exits_nonzero(sitl, tmp_path):
+    import subprocess
+    import sys
+    bad = um.load_mission(mission_path("square.waypoints"))
+    bad[1] = replace(bad[1], command=31999)
+    path = tmp_path / "bad.waypoints"
+    path.write_text(um.format_wpl(bad))
+    sitl.disconnect()
+    done = subprocess.run([sys.executable, um.__file__, str(path), "--connect", sitl.gcs_url,
+                           "--timeout", "10"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 1, done.stdout + done.stderr
+    assert "MAV_MISSION_UNSUPPORTED" in done.stderr
+    good = subprocess.run([sys.executable, um.__file__, mission_path("square.waypoints"),
+                           "--connect", sitl.gcs_url, "--readback", "--legacy"],
+                          capture_output=True, text=True, timeout=60)
+    assert good.returncode == 0, good.stdout + good.stderr
+    assert "readback: 7 items, identical" in good.stdout
+
+
+def test_wpl_round_trip_and_nan_formatting():
+    items = um.load_mission(mission_path("orbit.waypoints"))
+    assert [i.command for i in items] == [22, 18, 21]
+    assert items[1].param3 == 0.5 and items[1].param1 == 6.0
+    again = um.load_wpl(um.format_wpl(items))
+    _assert_same(items, again, True)
+    assert math.isnan(items[0].param4)
+
+
+def test_shipped_missions_are_the_generators_output():
+    import make_missions
+    assert make_missions.main(["--check", "--out", mission_path("")]) == 0
+    for name in ("orbit.waypoints", "square.waypoints", "hundred.waypoints", "square.plan"):
+        first = um.load_mission(mission_path(name))[0]
+        assert first.command == 22 and first.seq == 0, f"{name}: line 0 must be NAV_TAKEOFF"
