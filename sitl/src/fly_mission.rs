@@ -162,7 +162,7 @@ fn drive(
         return Err(FlyError::Ended(format!("autopilot exited early: {status}")));
     }
     let finished = t.mission.is_some_and(|m| m.2 == MISSION_STATE_COMPLETE);
-    let landed = t.armed == Some(false) && t.landed_state.is_none_or(|l| l == 1);
+    let landed = t.armed == Some(false) && t.landed_state == Some(1);
     Ok((
         finished,
         landed,
@@ -256,7 +256,10 @@ fn analyse(s: Scenario, ap_log: &Path, sim_log: &Path) -> Result<MissionReport, 
             let phase = ap.text("phase")?;
             let errs: Vec<f64> = (0..tn.len())
                 .filter(|&i| phase[i] == "Track" && phases[i] == "Mission" && td[i] < -0.5)
-                .map(|i| tn[i].hypot(te[i]) - scenario::ORBIT_RADIUS_M)
+                .map(|i| {
+                    let [cn, ce] = scenario::ORBIT_CENTER_NE_M;
+                    (tn[i] - cn).hypot(te[i] - ce) - scenario::ORBIT_RADIUS_M
+                })
                 .skip_while(|d| d.abs() > 0.05)
                 .collect();
             if !errs.is_empty() {

@@ -106,6 +106,11 @@ impl Gcs {
         Ok(self.socket.local_addr()?)
     }
 
+    /// The socket (to read raw datagrams beside the GCS).
+    pub fn socket(&self) -> &UdpSocket {
+        &self.socket
+    }
+
     /// The latest telemetry.
     pub fn telemetry(&self) -> Telemetry {
         self.telemetry

@@ -33,7 +33,7 @@ pub enum LaunchError {
         source: std::io::Error,
     },
     /// No free instance number was found.
-    #[error("no free instance number (TCP 4560+i and UDP 18570+i all taken)")]
+    #[error("no free instance number (TCP 4560+i, UDP 18570+i, 14580+i and 14540+i all taken)")]
     NoFreeInstance,
     /// Waiting on a process failed.
     #[error("waiting for {name}: {source}")]
@@ -76,13 +76,17 @@ pub fn free_instance() -> Result<u16, LaunchError> {
     static CALLS: std::sync::atomic::AtomicU16 = std::sync::atomic::AtomicU16::new(0);
     let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let start = (std::process::id() % 1000) as u16;
-    // Instances 100..=239: the system id 1 + i stays clear of MAVSDK's own 245 and of the
+    // Instances 100..=139: the system id 1 + i stays clear of MAVSDK's own 245 and of the
     // ground stations' 255, and far from the instances people start by hand (0, 1, 2 …).
-    for k in 0..140u16 {
-        let i = 100 + (start + call.wrapping_mul(13) + k * 7) % 140;
+    // The API link binds 14580 + i and sends to 14540 + i, so instances 40 apart would
+    // cross: a range 40 wide never holds two such.
+    for k in 0..40u16 {
+        let i = 100 + (start + call.wrapping_mul(13) + k * 7) % 40;
         let tcp = TcpListener::bind(("127.0.0.1", 4560 + i));
         let udp = UdpSocket::bind(("127.0.0.1", 18570 + i));
-        if tcp.is_ok() && udp.is_ok() {
+        let api = UdpSocket::bind(("127.0.0.1", 14580 + i));
+        let api_remote = UdpSocket::bind(("127.0.0.1", 14540 + i));
+        if tcp.is_ok() && udp.is_ok() && api.is_ok() && api_remote.is_ok() {
             return Ok(i);
         }
     }

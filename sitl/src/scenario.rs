@@ -42,6 +42,10 @@ impl Scenario {
 pub const ALTITUDE_M: f64 = 1.0;
 /// Orbit radius, m (clockwise).
 pub const ORBIT_RADIUS_M: f64 = 0.5;
+/// The orbit's centre, NED metres from home: 0.5 m north, so that the circle passes
+/// through the take-off point and the follower starts on it (the spec's default centre is
+/// the take-off point itself [E]; gcs-scripts/fly_orbit.py flies the same circle).
+pub const ORBIT_CENTER_NE_M: [f64; 2] = [0.5, 0.0];
 /// Turns of the orbit: about 50 s at the follower's speed.
 pub const ORBIT_TURNS: f64 = 3.5;
 /// Square side, m.
@@ -107,7 +111,7 @@ pub fn mission(s: Scenario, h: &HomeConfig) -> Vec<Item> {
     ];
     match s {
         Scenario::Orbit => {
-            let (lat, lon) = geo(0.0, 0.0);
+            let (lat, lon) = geo(ORBIT_CENTER_NE_M[0], ORBIT_CENTER_NE_M[1]);
             items.push(item(
                 2,
                 rel,

@@ -21,6 +21,12 @@ fn horizontal(r: &LockstepRecord) -> [f64; 2] {
     [r.pos_ned_m[0], r.pos_ned_m[1]]
 }
 
+/// Horizontal position relative to the orbit's centre.
+fn from_centre(r: &LockstepRecord) -> [f64; 2] {
+    let [cn, ce] = scenario::ORBIT_CENTER_NE_M;
+    [r.pos_ned_m[0] - cn, r.pos_ned_m[1] - ce]
+}
+
 #[test]
 fn the_orbit_keeps_its_half_metre_radius_and_lands() {
     let (world, stack) = config();
@@ -40,14 +46,14 @@ fn the_orbit_keeps_its_half_metre_radius_and_lands() {
     let first_on = orbiting
         .iter()
         .position(|r| {
-            let [n, e] = horizontal(r);
+            let [n, e] = from_centre(r);
             (n.hypot(e) - 0.5).abs() < 0.05
         })
         .expect("reaches the circle");
     let errs: Vec<f64> = orbiting[first_on..]
         .iter()
         .map(|r| {
-            let [n, e] = horizontal(r);
+            let [n, e] = from_centre(r);
             n.hypot(e) - 0.5
         })
         .collect();

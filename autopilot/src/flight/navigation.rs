@@ -13,6 +13,9 @@ pub struct GuidanceConfig {
     pub orbit_lookahead_m: f64,
     /// Orbit follower MinOrbitRadius, m (must be ≤ 0.5 m or the paper's orbit grows).
     pub min_orbit_radius_m: f64,
+    /// Gain of the integral of the orbit's radius error that trims the radius given to the
+    /// follower, 1/s (0 = the follower alone, as in the paper).
+    pub orbit_radius_trim_gain_1_s: f64,
     /// Waypoint follower lookahead distance, m (the paper's 0.2 m).
     pub waypoint_lookahead_m: f64,
     /// MinLookaheadDistance of both followers, m.
@@ -36,6 +39,7 @@ impl Default for GuidanceConfig {
         Self {
             orbit_lookahead_m: 0.195,
             min_orbit_radius_m: 0.1,
+            orbit_radius_trim_gain_1_s: 0.5,
             waypoint_lookahead_m: 0.2,
             min_lookahead_m: 0.1,
             transition_radius_m: 0.2,
@@ -54,6 +58,12 @@ impl GuidanceConfig {
         let v = Validator::new(path);
         v.positive("guidance.orbit_lookahead_m", self.orbit_lookahead_m)?;
         v.positive("guidance.min_orbit_radius_m", self.min_orbit_radius_m)?;
+        v.within(
+            "guidance.orbit_radius_trim_gain_1_s",
+            self.orbit_radius_trim_gain_1_s,
+            0.0,
+            10.0,
+        )?;
         v.positive("guidance.waypoint_lookahead_m", self.waypoint_lookahead_m)?;
         v.positive("guidance.min_lookahead_m", self.min_lookahead_m)?;
         v.positive("guidance.transition_radius_m", self.transition_radius_m)?;

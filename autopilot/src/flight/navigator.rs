@@ -231,6 +231,8 @@ pub struct Navigator {
     home_ned_m: [f64; 3],
     now_s: f64,
     events: Vec<NavEvent>,
+    /// Orbit radius correction from the integral of the radius error, m.
+    radius_trim_m: f64,
 }
 
 /// At most this many events wait to be taken (older ones are dropped first).
@@ -253,6 +255,7 @@ impl Navigator {
             home_ned_m: [0.0; 3],
             now_s: 0.0,
             events: Vec::new(),
+            radius_trim_m: 0.0,
         }
     }
 
@@ -576,6 +579,7 @@ impl Navigator {
             return Err(Refusal::BadParameter);
         }
         self.orbit.reset_turns();
+        self.radius_trim_m = 0.0;
         self.stage = Stage::Orbit {
             center,
             radius_m: req.radius_m,
@@ -697,6 +701,7 @@ impl Navigator {
             } => {
                 self.begin_guiding(commander, state);
                 self.orbit.reset_turns();
+                self.radius_trim_m = 0.0;
                 self.stage = Stage::Orbit {
                     center: center_ned_m,
                     radius_m,
@@ -898,6 +903,18 @@ impl Navigator {
                 } else {
                     TurnDirection::CounterClockwise
                 };
+                // The lookahead point chases the vehicle round the circle, so the vehicle
+                // flies a steady circle that is off by the chord geometry (inwards,
+                // √(R² − L²)) and by the error its position loop needs for the centripetal
+                // acceleration (outwards). An integral of the estimated radius error trims
+                // the radius given to the follower until the flown radius is R.
+                let d = (state.pos_ned_m[0] - center[0]).hypot(state.pos_ned_m[1] - center[1]);
+                let limit = 0.5 * radius_m;
+                if (d - radius_m).abs() < 0.5 * radius_m {
+                    self.radius_trim_m = (self.radius_trim_m
+                        + self.config.orbit_radius_trim_gain_1_s * (d - radius_m) * dt)
+                        .clamp(-limit, limit);
+                }
                 let out = self.orbit.update(
                     state.pos_ned_m,
                     course,
@@ -906,7 +923,15 @@ impl Navigator {
                     dir,
                     self.config.orbit_lookahead_m,
                 );
-                let r = self.step_carrot(out.lookahead_ned, dt);
+                // The trim moves the lookahead point radially (the follower keeps R, so its
+                // turn count is not reset).
+                let scale = (radius_m - self.radius_trim_m) / radius_m;
+                let lp = [
+                    center[0] + (out.lookahead_ned[0] - center[0]) * scale,
+                    center[1] + (out.lookahead_ned[1] - center[1]) * scale,
+                    out.lookahead_ned[2],
+                ];
+                let r = self.step_carrot(lp, dt);
                 self.track(commander, r);
                 if let Some(goal) = turns
                     && self.orbit.turns() >= goal

@@ -169,6 +169,7 @@ pub struct Service {
     next_heartbeat_ms: f64,
     last_heartbeat: Option<(Phase, Mode)>,
     last_home: Option<[f64; 3]>,
+    last_phase: Option<Phase>,
     last_mission: Option<(u16, u16, u32, u8)>,
     gcs_seen_ms: Option<f64>,
     link_lost: bool,
@@ -217,6 +218,7 @@ impl Service {
             next_heartbeat_ms: 0.0,
             last_heartbeat: None,
             last_home: None,
+            last_phase: None,
             last_mission: None,
             gcs_seen_ms: None,
             link_lost: false,
@@ -781,6 +783,12 @@ impl Service {
         if self.last_mission != Some(mission_key) {
             self.last_mission = Some(mission_key);
             forced.push(Stream::MissionCurrent);
+        }
+        // The landed state at once when it changes: MAVSDK's in_air() reads only this
+        // message, and asks for it at 1 Hz, less often than a fast simulation lands.
+        if self.last_phase != Some(snap.phase) {
+            self.last_phase = Some(snap.phase);
+            forced.push(Stream::ExtendedSysState);
         }
         if self.last_home != Some(snap.home_ned_m) {
             self.last_home = Some(snap.home_ned_m);

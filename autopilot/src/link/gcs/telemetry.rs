@@ -9,10 +9,10 @@ use mavlink::dialects::common::{
     ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, AUTOPILOT_VERSION_DATA, BATTERY_STATUS_DATA,
     EXTENDED_SYS_STATE_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA,
     LOCAL_POSITION_NED_DATA, MISSION_CURRENT_DATA, MISSION_ITEM_REACHED_DATA, MavAutopilot,
-    MavBatteryChargeState, MavBatteryFunction, MavBatteryType, MavLandedState, MavMessage,
-    MavModeFlag, MavProtocolCapability, MavSeverity, MavState, MavSysStatusSensor, MavType,
-    MavVtolState, MissionState as MavMissionState, NAMED_VALUE_FLOAT_DATA, STATUSTEXT_DATA,
-    SYS_STATUS_DATA,
+    MavBatteryChargeState, MavBatteryFault, MavBatteryFunction, MavBatteryMode, MavBatteryType,
+    MavLandedState, MavMessage, MavModeFlag, MavProtocolCapability, MavSeverity, MavState,
+    MavSysStatusSensor, MavSysStatusSensorExtended, MavType, MavVtolState,
+    MissionState as MavMissionState, NAMED_VALUE_FLOAT_DATA, STATUSTEXT_DATA, SYS_STATUS_DATA,
 };
 
 use crate::flight::commander::Phase;
@@ -165,7 +165,16 @@ pub fn sys_status(s: &Snapshot) -> MavMessage {
         voltage_battery: (b.voltage_v * 1000.0).clamp(0.0, 65534.0) as u16,
         current_battery: (b.current_a * 100.0).clamp(0.0, 32767.0) as i16,
         battery_remaining: (b.remaining * 100.0).round().clamp(0.0, 100.0) as i8,
-        ..SYS_STATUS_DATA::default()
+        drop_rate_comm: 0,
+        errors_comm: 0,
+        errors_count1: 0,
+        errors_count2: 0,
+        errors_count3: 0,
+        errors_count4: 0,
+        // The dialect's Default sets the first flag of bitmasks: no extended sensors.
+        onboard_control_sensors_present_extended: MavSysStatusSensorExtended::empty(),
+        onboard_control_sensors_enabled_extended: MavSysStatusSensorExtended::empty(),
+        onboard_control_sensors_health_extended: MavSysStatusSensorExtended::empty(),
     })
 }
 
@@ -311,7 +320,10 @@ pub fn battery_status(s: &Snapshot) -> MavMessage {
         battery_remaining: (b.remaining * 100.0).round().clamp(0.0, 100.0) as i8,
         time_remaining: 0,
         charge_state: MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_OK,
-        ..BATTERY_STATUS_DATA::default()
+        voltages_ext: [0; 4],
+        mode: MavBatteryMode::MAV_BATTERY_MODE_UNKNOWN,
+        // The dialect's Default sets the first flag of bitmasks: say "no fault" explicitly.
+        fault_bitmask: MavBatteryFault::empty(),
     })
 }
 
@@ -408,9 +420,17 @@ pub fn autopilot_version(system_id: u8) -> MavMessage {
     MavMessage::AUTOPILOT_VERSION(AUTOPILOT_VERSION_DATA {
         capabilities: caps,
         uid: 0x4d41_4d42_4f00_0000 | u64::from(system_id),
+        middleware_sw_version: 0,
+        os_sw_version: 0,
+        board_version: 0,
+        vendor_id: 0,
+        product_id: 0,
+        flight_custom_version: [0; 8],
+        middleware_custom_version: [0; 8],
+        os_custom_version: [0; 8],
+        uid2: [0; 18],
         // PX4 packs major.minor.patch.type; type 255 = release.
         flight_sw_version: (version << 8) | 0xff,
-        ..AUTOPILOT_VERSION_DATA::default()
     })
 }
 

@@ -1,0 +1,108 @@
+//! Telemetry rates at `--speed max`: each link streams at its configured wall-clock rates
+//! (PX4's "normal" table on the GCS link, "onboard" on the API link) within 20 %, however
+//! fast the simulation runs; SET_MESSAGE_INTERVAL changes a rate on its link only.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::collections::HashMap;
+use std::net::UdpSocket;
+use std::time::{Duration, Instant};
+
+use autopilot::link::gcs::telemetry::{LinkProfile, Stream};
+use autopilot::link::gcs::{Inbound, decode_datagram};
+use e2e::{gcs_for, options, out_dir, start};
+use mavlink::Message;
+use sitl::gcs::MavCmd;
+
+/// Count messages by id on `socket` for `window` of wall time.
+fn count(socket: &UdpSocket, window: Duration) -> HashMap<u32, u32> {
+    let mut n = HashMap::new();
+    let mut buf = [0u8; 4096];
+    let end = Instant::now() + window;
+    while Instant::now() < end {
+        if let Ok((len, _)) = socket.recv_from(&mut buf) {
+            for i in decode_datagram(&buf[..len]) {
+                if let Inbound::Message(_, m) = i {
+                    *n.entry(m.message_id()).or_insert(0) += 1;
+                }
+            }
+        }
+    }
+    n
+}
+
+fn check(name: &str, counts: &HashMap<u32, u32>, profile: LinkProfile, window_s: f64) {
+    for s in Stream::ALL {
+        let hz = profile.default_rate_hz(s);
+        if hz < 1.0 || s == Stream::Gains {
+            continue;
+        }
+        let got = f64::from(counts.get(&s.message_id()).copied().unwrap_or(0)) / window_s;
+        eprintln!("{name}: {s:?} {got:.1} Hz (configured {hz} Hz)");
+        assert!(
+            (got - hz).abs() <= 0.2 * hz,
+            "{name} {s:?}: {got:.1} Hz, configured {hz} Hz"
+        );
+    }
+    // The gains come as 24 NAMED_VALUE_FLOAT per period (4 values × 6 APID channels).
+    let hz = profile.default_rate_hz(Stream::Gains) * 24.0;
+    let got = f64::from(counts.get(&251).copied().unwrap_or(0)) / window_s;
+    eprintln!("{name}: gains {got:.1} msg/s (configured {hz})");
+    assert!(
+        (got - hz).abs() <= 0.2 * hz,
+        "{name} gains: {got:.1}/s, configured {hz}/s"
+    );
+}
+
+#[test]
+fn streams_keep_their_wall_clock_rates_at_full_simulation_speed() {
+    let dir = out_dir("telemetry");
+    let mut o = options(5, &dir);
+    let api = UdpSocket::bind(("127.0.0.1", 14540 + o.instance)).unwrap();
+    api.set_read_timeout(Some(Duration::from_millis(20)))
+        .unwrap();
+    let mut gcs = gcs_for(&mut o);
+    let _sitl = start(o);
+    gcs.heartbeat().unwrap();
+    gcs.wait_until("telemetry", Duration::from_secs(30), |t| {
+        t.time_boot_ms.is_some_and(|ms| ms > 1000) && t.system_id.is_some()
+    })
+    .unwrap();
+    // Count on both links at once, after draining what queued up while we waited.
+    let window = Duration::from_secs(4);
+    let gcs_socket = gcs.socket().try_clone().unwrap();
+    let api_thread = std::thread::spawn(move || {
+        let _ = count(&api, Duration::from_millis(500));
+        count(&api, window)
+    });
+    let _ = count(&gcs_socket, Duration::from_millis(500));
+    let gcs_counts = count(&gcs_socket, window);
+    let api_counts = api_thread.join().unwrap();
+    let sim_ms = gcs.telemetry().time_boot_ms.unwrap_or(0);
+    check(
+        "gcs",
+        &gcs_counts,
+        LinkProfile::Normal,
+        window.as_secs_f64(),
+    );
+    check(
+        "api",
+        &api_counts,
+        LinkProfile::Onboard,
+        window.as_secs_f64(),
+    );
+    assert!(sim_ms > 0);
+
+    // SET_MESSAGE_INTERVAL: ATTITUDE (30) at 40 Hz on the GCS link.
+    gcs.command_accepted(
+        MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+        [30.0, 25_000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    )
+    .unwrap();
+    let c = count(&gcs_socket, Duration::from_secs(2));
+    let got = f64::from(c.get(&30).copied().unwrap_or(0)) / 2.0;
+    eprintln!("gcs: ATTITUDE after SET_MESSAGE_INTERVAL {got:.1} Hz");
+    assert!(
+        (got - 40.0).abs() <= 8.0,
+        "ATTITUDE {got} Hz after asking 40 Hz"
+    );
+}
