@@ -864,3 +864,228 @@ pub fn refusal_result(r: Result<(), Refusal>) -> MavResult {
         ) => MavResult::MAV_RESULT_DENIED,
     }
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+    use crate::flight::stack::StackConfig;
+    use mavlink::dialects::common::{COMMAND_LONG_DATA, MavMessage};
+
+    const GCS: (u8, u8) = (255, 190);
+
+    fn stack() -> FlightStack {
+        let path = std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/autopilot/mambo.toml"
+        ));
+        FlightStack::new(StackConfig::load(path).unwrap())
+    }
+
+    fn service(stack: &FlightStack) -> Service {
+        let a: SocketAddr = "127.0.0.1:1".parse().unwrap();
+        Service::new(
+            ServiceConfig {
+                system_id: 1,
+                links: vec![LinkSpec {
+                    name: "gcs",
+                    bind: a,
+                    remote: a,
+                    profile: LinkProfile::Normal,
+                }],
+                params_file: None,
+            },
+            stack,
+        )
+    }
+
+    fn frame(msg: &MavMessage) -> Vec<u8> {
+        let mut buf = Vec::new();
+        let header = MavHeader {
+            system_id: GCS.0.into(),
+            component_id: GCS.1,
+            sequence: 0,
+        };
+        mavlink::write_v2_msg(&mut buf, header, msg).unwrap();
+        buf
+    }
+
+    fn long(command: MavCmd, p: [f32; 7], target: u8) -> MavMessage {
+        MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: p[0],
+            param2: p[1],
+            param3: p[2],
+            param4: p[3],
+            param5: p[4],
+            param6: p[5],
+            param7: p[6],
+            command,
+            target_system: target,
+            target_component: 0,
+            confirmation: 0,
+        })
+    }
+
+    fn replies(out: &[Outgoing]) -> Vec<MavMessage> {
+        out.iter()
+            .flat_map(|o| decode_datagram(&o.bytes))
+            .filter_map(|i| match i {
+                Inbound::Message(_, m) => Some(m),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn ack_of(out: &[Outgoing]) -> Option<(MavCmd, MavResult, (u8, u8))> {
+        replies(out).into_iter().find_map(|m| match m {
+            MavMessage::COMMAND_ACK(a) => {
+                Some((a.command, a.result, (a.target_system, a.target_component)))
+            }
+            _ => None,
+        })
+    }
+
+    fn send(s: &mut Service, st: &mut FlightStack, msg: &MavMessage, t: f64) -> Vec<Outgoing> {
+        let peer: SocketAddr = "127.0.0.1:2".parse().unwrap();
+        s.on_datagram(0, peer, &frame(msg), t, st)
+    }
+
+    #[test]
+    fn a_command_is_acked_to_its_sender_and_a_duplicate_gets_the_same_answer() {
+        let mut st = stack();
+        let mut s = service(&st);
+        // Disarmed on the ground: a landing is refused.
+        let land = long(MavCmd::MAV_CMD_NAV_LAND, [f32::NAN; 7], 0);
+        let out = send(&mut s, &mut st, &land, 0.0);
+        assert_eq!(
+            ack_of(&out),
+            Some((MavCmd::MAV_CMD_NAV_LAND, MavResult::MAV_RESULT_DENIED, GCS))
+        );
+        // The same command again within the window: the same answer.
+        let out = send(&mut s, &mut st, &land, 500.0);
+        assert_eq!(
+            ack_of(&out).map(|a| a.1),
+            Some(MavResult::MAV_RESULT_DENIED)
+        );
+    }
+
+    #[test]
+    fn commands_for_another_system_are_ignored_and_target_zero_is_for_us() {
+        let mut st = stack();
+        let mut s = service(&st);
+        let req = |target| {
+            long(
+                MavCmd::MAV_CMD_REQUEST_MESSAGE,
+                [148.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                target,
+            )
+        };
+        assert!(ack_of(&send(&mut s, &mut st, &req(7), 0.0)).is_none());
+        let out = send(&mut s, &mut st, &req(0), 0.0);
+        assert_eq!(
+            ack_of(&out).map(|a| a.1),
+            Some(MavResult::MAV_RESULT_ACCEPTED)
+        );
+        let version = replies(&out).into_iter().find_map(|m| match m {
+            MavMessage::AUTOPILOT_VERSION(v) => Some(v),
+            _ => None,
+        });
+        let caps = version.expect("AUTOPILOT_VERSION").capabilities;
+        use mavlink::dialects::common::MavProtocolCapability as C;
+        for c in [
+            C::MAV_PROTOCOL_CAPABILITY_MISSION_INT,
+            C::MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
+            C::MAV_PROTOCOL_CAPABILITY_MAVLINK2,
+            C::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
+        ] {
+            assert!(caps.contains(c), "{caps:?}");
+        }
+    }
+
+    #[test]
+    fn mission_mode_without_a_mission_is_denied_and_an_unknown_px4_mode_too() {
+        let mut st = stack();
+        let mut s = service(&st);
+        let mode = |main: f32, sub: f32| {
+            long(
+                MavCmd::MAV_CMD_DO_SET_MODE,
+                [1.0, main, sub, 0.0, 0.0, 0.0, 0.0],
+                1,
+            )
+        };
+        let out = send(&mut s, &mut st, &mode(4.0, 4.0), 0.0);
+        assert_eq!(
+            ack_of(&out).map(|a| a.1),
+            Some(MavResult::MAV_RESULT_DENIED)
+        );
+        let out = send(&mut s, &mut st, &mode(7.0, 0.0), 10.0);
+        assert_eq!(
+            ack_of(&out).map(|a| a.1),
+            Some(MavResult::MAV_RESULT_DENIED)
+        );
+        // Hold is always possible; pymavlink's set_mode sends param1 = 29.
+        let hold = long(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [29.0, 4.0, 3.0, 0.0, 0.0, 0.0, 0.0],
+            1,
+        );
+        let out = send(&mut s, &mut st, &hold, 20.0);
+        assert_eq!(
+            ack_of(&out).map(|a| a.1),
+            Some(MavResult::MAV_RESULT_ACCEPTED)
+        );
+    }
+
+    #[test]
+    fn a_known_command_we_do_not_fly_is_unsupported() {
+        let mut st = stack();
+        let mut s = service(&st);
+        let servo = long(MavCmd::MAV_CMD_DO_SET_SERVO, [1.0; 7], 1);
+        let out = send(&mut s, &mut st, &servo, 0.0);
+        assert_eq!(
+            ack_of(&out).map(|a| a.1),
+            Some(MavResult::MAV_RESULT_UNSUPPORTED)
+        );
+    }
+
+    #[test]
+    fn set_message_interval_of_an_unknown_stream_is_denied() {
+        let mut st = stack();
+        let mut s = service(&st);
+        let set = |id: f32| {
+            long(
+                MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+                [id, 100_000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                1,
+            )
+        };
+        assert_eq!(
+            ack_of(&send(&mut s, &mut st, &set(9999.0), 0.0)).map(|a| a.1),
+            Some(MavResult::MAV_RESULT_DENIED)
+        );
+        assert_eq!(
+            ack_of(&send(&mut s, &mut st, &set(30.0), 1.0)).map(|a| a.1),
+            Some(MavResult::MAV_RESULT_ACCEPTED)
+        );
+    }
+
+    #[test]
+    fn the_first_tick_sends_a_heartbeat_home_and_mission_state() {
+        let mut st = stack();
+        let mut s = service(&st);
+        let msgs = replies(&s.on_tick(0.0, &mut st));
+        assert!(msgs.iter().any(|m| matches!(m, MavMessage::HEARTBEAT(_))));
+        assert!(
+            msgs.iter()
+                .any(|m| matches!(m, MavMessage::HOME_POSITION(_)))
+        );
+        let mc = msgs.iter().find_map(|m| match m {
+            MavMessage::MISSION_CURRENT(c) => Some(c.clone()),
+            _ => None,
+        });
+        assert_eq!(
+            mc.map(|c| c.mission_state),
+            Some(mavlink::dialects::common::MissionState::MISSION_STATE_NO_MISSION)
+        );
+    }
+}
