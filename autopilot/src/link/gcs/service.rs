@@ -580,7 +580,7 @@ impl Service {
                 }
             }
             MavCmd::MAV_CMD_MISSION_START => {
-                let first = (p[0].is_finite() && p[0] > 0.0).then_some(p[0] as u16);
+                let first = (p[0].is_finite() && p[0] >= 0.0).then_some(p[0] as u16);
                 nav(stack, NavCommand::StartMission { first })
             }
             MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT => {
