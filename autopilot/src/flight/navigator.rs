@@ -1032,8 +1032,13 @@ mod tests {
             } else if self.cmd.phase() == Phase::Landed {
                 self.state.pos_ned_m[2] = 0.0;
             }
-            for i in 0..3 {
-                self.state.vel_ned_m_s[i] = (self.state.pos_ned_m[i] - prev[i]) / 0.005;
+            for (v, (p, q)) in self
+                .state
+                .vel_ned_m_s
+                .iter_mut()
+                .zip(self.state.pos_ned_m.iter().zip(prev))
+            {
+                *v = (p - q) / 0.005;
             }
             self.events.extend(self.nav.take_events());
         }
