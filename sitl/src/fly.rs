@@ -4,10 +4,10 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use mavlink::dialects::common::{MavCmd, MavResult};
+use mavlink::dialects::common::MavCmd;
 
 use crate::flight_log::{HoverFigures, LogError, hover_figures};
-use crate::gcs::{Gcs, GcsError, arm_params, land_params, takeoff_params};
+use crate::gcs::{Gcs, GcsError, land_params, takeoff_params};
 use crate::launcher::{LaunchError, Sitl, SitlOptions};
 
 /// Why a flight failed.
@@ -90,22 +90,7 @@ pub fn fly_hover(
     let wall_start = Instant::now();
     let sim_start_s = sim_s(gcs);
     // Arm (retried while the estimator is not ready yet), then take off.
-    let deadline = Instant::now() + cap;
-    loop {
-        match gcs.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, arm_params(true))? {
-            MavResult::MAV_RESULT_ACCEPTED => break,
-            MavResult::MAV_RESULT_TEMPORARILY_REJECTED if Instant::now() < deadline => {
-                gcs.poll(Duration::from_millis(50))?;
-            }
-            result => {
-                return Err(GcsError::Refused {
-                    command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-                    result,
-                }
-                .into());
-            }
-        }
-    }
+    gcs.arm_when_ready(cap)?;
     gcs.command_accepted(
         MavCmd::MAV_CMD_NAV_TAKEOFF,
         takeoff_params((home_amsl + plan.altitude_m) as f32),

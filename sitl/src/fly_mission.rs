@@ -8,48 +8,22 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use autopilot::flight::navigation::HomeConfig;
-use mavlink::dialects::common::{MavCmd, MavMissionResult, MavResult};
+use mavlink::dialects::common::{MavCmd, MavMissionResult};
 use serde::Serialize;
 
 use crate::flight_log::{LogError, Table};
 use crate::fly::{FlyError, log_paths};
-use crate::gcs::{Gcs, GcsError, arm_params};
+use crate::gcs::Gcs;
 use crate::launcher::{Sitl, SitlOptions};
+use crate::metrics::AxisValues;
 use crate::scenario::{self, Scenario};
 use crate::trace::{RunTrace, TraceSample};
 
 /// MAVLink's MISSION_STATE_COMPLETE.
 const MISSION_STATE_COMPLETE: u8 = 5;
 
-/// IAE per axis (x, y, z, roll, pitch, yaw), as in Table 5.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Iae {
-    /// m·s
-    pub x: f64,
-    /// m·s
-    pub y: f64,
-    /// m·s
-    pub z: f64,
-    /// rad·s
-    pub roll: f64,
-    /// rad·s
-    pub pitch: f64,
-    /// rad·s
-    pub yaw: f64,
-}
-
-impl Iae {
-    fn from_array(a: [f64; 6]) -> Self {
-        Self {
-            x: a[0],
-            y: a[1],
-            z: a[2],
-            roll: a[3],
-            pitch: a[4],
-            yaw: a[5],
-        }
-    }
-}
+/// IAE per axis (x, y, z in m·s; roll, pitch, yaw in rad·s), as in Table 5.
+pub type Iae = AxisValues;
 
 /// What a mission flight measured.
 #[derive(Debug, Clone, Serialize)]
@@ -130,22 +104,7 @@ fn drive(
             )));
         }
     }
-    let deadline = Instant::now() + cap;
-    loop {
-        match gcs.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, arm_params(true))? {
-            MavResult::MAV_RESULT_ACCEPTED => break,
-            MavResult::MAV_RESULT_TEMPORARILY_REJECTED if Instant::now() < deadline => {
-                gcs.poll(Duration::from_millis(50))?;
-            }
-            result => {
-                return Err(GcsError::Refused {
-                    command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-                    result,
-                }
-                .into());
-            }
-        }
-    }
+    gcs.arm_when_ready(cap)?;
     let wall_start = Instant::now();
     let sim_start = sim_s(gcs);
     // DO_SET_MODE: custom mode, AUTO (4), MISSION (4) — what MAVSDK's start_mission sends.

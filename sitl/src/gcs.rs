@@ -277,6 +277,26 @@ impl Gcs {
 }
 
 impl Gcs {
+    /// Arm, retrying while the autopilot answers TEMPORARILY_REJECTED (its estimator is
+    /// still initialising), for at most `wall_cap`.
+    pub fn arm_when_ready(&mut self, wall_cap: Duration) -> Result<(), GcsError> {
+        let deadline = Instant::now() + wall_cap;
+        loop {
+            match self.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, arm_params(true))? {
+                MavResult::MAV_RESULT_ACCEPTED => return Ok(()),
+                MavResult::MAV_RESULT_TEMPORARILY_REJECTED if Instant::now() < deadline => {
+                    self.poll(Duration::from_millis(50))?;
+                }
+                result => {
+                    return Err(GcsError::Refused {
+                        command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                        result,
+                    });
+                }
+            }
+        }
+    }
+
     /// Ask for `message_id` at `rate_hz` of wall time (SET_MESSAGE_INTERVAL).
     pub fn set_rate(&mut self, message_id: u32, rate_hz: f32) -> Result<(), GcsError> {
         self.command_accepted(
