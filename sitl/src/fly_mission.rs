@@ -225,18 +225,7 @@ fn analyse(s: Scenario, ap_log: &Path, sim_log: &Path) -> Result<MissionReport, 
                 radius = Some((errs.iter().map(|d| d * d).sum::<f64>() / errs.len() as f64).sqrt());
             }
         }
-        Scenario::Square => {
-            corners = Some(
-                scenario::square_corners_ne()[1..]
-                    .iter()
-                    .map(|c| {
-                        pts.iter()
-                            .map(|p| (p[0] - c[0]).hypot(p[1] - c[1]))
-                            .fold(f64::INFINITY, f64::min)
-                    })
-                    .collect(),
-            );
-        }
+        Scenario::Square => corners = Some(corner_distances(&pts)),
     }
     Ok(MissionReport {
         scenario: s.name(),
@@ -250,6 +239,24 @@ fn analyse(s: Scenario, ap_log: &Path, sim_log: &Path) -> Result<MissionReport, 
         real_time_factor: 0.0,
         figures: Vec::new(),
     })
+}
+
+/// Closest approach to each corner of the square after the previous corner's (so the last
+/// corner, home, is not counted as reached at the start).
+pub fn corner_distances(pts: &[[f64; 2]]) -> Vec<f64> {
+    let mut from = 0;
+    let mut out = Vec::new();
+    for c in &scenario::square_corners_ne()[1..] {
+        let (best_i, best) = pts
+            .iter()
+            .enumerate()
+            .skip(from)
+            .map(|(i, p)| (i, (p[0] - c[0]).hypot(p[1] - c[1])))
+            .fold((from, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
+        out.push(best);
+        from = best_i;
+    }
+    out
 }
 
 fn write_plots(s: Scenario, ap_log: &Path, dir: &Path) -> Result<Vec<PathBuf>, LogError> {

@@ -128,14 +128,17 @@ pub fn mission(s: Scenario, h: &HomeConfig) -> Vec<Item> {
                 [1.0, SQUARE_SPEED_M_S as f32, -1.0, 0.0],
                 (0.0, 0.0, 0.0),
             ));
-            for c in &square_corners_ne()[1..] {
+            let corners = &square_corners_ne()[1..];
+            for (k, c) in corners.iter().enumerate() {
                 let (lat, lon) = geo(c[0], c[1]);
                 let seq = items.len() as u16;
+                // Fly through the corners; settle 1 s at the last one (home) before landing.
+                let hold_s = if k + 1 == corners.len() { 1.0 } else { 0.0 };
                 items.push(item(
                     seq,
                     rel,
                     MavCmd::MAV_CMD_NAV_WAYPOINT,
-                    [0.0, SQUARE_ACCEPTANCE_M as f32, 0.0, f32::NAN],
+                    [hold_s, SQUARE_ACCEPTANCE_M as f32, 0.0, f32::NAN],
                     (lat, lon, alt),
                 ));
             }

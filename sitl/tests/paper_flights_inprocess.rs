@@ -77,19 +77,12 @@ fn the_square_reaches_every_corner_and_lands() {
         !last.status.phase.is_armed(),
         "not disarmed after {t_end} s"
     );
-    for c in &scenario::square_corners_ne()[1..] {
-        let closest = rec
-            .iter()
-            .map(|r| {
-                let [n, e] = horizontal(r);
-                (n - c[0]).hypot(e - c[1])
-            })
-            .fold(f64::INFINITY, f64::min);
-        eprintln!("square: corner {c:?} closest {closest:.3} m");
-        assert!(
-            closest <= scenario::SQUARE_ACCEPTANCE_M,
-            "corner {c:?}: {closest} m"
-        );
+    let pts: Vec<[f64; 2]> = rec.iter().map(horizontal).collect();
+    let corners = sitl::fly_mission::corner_distances(&pts);
+    eprintln!("square: corners {corners:?}");
+    assert_eq!(corners.len(), 4);
+    for d in corners {
+        assert!(d <= scenario::SQUARE_ACCEPTANCE_M, "corner missed by {d} m");
     }
     eprintln!("square: end {t_end:.1} s");
 }
