@@ -9,9 +9,10 @@ use std::time::{Duration, Instant};
 use autopilot::link::gcs::{Inbound, decode_datagram};
 use mavlink::dialects::common::{
     COMMAND_LONG_DATA, HEARTBEAT_DATA, MISSION_COUNT_DATA, MavAutopilot, MavMessage,
-    MavMissionResult, MavMissionType, MavModeFlag, MavState, MavType,
+    MavMissionResult, MavMissionType, MavModeFlag, MavState, MavType, PARAM_REQUEST_READ_DATA,
+    PARAM_SET_DATA,
 };
-pub use mavlink::dialects::common::{MavCmd, MavResult};
+pub use mavlink::dialects::common::{MavCmd, MavParamType, MavResult};
 use mavlink::{MavHeader, MavlinkVersion};
 
 /// The GCS's system id (QGroundControl and MAVProxy use 255; MAVSDK 245).
@@ -85,6 +86,7 @@ pub struct Gcs {
     sequence: u8,
     telemetry: Telemetry,
     vehicle_system_id: u8,
+    texts: Vec<String>,
 }
 
 impl Gcs {
@@ -98,6 +100,7 @@ impl Gcs {
             sequence: 0,
             telemetry: Telemetry::default(),
             vehicle_system_id: 0,
+            texts: Vec::new(),
         })
     }
 
@@ -175,7 +178,19 @@ impl Gcs {
         }
     }
 
+    /// The STATUSTEXTs received so far (the last 64).
+    pub fn status_texts(&self) -> &[String] {
+        &self.texts
+    }
+
     fn observe(&mut self, m: &MavMessage) {
+        if let MavMessage::STATUSTEXT(st) = m {
+            if self.texts.len() >= 64 {
+                self.texts.remove(0);
+            }
+            let text = String::from_utf8_lossy(&st.text[..]);
+            self.texts.push(text.trim_end_matches('\0').to_string());
+        }
         let t = &mut self.telemetry;
         match m {
             MavMessage::HEARTBEAT(h) if h.mavtype != MavType::MAV_TYPE_GCS => {
@@ -276,7 +291,96 @@ impl Gcs {
     }
 }
 
+/// A PARAM_VALUE as the ground station received it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParamReading {
+    /// The raw `param_value` field (bytewise encoding: an INT32 is the int's bits).
+    pub raw: f32,
+    /// Its MAVLink type.
+    pub param_type: MavParamType,
+}
+
+impl ParamReading {
+    /// The value as a REAL32.
+    pub fn real(self) -> f32 {
+        self.raw
+    }
+
+    /// The value as an INT32 (bytewise encoding).
+    pub fn int(self) -> i32 {
+        self.raw.to_bits() as i32
+    }
+}
+
+fn param_id(name: &str) -> [u8; 16] {
+    let mut id = [0u8; 16];
+    let n = name.len().min(16);
+    id[..n].copy_from_slice(&name.as_bytes()[..n]);
+    id
+}
+
 impl Gcs {
+    /// Send `msg` and wait for the PARAM_VALUE of `name`: 5 tries, 1 s apart (a PARAM_SET
+    /// and a read are safe to repeat; MAVSDK does the same).
+    fn param_exchange(
+        &mut self,
+        name: &str,
+        msg: &MavMessage,
+        what: &str,
+    ) -> Result<ParamReading, GcsError> {
+        for _ in 0..5 {
+            self.send(msg)?;
+            let deadline = Instant::now() + Duration::from_secs(1);
+            while Instant::now() < deadline {
+                for m in self.poll(Duration::from_millis(20))? {
+                    if let MavMessage::PARAM_VALUE(v) = m
+                        && v.param_id
+                            .to_str()
+                            .is_ok_and(|n| n.trim_end_matches('\0') == name)
+                    {
+                        return Ok(ParamReading {
+                            raw: v.param_value,
+                            param_type: v.param_type,
+                        });
+                    }
+                }
+            }
+        }
+        Err(GcsError::Timeout {
+            what: format!("PARAM_VALUE {name} after {what}"),
+            wall_s: 5.0,
+        })
+    }
+
+    /// PARAM_REQUEST_READ by name; the PARAM_VALUE that answers it.
+    pub fn param_read(&mut self, name: &str) -> Result<ParamReading, GcsError> {
+        let msg = MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+            param_index: -1,
+            target_system: self.vehicle_system_id,
+            target_component: 1,
+            param_id: param_id(name).into(),
+        });
+        self.param_exchange(name, &msg, "PARAM_REQUEST_READ")
+    }
+
+    /// PARAM_SET (`raw` bytewise-encoded, of `param_type`); the PARAM_VALUE that answers it
+    /// (the new value, or the unchanged one if the set was refused).
+    pub fn param_set(
+        &mut self,
+        name: &str,
+        raw: f32,
+        param_type: MavParamType,
+    ) -> Result<ParamReading, GcsError> {
+        let msg = MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: raw,
+            target_system: self.vehicle_system_id,
+            target_component: 1,
+            param_id: param_id(name).into(),
+            param_type,
+        });
+        self.param_exchange(name, &msg, "PARAM_SET")
+    }
+
     /// Arm, retrying while the autopilot answers TEMPORARILY_REJECTED (its estimator is
     /// still initialising), for at most `wall_cap`.
     pub fn arm_when_ready(&mut self, wall_cap: Duration) -> Result<(), GcsError> {
