@@ -13,7 +13,10 @@ fn sitl_takes_off_holds_1_m_within_5_cm_lands_and_disarms_with_the_estimator_und
     let dir = out_dir("hover");
     let mut o = SitlOptions::new(&config_dir());
     o.instance = free_instance().unwrap();
-    o.speed = Speed::Max;
+    // 20x real time: the ground station's commands land within a few tenths of a second of
+    // simulated time (at --speed max, telemetry at wall-clock rates reaches it only every
+    // few simulated seconds, and the flight grows longer than planned on a loaded machine).
+    o.speed = Speed::Factor(20.0);
     o.seed = 7;
     let plan = HoverPlan {
         altitude_m: 1.0,

@@ -10,6 +10,9 @@ use crate::flight_log::{HoverFigures, LogError, hover_figures};
 use crate::gcs::{Gcs, GcsError, land_params, takeoff_params};
 use crate::launcher::{LaunchError, Sitl, SitlOptions};
 
+/// PX4's custom_mode of AUTO.LOITER (Hold).
+const PX4_AUTO_LOITER: u32 = 0x0304_0000;
+
 /// Why a flight failed.
 #[derive(Debug, thiserror::Error)]
 pub enum FlyError {
@@ -83,8 +86,8 @@ pub fn fly_hover(
         t.time_boot_ms.is_some_and(|ms| ms >= 500) && t.system_id.is_some()
     })?;
     // Simulated time is read from the streams: ask for them often.
-    gcs.set_rate(32, 50.0)?;
-    gcs.set_rate(30, 50.0)?;
+    gcs.set_rate(32, 200.0)?;
+    gcs.set_rate(30, 200.0)?;
     gcs.wait_until("HOME_POSITION", cap, |t| t.home_alt_amsl_m.is_some())?;
     let home_amsl = gcs.telemetry().home_alt_amsl_m.unwrap_or(0.0);
     let wall_start = Instant::now();
@@ -97,8 +100,10 @@ pub fn fly_hover(
     )?;
     let takeoff_at_s = sim_s(gcs);
     let reach = -(plan.altitude_m - 0.05) as f32;
-    gcs.wait_until("the take-off altitude", cap, |t| {
-        t.pos_ned_m.is_some_and(|p| p[2] <= reach)
+    // The take-off is over when the vehicle switches itself from Takeoff to Hold (PX4
+    // custom mode AUTO.LOITER), at the altitude.
+    gcs.wait_until("the take-off altitude and Hold", cap, |t| {
+        t.pos_ned_m.is_some_and(|p| p[2] <= reach) && t.custom_mode == Some(PX4_AUTO_LOITER)
     })?;
     let reached_at_s = sim_s(gcs);
     gcs.wait_sim_time(((reached_at_s + plan.hold_s) * 1000.0) as u32, cap)?;
