@@ -13,7 +13,7 @@ use serde::Serialize;
 
 use crate::flight_log::{LogError, Table};
 use crate::fly::{FlyError, log_paths};
-use crate::gcs::Gcs;
+use crate::gcs::{Gcs, GcsError};
 use crate::launcher::{Sitl, SitlOptions};
 use crate::metrics::AxisValues;
 use crate::scenario::{self, Scenario};
@@ -91,9 +91,29 @@ fn drive(
 ) -> Result<(bool, bool, f64, f64), FlyError> {
     let cap = Duration::from_secs_f64(wall_cap_s);
     gcs.heartbeat()?;
-    gcs.wait_until("first telemetry", Duration::from_secs(30), |t| {
-        t.time_boot_ms.is_some_and(|ms| ms >= 500) && t.system_id.is_some()
-    })?;
+    // First telemetry; a process that exits meanwhile (a bad flag or config) ends the wait.
+    let started = Instant::now();
+    loop {
+        let seen = gcs.wait_until("first telemetry", Duration::from_millis(500), |t| {
+            t.time_boot_ms.is_some_and(|ms| ms >= 500) && t.system_id.is_some()
+        });
+        match seen {
+            Ok(_) => break,
+            Err(GcsError::Timeout { .. }) if started.elapsed() < Duration::from_secs(30) => {
+                if let Some(status) = sitl.autopilot.try_wait().ok().flatten() {
+                    return Err(FlyError::Ended(format!(
+                        "the autopilot exited before its first telemetry: {status}"
+                    )));
+                }
+                if let Some(status) = sitl.simulator.try_wait().ok().flatten() {
+                    return Err(FlyError::Ended(format!(
+                        "the simulator exited before the first telemetry: {status}"
+                    )));
+                }
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
     gcs.set_rate(30, 50.0)?;
     let items = scenario::mission(s, home);
     match gcs.upload_mission(&items, cap)? {

@@ -16,6 +16,9 @@ pub struct GuidanceConfig {
     /// Gain of the integral of the orbit's radius error that trims the radius given to the
     /// follower, 1/s (0 = the follower alone, as in the paper).
     pub orbit_radius_trim_gain_1_s: f64,
+    /// Gain of the integral of the radial error along the radial direction that moves the
+    /// orbit's centre back where it was asked, 1/s (0 = off).
+    pub orbit_center_trim_gain_1_s: f64,
     /// Waypoint follower lookahead distance, m (the paper's 0.2 m).
     pub waypoint_lookahead_m: f64,
     /// MinLookaheadDistance of both followers, m.
@@ -39,7 +42,8 @@ impl Default for GuidanceConfig {
         Self {
             orbit_lookahead_m: 0.195,
             min_orbit_radius_m: 0.1,
-            orbit_radius_trim_gain_1_s: 0.5,
+            orbit_radius_trim_gain_1_s: 0.3,
+            orbit_center_trim_gain_1_s: 0.3,
             waypoint_lookahead_m: 0.2,
             min_lookahead_m: 0.1,
             transition_radius_m: 0.2,
@@ -58,6 +62,12 @@ impl GuidanceConfig {
         let v = Validator::new(path);
         v.positive("guidance.orbit_lookahead_m", self.orbit_lookahead_m)?;
         v.positive("guidance.min_orbit_radius_m", self.min_orbit_radius_m)?;
+        v.within(
+            "guidance.orbit_center_trim_gain_1_s",
+            self.orbit_center_trim_gain_1_s,
+            0.0,
+            10.0,
+        )?;
         v.within(
             "guidance.orbit_radius_trim_gain_1_s",
             self.orbit_radius_trim_gain_1_s,

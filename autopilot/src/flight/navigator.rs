@@ -233,6 +233,8 @@ pub struct Navigator {
     events: Vec<NavEvent>,
     /// Orbit radius correction from the integral of the radius error, m.
     radius_trim_m: f64,
+    /// Orbit centre correction from the integral of the radial error vector, NE, m.
+    center_trim_ne_m: [f64; 2],
 }
 
 /// At most this many events wait to be taken (older ones are dropped first).
@@ -256,6 +258,7 @@ impl Navigator {
             now_s: 0.0,
             events: Vec::new(),
             radius_trim_m: 0.0,
+            center_trim_ne_m: [0.0; 2],
         }
     }
 
@@ -580,6 +583,7 @@ impl Navigator {
         }
         self.orbit.reset_turns();
         self.radius_trim_m = 0.0;
+        self.center_trim_ne_m = [0.0; 2];
         self.stage = Stage::Orbit {
             center,
             radius_m: req.radius_m,
@@ -702,6 +706,7 @@ impl Navigator {
                 self.begin_guiding(commander, state);
                 self.orbit.reset_turns();
                 self.radius_trim_m = 0.0;
+                self.center_trim_ne_m = [0.0; 2];
                 self.stage = Stage::Orbit {
                     center: center_ned_m,
                     radius_m,
@@ -907,13 +912,22 @@ impl Navigator {
                 // flies a steady circle that is off by the chord geometry (inwards,
                 // √(R² − L²)) and by the error its position loop needs for the centripetal
                 // acceleration (outwards). An integral of the estimated radius error trims
-                // the radius given to the follower until the flown radius is R.
-                let d = (state.pos_ned_m[0] - center[0]).hypot(state.pos_ned_m[1] - center[1]);
+                // the lookahead point's radius until the flown radius is R.
+                let dn = state.pos_ned_m[0] - center[0];
+                let de = state.pos_ned_m[1] - center[1];
+                let d = dn.hypot(de);
                 let limit = 0.5 * radius_m;
-                if (d - radius_m).abs() < 0.5 * radius_m {
-                    self.radius_trim_m = (self.radius_trim_m
-                        + self.config.orbit_radius_trim_gain_1_s * (d - radius_m) * dt)
-                        .clamp(-limit, limit);
+                if (d - radius_m).abs() < 0.5 * radius_m && d > 1e-6 {
+                    let k = self.config.orbit_radius_trim_gain_1_s * (d - radius_m) * dt;
+                    self.radius_trim_m = (self.radius_trim_m + k).clamp(-limit, limit);
+                    // The same error along the radial direction, integrated, is where the
+                    // flown circle's centre lies off the commanded one (a steady force, e.g.
+                    // a small attitude-estimate bias): shift the circle back by it.
+                    let kc = self.config.orbit_center_trim_gain_1_s * (d - radius_m) * dt;
+                    self.center_trim_ne_m[0] =
+                        (self.center_trim_ne_m[0] + kc * dn / d).clamp(-limit, limit);
+                    self.center_trim_ne_m[1] =
+                        (self.center_trim_ne_m[1] + kc * de / d).clamp(-limit, limit);
                 }
                 let out = self.orbit.update(
                     state.pos_ned_m,
@@ -927,8 +941,10 @@ impl Navigator {
                 // turn count is not reset).
                 let scale = (radius_m - self.radius_trim_m) / radius_m;
                 let lp = [
-                    center[0] + (out.lookahead_ned[0] - center[0]) * scale,
-                    center[1] + (out.lookahead_ned[1] - center[1]) * scale,
+                    center[0] + (out.lookahead_ned[0] - center[0]) * scale
+                        - self.center_trim_ne_m[0],
+                    center[1] + (out.lookahead_ned[1] - center[1]) * scale
+                        - self.center_trim_ne_m[1],
                     out.lookahead_ned[2],
                 ];
                 let r = self.step_carrot(lp, dt);
