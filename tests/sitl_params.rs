@@ -39,7 +39,15 @@ fn a_parameter_set_over_mavlink_persists_across_a_restart_and_a_bad_one_changes_
             .unwrap();
         assert_eq!(v.real(), 0.5);
         assert_eq!(v.param_type, MavParamType::MAV_PARAM_TYPE_REAL32);
-        let saved = std::fs::read_to_string(&file).unwrap();
+        // The file is written by a thread of its own, just after the answer.
+        let deadline = Instant::now() + Duration::from_secs(10);
+        let saved = loop {
+            let text = std::fs::read_to_string(&file).unwrap_or_default();
+            if text.contains("APID_X_BETA_P = 0.5") || Instant::now() > deadline {
+                break text;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
         assert!(saved.contains("APID_X_BETA_P = 0.5"), "{saved}");
         // NaN, and a REAL32 sent for an INT32: refused, the old value echoed, file as it was.
         let v = gcs

@@ -14,6 +14,7 @@ pub mod service;
 pub mod telemetry;
 
 use std::net::SocketAddr;
+use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -24,7 +25,9 @@ use tokio_util::sync::CancellationToken;
 pub use codec::{COMPONENT_ID, Encoder, Inbound, SYSTEM_ID, decode_datagram, lock};
 pub use service::{Dest, LinkSpec, Outgoing, Service, ServiceConfig};
 
-use crate::flight::stack::{FlightStack, Status};
+use crate::flight::navigator::Severity;
+use crate::flight::stack::{FlightStack, StackConfig, Status};
+use crate::params::file as param_file;
 
 /// How often the links look for due telemetry, ms (the fastest stream is 100 Hz).
 const TICK_MS: u64 = 2;
@@ -45,6 +48,7 @@ pub async fn run(
         sockets.push(s);
     }
     let remotes: Vec<SocketAddr> = config.links.iter().map(|l| l.remote).collect();
+    let (saver, save_errors) = ParamSaver::start();
     let mut service = Service::new(config, &lock(&stack));
     let start = Instant::now();
     let now_ms = || start.elapsed().as_secs_f64() * 1000.0;
@@ -73,7 +77,7 @@ pub async fn run(
         }
     };
 
-    loop {
+    let result = loop {
         // Receive on whichever socket has a datagram (at most two links).
         let recv_any = async {
             match sockets.as_slice() {
@@ -89,10 +93,14 @@ pub async fn run(
             }
         };
         tokio::select! {
-            _ = shutdown.cancelled() => return Ok(()),
+            _ = shutdown.cancelled() => break Ok(()),
             _ = tick.tick() => {
                 let out = service.on_tick(now_ms(), &mut lock(&stack));
                 send(&service, &sockets, out);
+                while let Ok(e) = save_errors.try_recv() {
+                    let out = service.text(Severity::Warning, &e);
+                    send(&service, &sockets, out);
+                }
             }
             snapshot = telemetry.recv(), if !lockstep_done => {
                 if snapshot.is_none() {
@@ -105,7 +113,62 @@ pub async fn run(
                 let bytes = bufs[link][..n].to_vec();
                 let out = service.on_datagram(link, peer, &bytes, now_ms(), &mut lock(&stack));
                 send(&service, &sockets, out);
+                if let Some(save) = service.take_save() {
+                    saver.save(save);
+                }
             }
+        }
+    };
+    // Let the last accepted parameters reach the file before the process exits.
+    saver.finish();
+    result
+}
+
+/// Writes the parameter file on a thread of its own, newest configuration first: a slow
+/// disk (fsync) must hold neither the stack's lock nor the links.
+struct ParamSaver {
+    tx: Option<std::sync::mpsc::Sender<(PathBuf, StackConfig)>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl ParamSaver {
+    fn start() -> (Self, std::sync::mpsc::Receiver<String>) {
+        let (tx, rx) = std::sync::mpsc::channel::<(PathBuf, StackConfig)>();
+        let (err_tx, err_rx) = std::sync::mpsc::channel();
+        let thread = std::thread::Builder::new()
+            .name("param-saver".into())
+            .spawn(move || {
+                while let Ok(mut job) = rx.recv() {
+                    // Only the newest configuration matters.
+                    while let Ok(newer) = rx.try_recv() {
+                        job = newer;
+                    }
+                    if let Err(e) = param_file::save(&job.0, &job.1) {
+                        tracing::warn!("saving parameters to {}: {e}", job.0.display());
+                        let _ = err_tx.send("parameter file could not be written".to_string());
+                    }
+                }
+            })
+            .ok();
+        (
+            Self {
+                tx: Some(tx),
+                thread,
+            },
+            err_rx,
+        )
+    }
+
+    fn save(&self, job: (PathBuf, StackConfig)) {
+        if let Some(tx) = &self.tx {
+            let _ = tx.send(job);
+        }
+    }
+
+    fn finish(mut self) {
+        self.tx = None;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
         }
     }
 }

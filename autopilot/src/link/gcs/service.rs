@@ -27,9 +27,9 @@ use crate::flight::commander::{Command, Phase, Refusal};
 use crate::flight::guidance::geo::{GeoPoint, LocalFrame};
 use crate::flight::navigation::LinkLossAction;
 use crate::flight::navigator::{Mode, NavCommand, NavEvent, OrbitRequest, Severity};
-use crate::flight::stack::FlightStack;
+use crate::flight::stack::{FlightStack, StackConfig};
 use crate::mission::{Event as MissionEvent, Limits, MissionServer, Peer, PlanKind, ServerConfig};
-use crate::params::{ParamService, file as param_file};
+use crate::params::ParamService;
 
 /// `param2` of COMPONENT_ARM_DISARM that forces a disarm in flight.
 pub const FORCE_DISARM_MAGIC: f32 = 21196.0;
@@ -153,7 +153,7 @@ pub struct ServiceConfig {
     pub system_id: u8,
     /// The links, in order (index = link id).
     pub links: Vec<LinkSpec>,
-    /// Save parameters here after every accepted change.
+    /// Save parameters here after every accepted change (see [`Service::take_save`]).
     pub params_file: Option<PathBuf>,
 }
 
@@ -173,6 +173,7 @@ pub struct Service {
     last_mission: Option<(u16, u16, u32, u8)>,
     gcs_seen_ms: Option<f64>,
     link_lost: bool,
+    pending_save: Option<StackConfig>,
 }
 
 fn limits(stack: &FlightStack) -> Limits {
@@ -222,8 +223,23 @@ impl Service {
             last_mission: None,
             gcs_seen_ms: None,
             link_lost: false,
+            pending_save: None,
             config,
         }
+    }
+
+    /// A configuration to write to the parameter file (after an accepted PARAM_SET), with
+    /// the file's path; the caller writes it without holding the stack's lock.
+    pub fn take_save(&mut self) -> Option<(PathBuf, StackConfig)> {
+        let cfg = self.pending_save.take()?;
+        self.config.params_file.clone().map(|p| (p, cfg))
+    }
+
+    /// A STATUSTEXT for every link.
+    pub fn text(&mut self, severity: Severity, text: &str) -> Vec<Outgoing> {
+        let mut out = Vec::new();
+        self.broadcast(&telemetry::status_text(severity, text), &mut out);
+        out
     }
 
     /// The configured links.
@@ -381,16 +397,10 @@ impl Service {
                     tracing::info!(param = name, "parameter changed");
                     stack.set_config(config);
                     self.missions.set_limits(limits(stack));
-                    if let Some(path) = self.config.params_file.clone()
-                        && let Err(e) = param_file::save(&path, stack.config())
-                    {
-                        tracing::warn!("saving parameters to {}: {e}", path.display());
-                        let m = telemetry::status_text(
-                            Severity::Warning,
-                            "parameter file could not be written",
-                        );
-                        let o = self.reply(link, peer, &m);
-                        out.push(o);
+                    // Saved by the caller, outside the stack's lock: a slow disk must not
+                    // stall the lockstep loop.
+                    if self.config.params_file.is_some() {
+                        self.pending_save = Some(stack.config().clone());
                     }
                 }
                 for m in reply.messages {
