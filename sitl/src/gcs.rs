@@ -8,9 +8,9 @@ use std::time::{Duration, Instant};
 
 use autopilot::link::gcs::{Inbound, decode_datagram};
 use mavlink::dialects::common::{
-    COMMAND_LONG_DATA, HEARTBEAT_DATA, MISSION_COUNT_DATA, MavAutopilot, MavMessage,
-    MavMissionResult, MavMissionType, MavModeFlag, MavState, MavType, PARAM_REQUEST_READ_DATA,
-    PARAM_SET_DATA,
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, MISSION_COUNT_DATA, MISSION_REQUEST_INT_DATA,
+    MISSION_REQUEST_LIST_DATA, MavAutopilot, MavMessage, MavMissionResult, MavMissionType,
+    MavModeFlag, MavState, MavType, PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
 };
 pub use mavlink::dialects::common::{MavCmd, MavParamType, MavResult};
 use mavlink::{MavHeader, MavlinkVersion};
@@ -407,6 +407,59 @@ impl Gcs {
             MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
             [message_id as f32, 1e6 / rate_hz, 0.0, 0.0, 0.0, 0.0, 0.0],
         )
+    }
+
+    /// Download the mission (MISSION_REQUEST_LIST, then MISSION_REQUEST_INT for each item).
+    pub fn download_mission(
+        &mut self,
+        wall_cap: Duration,
+    ) -> Result<Vec<autopilot::mission::Item>, GcsError> {
+        let target = (self.vehicle_system_id, 1u8);
+        let timeout = || GcsError::Timeout {
+            what: "the mission download".into(),
+            wall_s: wall_cap.as_secs_f64(),
+        };
+        let deadline = Instant::now() + wall_cap;
+        let list = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+            target_system: target.0,
+            target_component: target.1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        });
+        let mut count = None;
+        while count.is_none() {
+            if Instant::now() >= deadline {
+                return Err(timeout());
+            }
+            self.send(&list)?;
+            for m in self.poll(Duration::from_millis(100))? {
+                if let MavMessage::MISSION_COUNT(c) = m {
+                    count = Some(c.count);
+                }
+            }
+        }
+        let n = count.unwrap_or(0);
+        let mut items = Vec::with_capacity(usize::from(n));
+        while items.len() < usize::from(n) {
+            if Instant::now() >= deadline {
+                return Err(timeout());
+            }
+            let seq = items.len() as u16;
+            self.send(&MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+                seq,
+                target_system: target.0,
+                target_component: target.1,
+                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            }))?;
+            for m in self.poll(Duration::from_millis(50))? {
+                if let MavMessage::MISSION_ITEM_INT(i) = m
+                    && i.seq == seq
+                    && items.len() == usize::from(seq)
+                {
+                    items.push(autopilot::mission::Item::from_int(&i));
+                }
+            }
+        }
+        Ok(items)
     }
 
     /// Upload a mission (MISSION_COUNT, then a MISSION_ITEM_INT for each MISSION_REQUEST_INT

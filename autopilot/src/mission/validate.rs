@@ -29,6 +29,8 @@ pub struct Limits {
 
 /// Largest hold / delay time accepted, s.
 const MAX_HOLD_S: f32 = 3600.0;
+/// Largest acceptance radius of a waypoint, m.
+const MAX_ACCEPTANCE_M: f32 = 100.0;
 /// Largest number of loiter turns accepted.
 const MAX_TURNS: f32 = 1000.0;
 /// Loiter radius magnitude bounds, m.
@@ -89,10 +91,15 @@ fn horizontal(item: &Item) -> Result<(), MavMissionResult> {
     }
 }
 
-/// The full position check: x/y as `horizontal`, z finite.
-fn position(item: &Item) -> Result<(), MavMissionResult> {
+/// The full position check: x/y as `horizontal`, and z a height above home the vehicle can
+/// fly: within [0, `limits.max_alt_m`] (a huge or negative altitude is refused, not flown).
+fn position(item: &Item, limits: &Limits) -> Result<(), MavMissionResult> {
     horizontal(item)?;
-    ok_if(item.z.is_finite(), P7)
+    let h = takeoff_height_m(item, limits);
+    ok_if(
+        item.z.is_finite() && h.is_finite() && (0.0..=limits.max_alt_m).contains(&h),
+        P7,
+    )
 }
 
 /// LAND / TAKEOFF: x = y = 0 (or NaN) means "here"; otherwise a real position.
@@ -130,10 +137,13 @@ fn validate_mission(item: &Item, limits: &Limits) -> Result<(), MavMissionResult
         MavCmd::MAV_CMD_NAV_WAYPOINT => {
             ok_if(frame_ok(item, false), unsupported_frame)?;
             ok_if(p1.is_finite() && (0.0..=MAX_HOLD_S).contains(&p1), P1)?;
-            ok_if(p2.is_nan() || (p2.is_finite() && p2 >= 0.0), P2)?;
+            ok_if(
+                p2.is_nan() || (p2.is_finite() && (0.0..=MAX_ACCEPTANCE_M).contains(&p2)),
+                P2,
+            )?;
             ok_if(reserved32(p3), P3)?;
             ok_if(yaw_ok(p4), P4)?;
-            position(item)
+            position(item, limits)
         }
         MavCmd::MAV_CMD_NAV_LOITER_TURNS => {
             ok_if(frame_ok(item, false), unsupported_frame)?;
@@ -145,7 +155,7 @@ fn validate_mission(item: &Item, limits: &Limits) -> Result<(), MavMissionResult
                 P3,
             )?;
             ok_if(p4.is_nan() || p4.is_finite(), P4)?;
-            position(item)
+            position(item, limits)
         }
         MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => {
             ok_if(frame_ok(item, true), unsupported_frame)?;
@@ -223,7 +233,9 @@ fn validate_geo(item: &Item, kind: PlanKind) -> Result<(), MavMissionResult> {
         matches!(item.frame as u32, 0 | 3 | 5 | 6),
         MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME,
     )?;
-    position(item)
+    // Fence vertices and rally points are not flown to by a mission: any finite altitude.
+    horizontal(item)?;
+    ok_if(item.z.is_finite(), P7)
 }
 
 #[cfg(test)]

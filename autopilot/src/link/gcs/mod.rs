@@ -32,6 +32,11 @@ use crate::params::file as param_file;
 /// How often the links look for due telemetry, ms (the fastest stream is 100 Hz).
 const TICK_MS: u64 = 2;
 
+/// At most this many datagrams are read per tick (64 000 a second): a flood fills the
+/// socket's buffer and the kernel drops the rest, instead of the links taking the stack's
+/// lock from the control loop without end.
+const DATAGRAMS_PER_TICK: u32 = 128;
+
 /// Run the links until `shutdown`. `telemetry` only tells when the lockstep loop has ended.
 pub async fn run(
     config: ServiceConfig,
@@ -56,6 +61,7 @@ pub async fn run(
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut bufs: Vec<Vec<u8>> = sockets.iter().map(|_| vec![0u8; 4096]).collect();
     let mut lockstep_done = false;
+    let mut budget = DATAGRAMS_PER_TICK;
 
     let send = |service: &Service, sockets: &[UdpSocket], out: Vec<Outgoing>| {
         for o in out {
@@ -95,6 +101,7 @@ pub async fn run(
         tokio::select! {
             _ = shutdown.cancelled() => break Ok(()),
             _ = tick.tick() => {
+                budget = DATAGRAMS_PER_TICK;
                 let out = service.on_tick(now_ms(), &mut lock(&stack));
                 send(&service, &sockets, out);
                 while let Ok(e) = save_errors.try_recv() {
@@ -108,10 +115,15 @@ pub async fn run(
                     lockstep_done = true;
                 }
             }
-            (link, received) = recv_any => {
+            (link, received) = recv_any, if budget > 0 => {
                 let Ok((n, peer)) = received else { continue };
-                let bytes = bufs[link][..n].to_vec();
-                let out = service.on_datagram(link, peer, &bytes, now_ms(), &mut lock(&stack));
+                budget -= 1;
+                // Garbage is dropped without touching the stack (no lock taken).
+                let frames = decode_datagram(&bufs[link][..n]);
+                if frames.is_empty() {
+                    continue;
+                }
+                let out = service.on_frames(link, peer, frames, now_ms(), &mut lock(&stack));
                 send(&service, &sockets, out);
                 if let Some(save) = service.take_save() {
                     saver.save(save);

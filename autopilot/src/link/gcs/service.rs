@@ -289,11 +289,28 @@ impl Service {
         now_ms: f64,
         stack: &mut FlightStack,
     ) -> Vec<Outgoing> {
+        let frames = decode_datagram(bytes);
+        self.on_frames(link, peer, frames, now_ms, stack)
+    }
+
+    /// Handle the frames of one datagram (already decoded: the caller can skip taking the
+    /// stack's lock for a datagram with no MAVLink frame in it).
+    pub fn on_frames(
+        &mut self,
+        link: usize,
+        peer: SocketAddr,
+        frames: Vec<Inbound>,
+        now_ms: f64,
+        stack: &mut FlightStack,
+    ) -> Vec<Outgoing> {
+        if frames.is_empty() {
+            return Vec::new();
+        }
         if let Some(l) = self.links.get_mut(link) {
             l.last_peer = Some(peer);
         }
         let mut out = Vec::new();
-        for inbound in decode_datagram(bytes) {
+        for inbound in frames {
             match inbound {
                 Inbound::Message(header, msg) => {
                     self.on_message(link, peer, header, &msg, now_ms, stack, &mut out);
