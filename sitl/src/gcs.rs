@@ -409,6 +409,32 @@ impl Gcs {
         )
     }
 
+    /// Read and observe whatever is queued on the socket, without waiting.
+    pub fn drain(&mut self) -> Result<(), GcsError> {
+        self.socket.set_nonblocking(true)?;
+        let mut buf = [0u8; 4096];
+        let mut result = Ok(());
+        // Bounded: a socket buffer holds a finite number of datagrams.
+        for _ in 0..100_000 {
+            match self.socket.recv_from(&mut buf) {
+                Ok((n, _)) => {
+                    for inbound in decode_datagram(&buf[..n]) {
+                        if let Inbound::Message(_, m) = inbound {
+                            self.observe(&m);
+                        }
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
+                Err(e) => {
+                    result = Err(e.into());
+                    break;
+                }
+            }
+        }
+        self.socket.set_nonblocking(false)?;
+        result
+    }
+
     /// Download the mission (MISSION_REQUEST_LIST, then MISSION_REQUEST_INT for each item).
     pub fn download_mission(
         &mut self,
@@ -420,6 +446,7 @@ impl Gcs {
             wall_s: wall_cap.as_secs_f64(),
         };
         let deadline = Instant::now() + wall_cap;
+        self.drain()?;
         let list = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
             target_system: target.0,
             target_component: target.1,
@@ -450,12 +477,16 @@ impl Gcs {
                 target_component: target.1,
                 mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
             }))?;
-            for m in self.poll(Duration::from_millis(50))? {
-                if let MavMessage::MISSION_ITEM_INT(i) = m
-                    && i.seq == seq
-                    && items.len() == usize::from(seq)
-                {
-                    items.push(autopilot::mission::Item::from_int(&i));
+            // Wait up to 100 ms for the item (returning as soon as it is here), then ask again.
+            let asked = Instant::now();
+            while items.len() == usize::from(seq) && asked.elapsed() < Duration::from_millis(100) {
+                for m in self.poll(Duration::from_millis(1))? {
+                    if let MavMessage::MISSION_ITEM_INT(i) = m
+                        && i.seq == seq
+                        && items.len() == usize::from(seq)
+                    {
+                        items.push(autopilot::mission::Item::from_int(&i));
+                    }
                 }
             }
         }
@@ -478,30 +509,62 @@ impl Gcs {
             mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
             opaque_id: 0,
         });
+        // Late answers of an earlier transfer may still be queued: read them away first.
+        self.drain()?;
         self.send(&count)?;
         let deadline = Instant::now() + wall_cap;
         let mut last_progress = Instant::now();
+        // An ACCEPTED before the last item went out belongs to another transfer (MAVSDK
+        // treats it as a protocol error); only one after it ends this upload.
+        let mut sent_last = items.is_empty();
+        let mut requested = false;
+        let mut last_resend = Instant::now();
         while Instant::now() < deadline {
-            for m in self.poll(Duration::from_millis(20))? {
+            for m in self.poll(Duration::from_millis(1))? {
                 let seq = match &m {
                     MavMessage::MISSION_REQUEST_INT(r) => Some(r.seq),
                     #[allow(deprecated)]
                     MavMessage::MISSION_REQUEST(r) => Some(r.seq),
-                    MavMessage::MISSION_ACK(a) => return Ok(a.mavtype),
+                    MavMessage::MISSION_ACK(a)
+                        if a.mavtype != MavMissionResult::MAV_MISSION_ACCEPTED || sent_last =>
+                    {
+                        return Ok(a.mavtype);
+                    }
                     _ => None,
                 };
                 if let Some(seq) = seq
                     && let Some(item) = items.get(usize::from(seq))
                 {
+                    if usize::from(seq) + 1 == items.len() {
+                        sent_last = true;
+                        last_resend = Instant::now();
+                    }
+                    requested = true;
                     last_progress = Instant::now();
                     let msg = MavMessage::MISSION_ITEM_INT(item.to_int(PlanKind::Mission, target));
                     self.send(&msg)?;
                 }
             }
-            // MAVSDK resends MISSION_COUNT when nothing comes back.
-            if last_progress.elapsed() > Duration::from_millis(500) {
+            // Like MAVSDK: MISSION_COUNT again while no request has come (a COUNT later on
+            // would restart the transfer); once the autopilot requests, it re-requests on its
+            // own, and 3 s without any request means it gave up.
+            if !requested && last_progress.elapsed() > Duration::from_millis(500) {
                 last_progress = Instant::now();
                 self.send(&count)?;
+            }
+            // The final ACK may be lost: the last item again makes the autopilot repeat it.
+            if sent_last && last_resend.elapsed() > Duration::from_millis(500) {
+                last_resend = Instant::now();
+                if let Some(item) = items.last() {
+                    let msg = MavMessage::MISSION_ITEM_INT(item.to_int(PlanKind::Mission, target));
+                    self.send(&msg)?;
+                }
+            }
+            if requested && last_progress.elapsed() > Duration::from_secs(3) {
+                return Err(GcsError::Timeout {
+                    what: "the next MISSION_REQUEST".into(),
+                    wall_s: 3.0,
+                });
             }
         }
         Err(GcsError::Timeout {

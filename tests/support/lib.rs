@@ -54,3 +54,85 @@ pub fn gcs_for(o: &mut SitlOptions) -> Gcs {
 pub fn start(o: SitlOptions) -> Sitl {
     Sitl::start(o).unwrap_or_else(|e| panic!("{e}"))
 }
+
+/// A UDP proxy that drops a fraction of the datagrams in each direction, for lossy-link
+/// tests. The client talks to [`LossyProxy::client_side`]; the vehicle is told to send to
+/// [`LossyProxy::vehicle_side`] (`--gcs-remote`). Seeded, so a run repeats; stops when dropped.
+pub struct LossyProxy {
+    client_side: std::net::SocketAddr,
+    vehicle_side: std::net::SocketAddr,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<(u64, u64)>>,
+}
+
+impl LossyProxy {
+    /// Forward between a client and `vehicle`, dropping each datagram with `loss` (0..1).
+    pub fn start(vehicle: std::net::SocketAddr, loss: f64, seed: u64) -> Self {
+        use rand_core::{Rng, SeedableRng};
+        use std::net::UdpSocket;
+        let a = UdpSocket::bind("127.0.0.1:0").unwrap_or_else(|e| panic!("{e}"));
+        let b = UdpSocket::bind("127.0.0.1:0").unwrap_or_else(|e| panic!("{e}"));
+        for s in [&a, &b] {
+            s.set_read_timeout(Some(std::time::Duration::from_millis(1)))
+                .unwrap_or_else(|e| panic!("{e}"));
+        }
+        let client_side = a.local_addr().unwrap_or_else(|e| panic!("{e}"));
+        let vehicle_side = b.local_addr().unwrap_or_else(|e| panic!("{e}"));
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let flag = stop.clone();
+        let thread = std::thread::spawn(move || {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let mut drop_it = move || (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64 <= loss;
+            let mut client: Option<std::net::SocketAddr> = None;
+            let (mut passed, mut dropped) = (0u64, 0u64);
+            let mut buf = [0u8; 4096];
+            while !flag.load(std::sync::atomic::Ordering::Relaxed) {
+                if let Ok((n, from)) = a.recv_from(&mut buf) {
+                    client = Some(from);
+                    if drop_it() {
+                        dropped += 1;
+                    } else {
+                        passed += 1;
+                        let _ = b.send_to(&buf[..n], vehicle);
+                    }
+                }
+                if let Ok((n, _)) = b.recv_from(&mut buf)
+                    && let Some(c) = client
+                {
+                    if drop_it() {
+                        dropped += 1;
+                    } else {
+                        passed += 1;
+                        let _ = a.send_to(&buf[..n], c);
+                    }
+                }
+            }
+            (passed, dropped)
+        });
+        Self {
+            client_side,
+            vehicle_side,
+            stop,
+            thread: Some(thread),
+        }
+    }
+
+    /// Where the client sends.
+    pub fn client_side(&self) -> std::net::SocketAddr {
+        self.client_side
+    }
+
+    /// Where the vehicle sends (give it as `--gcs-remote`).
+    pub fn vehicle_side(&self) -> std::net::SocketAddr {
+        self.vehicle_side
+    }
+
+    /// Stop; (datagrams passed, datagrams dropped).
+    pub fn stop(mut self) -> (u64, u64) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        self.thread
+            .take()
+            .and_then(|t| t.join().ok())
+            .unwrap_or((0, 0))
+    }
+}
