@@ -76,7 +76,7 @@ struct PairArgs {
     #[arg(long)]
     instance: Option<u16>,
     /// Simulator pacing: 1 = real time, N = N times faster, max = as fast as possible
-    /// (default: 1 for `up`, max for `fly`).
+    /// (default: 1 for `up`, 20 for `fly hover`, max for the other flights).
     #[arg(long)]
     speed: Option<String>,
     /// Seed of every random draw of the simulator.
@@ -295,7 +295,9 @@ fn fly(cfg: &Path, args: &FlyArgs) -> Result<()> {
     if !(args.hold.is_finite() && args.hold >= 0.0) {
         bail!(UsageError(format!("--hold {}: must be >= 0 s", args.hold)));
     }
-    let o = args.pair.options(cfg, None, "max")?;
+    // 20x real time by default: the hover is timed by the ground station, which sees simulated
+    // time only at the telemetry's wall-clock rates (at --speed max, every few seconds).
+    let o = args.pair.options(cfg, None, "20")?;
     let plan = HoverPlan {
         altitude_m: args.altitude,
         hold_s: args.hold,
