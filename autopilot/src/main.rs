@@ -242,7 +242,6 @@ fn run(args: &RunArgs) -> Result<()> {
         log: args.log.clone(),
         duration_s: args.duration,
         exit_when_script_done: args.exit_after_landing,
-        telemetry_rate_hz: 10.0,
         spin_wait: Duration::from_micros(args.spin_us),
     };
     tracing::info!(controller = %config.controller, %sim, "autopilot starting");
@@ -259,11 +258,10 @@ fn run(args: &RunArgs) -> Result<()> {
             wait_for_signal().await;
             signal_token.cancel();
         });
-        let (telemetry_tx, telemetry_rx) = tokio::sync::mpsc::channel(256);
-        let gcs_task = tokio::spawn(gcs::run(gcs, stack.clone(), telemetry_rx, shutdown.clone()));
+        let gcs_task = tokio::spawn(gcs::run(gcs, stack.clone(), shutdown.clone()));
         let lockstep_token = shutdown.clone();
         let result = tokio::task::spawn_blocking(move || {
-            lockstep::run(lockstep, stack, script, telemetry_tx, lockstep_token)
+            lockstep::run(lockstep, stack, script, lockstep_token)
         })
         .await
         .unwrap_or_else(|e| Err(anyhow::anyhow!("lockstep loop panicked: {e}")));

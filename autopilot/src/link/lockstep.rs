@@ -16,13 +16,12 @@ use anyhow::Context;
 use mavlink::MavlinkReader;
 use mavlink::dialects::common::{HEARTBEAT_DATA, MavAutopilot, MavMessage, MavState, MavType};
 use mavlink::error::MessageReadError;
-use tokio::sync::mpsc;
 use tokio_util::sync::CancellationToken;
 
 use super::gcs::{Encoder, lock};
 use super::sim::{Assembled, FrameAssembler, Truth, actuator_message};
 use crate::flight::commander::AutoPilotScript;
-use crate::flight::stack::{FlightStack, StackOutput, Status};
+use crate::flight::stack::{FlightStack, StackOutput};
 
 /// Settings of the simulator link.
 #[derive(Debug, Clone)]
@@ -39,8 +38,6 @@ pub struct LockstepOptions {
     pub duration_s: Option<f64>,
     /// Stop once a scripted flight has landed and disarmed.
     pub exit_when_script_done: bool,
-    /// Rate of status snapshots to the GCS link, Hz of simulated time.
-    pub telemetry_rate_hz: f64,
     /// After each answer, poll for the next frame without sleeping for this long (0: off).
     pub spin_wait: Duration,
 }
@@ -195,16 +192,13 @@ const POLL: Duration = Duration::from_millis(100);
 /// complete, or `shutdown`. This is the hot loop of the process: it runs on a thread of its
 /// own with blocking socket calls (a step's read, compute and write never wait on a
 /// scheduler), while the GCS link runs on the tokio runtime and reaches the stack through its
-/// mutex and the `telemetry` queue.
+/// mutex (it reads the latest status there on its own wall-clock ticks).
 pub fn run(
     options: LockstepOptions,
     stack: Arc<Mutex<FlightStack>>,
     mut script: Option<AutoPilotScript>,
-    telemetry: mpsc::Sender<Status>,
     shutdown: CancellationToken,
 ) -> anyhow::Result<LinkReport> {
-    let telemetry_period_us = (1e6 / options.telemetry_rate_hz.max(0.1)) as u64;
-    let mut next_telemetry_us = 0u64;
     let Some(stream) = connect(&options, &shutdown)? else {
         return Ok(LinkReport {
             end: LinkEnd::Shutdown,
@@ -296,11 +290,6 @@ pub fn run(
         }
         if let Some(l) = log.as_mut() {
             l.row(&output, assembler.truth())?;
-        }
-        if now_us >= next_telemetry_us {
-            next_telemetry_us = now_us + telemetry_period_us;
-            // A full queue means the GCS link is behind: drop the snapshot, never wait.
-            let _ = telemetry.try_send(output.status);
         }
         steps += 1;
         sim_time_s = now_us as f64 * 1e-6;

@@ -19,14 +19,13 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use tokio::net::UdpSocket;
-use tokio::sync::mpsc;
 use tokio_util::sync::CancellationToken;
 
 pub use codec::{COMPONENT_ID, Encoder, Inbound, SYSTEM_ID, decode_datagram, lock};
 pub use service::{Dest, LinkSpec, Outgoing, Service, ServiceConfig};
 
 use crate::flight::navigator::Severity;
-use crate::flight::stack::{FlightStack, StackConfig, Status};
+use crate::flight::stack::{FlightStack, StackConfig};
 use crate::params::file as param_file;
 
 /// How often the links look for due telemetry, ms (the fastest stream is 100 Hz).
@@ -37,11 +36,10 @@ const TICK_MS: u64 = 2;
 /// lock from the control loop without end.
 const DATAGRAMS_PER_TICK: u32 = 128;
 
-/// Run the links until `shutdown`. `telemetry` only tells when the lockstep loop has ended.
+/// Run the links until `shutdown` (they keep answering after the lockstep loop has ended).
 pub async fn run(
     config: ServiceConfig,
     stack: Arc<Mutex<FlightStack>>,
-    mut telemetry: mpsc::Receiver<Status>,
     shutdown: CancellationToken,
 ) -> anyhow::Result<()> {
     let mut sockets = Vec::new();
@@ -60,7 +58,6 @@ pub async fn run(
     let mut tick = tokio::time::interval(Duration::from_millis(TICK_MS));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut bufs: Vec<Vec<u8>> = sockets.iter().map(|_| vec![0u8; 4096]).collect();
-    let mut lockstep_done = false;
     let mut budget = DATAGRAMS_PER_TICK;
 
     let send = |service: &Service, sockets: &[UdpSocket], out: Vec<Outgoing>| {
@@ -107,12 +104,6 @@ pub async fn run(
                 while let Ok(e) = save_errors.try_recv() {
                     let out = service.text(Severity::Warning, &e);
                     send(&service, &sockets, out);
-                }
-            }
-            snapshot = telemetry.recv(), if !lockstep_done => {
-                if snapshot.is_none() {
-                    // The lockstep loop has ended; keep answering until shutdown.
-                    lockstep_done = true;
                 }
             }
             (link, received) = recv_any, if budget > 0 => {
