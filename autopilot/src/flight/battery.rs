@@ -79,6 +79,13 @@ impl Battery {
         self.state
     }
 
+    /// A new capacity (a parameter changed); the charge used so far stays used.
+    pub fn set_capacity(&mut self, capacity_ah: f64) {
+        if capacity_ah.is_finite() && capacity_ah > 0.0 {
+            self.model.capacity_ah = capacity_ah;
+        }
+    }
+
     /// Advance by `dt_s` with the total commanded thrust `thrust_n` (N, all four rotors).
     pub fn update(&mut self, thrust_n: f64, armed: bool, dt_s: f64) {
         let m = self.model;

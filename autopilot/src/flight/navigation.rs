@@ -130,7 +130,123 @@ impl LinkLossAction {
     }
 }
 
-/// Failsafe settings (`[failsafe]`).
+/// What the vehicle does on low battery (PX4 COM_LOW_BAT_ACT).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum BatteryAction {
+    /// Warn only (PX4's default, 0).
+    #[default]
+    Warn,
+    /// Land at the critical level (2).
+    Land,
+    /// Return at the critical level, land at the emergency level (3).
+    ReturnThenLand,
+}
+
+impl BatteryAction {
+    /// PX4's COM_LOW_BAT_ACT number.
+    pub fn px4_code(self) -> i32 {
+        match self {
+            Self::Warn => 0,
+            Self::Land => 2,
+            Self::ReturnThenLand => 3,
+        }
+    }
+
+    /// From PX4's COM_LOW_BAT_ACT number (older PX4's 1, "return", is taken as 3).
+    pub fn from_px4_code(code: i32) -> Option<Self> {
+        match code {
+            0 => Some(Self::Warn),
+            2 => Some(Self::Land),
+            1 | 3 => Some(Self::ReturnThenLand),
+            _ => None,
+        }
+    }
+}
+
+/// What the vehicle does on a geofence breach (PX4 GF_ACTION).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum FenceAction {
+    /// Nothing (0).
+    None,
+    /// Warn only (1).
+    Warn,
+    /// Hold where it is (2, PX4's default).
+    #[default]
+    Hold,
+    /// Return to launch (3).
+    Return,
+    /// Motors off (4).
+    Terminate,
+    /// Land where it is (5).
+    Land,
+}
+
+impl FenceAction {
+    /// PX4's GF_ACTION number.
+    pub fn px4_code(self) -> i32 {
+        match self {
+            Self::None => 0,
+            Self::Warn => 1,
+            Self::Hold => 2,
+            Self::Return => 3,
+            Self::Terminate => 4,
+            Self::Land => 5,
+        }
+    }
+
+    /// From PX4's GF_ACTION number.
+    pub fn from_px4_code(code: i32) -> Option<Self> {
+        match code {
+            0 => Some(Self::None),
+            1 => Some(Self::Warn),
+            2 => Some(Self::Hold),
+            3 => Some(Self::Return),
+            4 => Some(Self::Terminate),
+            5 => Some(Self::Land),
+            _ => None,
+        }
+    }
+}
+
+/// What the vehicle does when its state estimate becomes invalid in flight.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum EstimatorAction {
+    /// Warn only (0).
+    Warn,
+    /// Land where it is (1, the default: PX4 lands when it loses its position in an auto mode).
+    #[default]
+    Land,
+    /// Motors off (2).
+    Terminate,
+}
+
+impl EstimatorAction {
+    /// The COM_EKF_ACT number.
+    pub fn code(self) -> i32 {
+        match self {
+            Self::Warn => 0,
+            Self::Land => 1,
+            Self::Terminate => 2,
+        }
+    }
+
+    /// From the COM_EKF_ACT number.
+    pub fn from_code(code: i32) -> Option<Self> {
+        match code {
+            0 => Some(Self::Warn),
+            1 => Some(Self::Land),
+            2 => Some(Self::Terminate),
+            _ => None,
+        }
+    }
+}
+
+/// Failsafe settings (`[failsafe]`). Every timeout counts simulated seconds, so the
+/// failsafes behave the same at any `--speed` (at 20× a 10 s link-loss timeout passes in
+/// half a second of wall time: scale it, as PX4's docs advise for COM_DL_LOSS_T).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FailsafeConfig {
@@ -139,6 +255,32 @@ pub struct FailsafeConfig {
     pub gcs_loss_timeout_s: f64,
     /// What to do then (PX4 NAV_DLL_ACT; off by default, as in PX4).
     pub gcs_loss_action: LinkLossAction,
+    /// Usable battery capacity, mA·h (PX4 BAT1_CAPACITY; the Mambo's pack is 660 mA·h).
+    pub battery_capacity_mah: f64,
+    /// Charge fraction of the low-battery warning (PX4 BAT_LOW_THR).
+    pub battery_low: f64,
+    /// Charge fraction of the critical level, where the action starts (PX4 BAT_CRIT_THR).
+    pub battery_critical: f64,
+    /// Charge fraction of the emergency level, where the vehicle lands (PX4 BAT_EMERGEN_THR).
+    pub battery_emergency: f64,
+    /// What to do at the critical level (PX4 COM_LOW_BAT_ACT).
+    pub battery_action: BatteryAction,
+    /// Largest horizontal distance from home, m (PX4 GF_MAX_HOR_DIST; 0 = no limit).
+    pub fence_max_horizontal_m: f64,
+    /// Largest height above home, m (PX4 GF_MAX_VER_DIST; 0 = no limit).
+    pub fence_max_vertical_m: f64,
+    /// What to do on a breach (PX4 GF_ACTION).
+    pub fence_action: FenceAction,
+    /// No usable IMU sample for this long in flight stops the motors, s. Not optional: with
+    /// no IMU the estimate is stale and nothing may be flown on it.
+    pub imu_timeout_s: f64,
+    /// An invalid estimate (attitude, altitude or horizontal) for this long in flight
+    /// triggers `estimator_action`, s.
+    pub estimator_timeout_s: f64,
+    /// What to do then.
+    pub estimator_action: EstimatorAction,
+    /// Allow MAV_CMD_INJECT_FAILURE (PX4 SYS_FAILURE_EN; off by default).
+    pub failure_injection: bool,
 }
 
 impl Default for FailsafeConfig {
@@ -146,6 +288,18 @@ impl Default for FailsafeConfig {
         Self {
             gcs_loss_timeout_s: 10.0,
             gcs_loss_action: LinkLossAction::Disabled,
+            battery_capacity_mah: 660.0,
+            battery_low: 0.15,
+            battery_critical: 0.07,
+            battery_emergency: 0.05,
+            battery_action: BatteryAction::Warn,
+            fence_max_horizontal_m: 0.0,
+            fence_max_vertical_m: 0.0,
+            fence_action: FenceAction::Hold,
+            imu_timeout_s: 0.2,
+            estimator_timeout_s: 1.0,
+            estimator_action: EstimatorAction::Land,
+            failure_injection: false,
         }
     }
 }
@@ -159,6 +313,39 @@ impl FailsafeConfig {
             self.gcs_loss_timeout_s,
             5.0,
             300.0,
+        )?;
+        v.within(
+            "failsafe.battery_capacity_mah",
+            self.battery_capacity_mah,
+            1.0,
+            100_000.0,
+        )?;
+        v.within("failsafe.battery_low", self.battery_low, 0.0, 1.0)?;
+        v.within("failsafe.battery_critical", self.battery_critical, 0.0, 1.0)?;
+        v.within(
+            "failsafe.battery_emergency",
+            self.battery_emergency,
+            0.0,
+            1.0,
+        )?;
+        v.within(
+            "failsafe.fence_max_horizontal_m",
+            self.fence_max_horizontal_m,
+            0.0,
+            10_000.0,
+        )?;
+        v.within(
+            "failsafe.fence_max_vertical_m",
+            self.fence_max_vertical_m,
+            0.0,
+            10_000.0,
+        )?;
+        v.within("failsafe.imu_timeout_s", self.imu_timeout_s, 0.01, 1.0)?;
+        v.within(
+            "failsafe.estimator_timeout_s",
+            self.estimator_timeout_s,
+            0.1,
+            10.0,
         )
     }
 }

@@ -116,6 +116,10 @@ pub enum Severity {
     Info,
     /// Something was refused or went wrong.
     Warning,
+    /// A failsafe acted.
+    Critical,
+    /// The vehicle cannot fly on (motors stopped).
+    Emergency,
 }
 
 /// What the navigator tells the ground stations.

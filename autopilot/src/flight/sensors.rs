@@ -14,6 +14,24 @@ pub struct ImuSample {
     pub gyro_frd_rad_s: [f64; 3],
 }
 
+/// Plausibility limits of an IMU sample: |specific force| m/s², |rate| rad/s (well beyond
+/// the Parrot's ±50 m/s², ±10 rad/s ranges).
+const IMU_LIMITS: (f64, f64) = (500.0, 100.0);
+
+impl ImuSample {
+    /// True when every value is finite and within the plausibility limits: the estimator
+    /// uses only such samples, and the IMU-loss failsafe counts the time since the last one.
+    pub fn is_plausible(&self) -> bool {
+        self.accel_frd_m_s2
+            .iter()
+            .all(|a| a.is_finite() && a.abs() < IMU_LIMITS.0)
+            && self
+                .gyro_frd_rad_s
+                .iter()
+                .all(|w| w.is_finite() && w.abs() < IMU_LIMITS.1)
+    }
+}
+
 /// A barometer sample.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct BaroSample {

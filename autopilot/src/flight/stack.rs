@@ -16,6 +16,8 @@ use super::commander::{Command, Commander, CommanderConfig, MotorPolicy, Phase, 
 use super::control::mixer::Mixer;
 use super::control::{Controller, ControllerConfig, ControllerKind};
 use super::estimation::{Estimate, Estimator, EstimatorConfig};
+use super::failsafe::{self, Action, Monitor, Observation};
+use super::injection::{Injection, Mode as FailureMode, Sensor};
 use super::navigation::{FailsafeConfig, GuidanceConfig, HomeConfig};
 use super::navigator::{MissionItem, MissionState, Mode, NavCommand, NavEvent, Navigator};
 use super::nominal::NominalModel;
@@ -125,6 +127,8 @@ pub struct Status {
     pub saturated: bool,
     /// The battery estimate.
     pub battery: BatteryState,
+    /// The failsafes whose condition holds.
+    pub failsafes: failsafe::Active,
 }
 
 /// The output of one step.
@@ -149,6 +153,19 @@ pub struct FlightStack {
     idle_cmd: f64,
     last_time_us: Option<u64>,
     last: Option<Status>,
+    failsafes: Monitor,
+    injection: Injection,
+    /// Simulated time of the last ground-station heartbeat, s.
+    gcs_heartbeat_s: Option<f64>,
+    /// Failsafe messages not yet taken by the links.
+    events: Vec<NavEvent>,
+}
+
+fn battery_model(config: &StackConfig) -> BatteryModel {
+    BatteryModel {
+        capacity_ah: config.failsafe.battery_capacity_mah / 1000.0,
+        ..BatteryModel::default()
+    }
 }
 
 impl FlightStack {
@@ -160,7 +177,7 @@ impl FlightStack {
             estimator: Estimator::new(config.estimator),
             commander: Commander::new(config.commander),
             navigator: Navigator::new(config.guidance),
-            battery: Battery::new(BatteryModel::default()),
+            battery: Battery::new(battery_model(&config)),
             controller: Controller::new(
                 config.controller,
                 &config.controller_config,
@@ -170,6 +187,10 @@ impl FlightStack {
             idle_cmd,
             last_time_us: None,
             last: None,
+            failsafes: Monitor::new(config.failsafe),
+            injection: Injection::default(),
+            gcs_heartbeat_s: None,
+            events: Vec::new(),
             config,
         }
     }
@@ -239,9 +260,32 @@ impl FlightStack {
         self.navigator.home_ned_m()
     }
 
-    /// The navigator's events since the last call.
+    /// The navigator's and the failsafes' events since the last call.
     pub fn take_events(&mut self) -> Vec<NavEvent> {
-        self.navigator.take_events()
+        let mut events = std::mem::take(&mut self.events);
+        events.extend(self.navigator.take_events());
+        events
+    }
+
+    /// A ground-station heartbeat arrived now (the data-link-loss failsafe counts the
+    /// simulated time since the last one).
+    pub fn note_gcs_heartbeat(&mut self) {
+        self.gcs_heartbeat_s = Some(self.last_time_us.unwrap_or(0) as f64 * 1e-6);
+    }
+
+    /// Fail (or restore, with `FailureMode::Ok`) a sensor from the next step on.
+    pub fn inject_failure(&mut self, sensor: Sensor, mode: FailureMode) {
+        self.injection.set(sensor, mode);
+    }
+
+    /// The failsafes whose condition holds.
+    pub fn failsafes(&self) -> failsafe::Active {
+        self.failsafes.active()
+    }
+
+    /// The most severe failsafe action taken since arming.
+    pub fn failsafe_action(&self) -> Option<Action> {
+        self.failsafes.taken()
     }
 
     /// The running control law (to read the APID's adapted gains).
@@ -255,6 +299,11 @@ impl FlightStack {
     pub fn set_config(&mut self, config: StackConfig) {
         self.commander.set_config(config.commander);
         self.navigator.set_config(config.guidance);
+        self.failsafes.set_config(config.failsafe);
+        if config.failsafe.battery_capacity_mah != self.config.failsafe.battery_capacity_mah {
+            self.battery
+                .set_capacity(battery_model(&config).capacity_ah);
+        }
         self.config = config;
     }
 
@@ -267,7 +316,9 @@ impl FlightStack {
         self.last_time_us = Some(now_us);
         let now_s = now_us as f64 * 1e-6;
         let landed = self.commander.on_ground();
+        let sensors = &self.injection.apply(sensors);
         let estimate = self.estimator.update(sensors, dt, landed);
+        self.check_failsafes(now_s, sensors.imu.is_plausible(), &estimate);
         self.navigator
             .update(now_s, &estimate.state, &mut self.commander);
         let policy = self.commander.update(now_s, &estimate.state);
@@ -305,8 +356,40 @@ impl FlightStack {
             att_ref_rad,
             saturated,
             battery: self.battery.state(),
+            failsafes: self.failsafes.active(),
         };
         self.last = Some(status);
         StackOutput { motor_cmd, status }
+    }
+
+    /// Run the failsafe monitor on this step's estimate and carry out what fired.
+    fn check_failsafes(&mut self, now_s: f64, imu_ok: bool, estimate: &Estimate) {
+        let phase = self.commander.phase();
+        let pos = estimate.state.pos_ned_m;
+        let home = self.navigator.home_ned_m();
+        let obs = Observation {
+            now_s,
+            armed: phase.is_armed(),
+            airborne: phase.is_flying() && phase != Phase::Landing,
+            imu_ok,
+            estimate_valid: estimate.is_valid(),
+            battery_remaining: self.battery.state().remaining,
+            home_distance_m: (pos[0] - home[0]).hypot(pos[1] - home[1]),
+            home_height_m: home[2] - pos[2],
+            gcs_heartbeat_s: self.gcs_heartbeat_s,
+            adaptation_stopped: self.controller.take_adaptation_stopped(),
+        };
+        for t in self.failsafes.update(&obs) {
+            self.events.push(NavEvent::Text(t.severity, t.text));
+            let cmd = match t.action {
+                None | Some(Action::Warn) => continue,
+                Some(Action::Hold) => NavCommand::SetMode(Mode::Hold),
+                Some(Action::Return) => NavCommand::SetMode(Mode::Return),
+                Some(Action::Land) => NavCommand::SetMode(Mode::Land),
+                Some(Action::Terminate) => NavCommand::Basic(Command::Disarm { force: true }),
+            };
+            // On the ground (or already landing) a mode change may be refused: nothing to do.
+            let _ = self.navigate(cmd);
+        }
     }
 }

@@ -19,5 +19,5 @@ pub use item::{Item, NotASinglePlan, Plan, PlanKind, mav_cmd_from_id, mav_frame_
 pub use server::{
     Event, MissionServer, Peer, Reply, ServerConfig, UnparsedItem, decode_unparsed_item,
 };
-pub use validate::{Limits, validate};
+pub use validate::{Limits, outside_fence, validate};
 pub use wpl::{WplError, format_wpl, parse_wpl};

@@ -16,7 +16,7 @@ use mavlink::dialects::common::{
 };
 
 use super::item::{Item, Plan, PlanKind, mav_cmd_from_id, mav_frame_from_id};
-use super::validate::{Limits, validate};
+use super::validate::{Limits, outside_fence, validate};
 
 /// Server settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -451,6 +451,23 @@ impl MissionServer {
         if let Err(code) = validate(&item, kind, &limits) {
             self.upload = None;
             return vec![self.ack(from, code, kind.into(), 0)];
+        }
+        if kind == PlanKind::Mission {
+            if let Some((code, text)) = outside_fence(&item, &limits) {
+                self.upload = None;
+                return vec![
+                    Reply {
+                        link: from.link,
+                        msg: MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                            severity: MavSeverity::MAV_SEVERITY_WARNING,
+                            text: text.as_str().into(),
+                            id: 0,
+                            chunk_seq: 0,
+                        }),
+                    },
+                    self.ack(from, code, kind.into(), 0),
+                ];
+            }
         }
         up.items.push(item);
         up.resends = 0;

@@ -29,6 +29,10 @@ const LIMITS: Limits = Limits {
     max_alt_m: 30.0,
     max_speed_m_s: 5.0,
     home_alt_amsl_m: 488.0,
+    home_lat_deg: 47.397742,
+    home_lon_deg: 8.545594,
+    fence_max_horizontal_m: 0.0,
+    fence_max_vertical_m: 0.0,
 };
 
 fn server() -> MissionServer {

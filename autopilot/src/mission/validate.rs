@@ -8,6 +8,7 @@
 use mavlink::dialects::common::{MavCmd, MavMissionResult};
 
 use super::item::{FrameClass, Item, PlanKind, frame_class};
+use crate::flight::guidance::geo::{GeoPoint, LocalFrame};
 
 use MavMissionResult::{
     MAV_MISSION_INVALID_PARAM1 as P1, MAV_MISSION_INVALID_PARAM2 as P2,
@@ -25,6 +26,80 @@ pub struct Limits {
     pub max_speed_m_s: f64,
     /// Home altitude above mean sea level, metres (turns AMSL take-off altitudes into heights).
     pub home_alt_amsl_m: f64,
+    /// Home latitude, degrees (the geofence's centre).
+    pub home_lat_deg: f64,
+    /// Home longitude, degrees.
+    pub home_lon_deg: f64,
+    /// Geofence: largest horizontal distance from home, m (0 = none; PX4 GF_MAX_HOR_DIST).
+    pub fence_max_horizontal_m: f64,
+    /// Geofence: largest height above home, m (0 = none; PX4 GF_MAX_VER_DIST).
+    pub fence_max_vertical_m: f64,
+}
+
+impl Limits {
+    /// The highest height above home an item may fly to: the vehicle's limit, or the
+    /// geofence's when that is lower.
+    fn ceiling_m(&self) -> f64 {
+        if self.fence_max_vertical_m > 0.0 {
+            self.max_alt_m.min(self.fence_max_vertical_m)
+        } else {
+            self.max_alt_m
+        }
+    }
+}
+
+/// Where an item that passed [`validate`] would take the vehicle outside the geofence: the
+/// code to answer with (MAV_MISSION_INVALID_PARAM5_X for the distance, INVALID_PARAM7 for the
+/// height; the common dialect of rust-mavlink 0.21 and pymavlink 2.4.50 has no
+/// MAV_MISSION_NOT_FEASIBLE yet) and the operator's message.
+pub fn outside_fence(item: &Item, limits: &Limits) -> Option<(MavMissionResult, String)> {
+    let positional = matches!(
+        item.command,
+        MavCmd::MAV_CMD_NAV_WAYPOINT
+            | MavCmd::MAV_CMD_NAV_LOITER_TURNS
+            | MavCmd::MAV_CMD_NAV_LAND
+            | MavCmd::MAV_CMD_NAV_TAKEOFF
+    );
+    if !positional || limits.fence_max_horizontal_m <= 0.0 {
+        return None;
+    }
+    if reserved64(item.x) && reserved64(item.y) {
+        return None;
+    }
+    let (n, e) = match frame_class(item.frame) {
+        FrameClass::Global => {
+            let frame = LocalFrame::new(GeoPoint {
+                lat_deg: limits.home_lat_deg,
+                lon_deg: limits.home_lon_deg,
+                alt_amsl_m: limits.home_alt_amsl_m,
+            });
+            let ned = frame.to_ned(GeoPoint {
+                lat_deg: item.x,
+                lon_deg: item.y,
+                alt_amsl_m: limits.home_alt_amsl_m,
+            });
+            (ned[0], ned[1])
+        }
+        FrameClass::Local => (item.x, item.y),
+        FrameClass::Mission => return None,
+    };
+    let d = n.hypot(e);
+    let item_r = match item.command {
+        // The loiter circle's far side counts.
+        MavCmd::MAV_CMD_NAV_LOITER_TURNS => f64::from(item.param[2].abs()),
+        _ => 0.0,
+    };
+    (d + item_r > limits.fence_max_horizontal_m).then(|| {
+        (
+            P5,
+            format!(
+                "item {}: {:.1} m from home, fence {:.1} m",
+                item.seq,
+                d + item_r,
+                limits.fence_max_horizontal_m
+            ),
+        )
+    })
 }
 
 /// Largest hold / delay time accepted, s.
@@ -97,7 +172,7 @@ fn position(item: &Item, limits: &Limits) -> Result<(), MavMissionResult> {
     horizontal(item)?;
     let h = takeoff_height_m(item, limits);
     ok_if(
-        item.z.is_finite() && h.is_finite() && (0.0..=limits.max_alt_m).contains(&h),
+        item.z.is_finite() && h.is_finite() && (0.0..=limits.ceiling_m()).contains(&h),
         P7,
     )
 }
@@ -183,7 +258,7 @@ fn validate_mission(item: &Item, limits: &Limits) -> Result<(), MavMissionResult
             ok_if(yaw_ok(p4), P4)?;
             here_or_horizontal(item)?;
             let h = takeoff_height_m(item, limits);
-            ok_if(h.is_finite() && h > 0.0 && h <= limits.max_alt_m, P7)
+            ok_if(h.is_finite() && h > 0.0 && h <= limits.ceiling_m(), P7)
         }
         MavCmd::MAV_CMD_NAV_DELAY => {
             ok_if(frame_ok(item, true), unsupported_frame)?;
@@ -247,6 +322,10 @@ mod tests {
         max_alt_m: 30.0,
         max_speed_m_s: 5.0,
         home_alt_amsl_m: 488.0,
+        home_lat_deg: 47.397742,
+        home_lon_deg: 8.545594,
+        fence_max_horizontal_m: 0.0,
+        fence_max_vertical_m: 0.0,
     };
 
     fn item(command: MavCmd, frame: MavFrame, param: [f32; 4], x: f64, y: f64, z: f32) -> Item {

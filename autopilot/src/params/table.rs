@@ -24,7 +24,7 @@ use std::sync::LazyLock;
 
 use crate::flight::control::apid::{ApidChannelParams, PidGains};
 use crate::flight::control::{Axis, ControllerKind};
-use crate::flight::navigation::LinkLossAction;
+use crate::flight::navigation::{BatteryAction, EstimatorAction, FenceAction, LinkLossAction};
 use crate::flight::stack::StackConfig;
 
 /// Longest parameter name, characters (MAVLink's 16-byte `param_id`).
@@ -324,8 +324,9 @@ impl ParamTable {
 }
 
 static TABLE: LazyLock<Vec<ParamDef>> = LazyLock::new(|| {
-    let mut t = Vec::with_capacity(70);
+    let mut t = Vec::with_capacity(90);
     t.extend(general());
+    t.extend(failsafe_params());
     for ch in [
         apid_x(),
         apid_y(),
@@ -339,6 +340,167 @@ static TABLE: LazyLock<Vec<ParamDef>> = LazyLock::new(|| {
     t.sort_by(|a, b| a.name.cmp(b.name));
     t
 });
+
+/// The failsafes (`spec/reliability.md` §2; PX4's names where PX4 has the parameter).
+fn failsafe_params() -> [ParamDef; 13] {
+    [
+        ParamDef {
+            name: "BAT1_CAPACITY",
+            kind: ParamType::Real32,
+            unit: "mAh",
+            range_text: "[1, 100000]",
+            description: "usable battery capacity (the simulated battery drains with thrust)",
+            while_armed: true,
+            bounds: |_| Bounds::closed(1.0, 100_000.0),
+            get: |c| c.failsafe.battery_capacity_mah,
+            set: |c, x| c.failsafe.battery_capacity_mah = x,
+        },
+        ParamDef {
+            name: "BAT_LOW_THR",
+            kind: ParamType::Real32,
+            unit: "",
+            range_text: "[0, 1]",
+            description: "charge fraction of the low-battery warning",
+            while_armed: true,
+            bounds: |_| Bounds::closed(0.0, 1.0),
+            get: |c| c.failsafe.battery_low,
+            set: |c, x| c.failsafe.battery_low = x,
+        },
+        ParamDef {
+            name: "BAT_CRIT_THR",
+            kind: ParamType::Real32,
+            unit: "",
+            range_text: "[0, 1]",
+            description: "charge fraction where COM_LOW_BAT_ACT acts",
+            while_armed: true,
+            bounds: |_| Bounds::closed(0.0, 1.0),
+            get: |c| c.failsafe.battery_critical,
+            set: |c, x| c.failsafe.battery_critical = x,
+        },
+        ParamDef {
+            name: "BAT_EMERGEN_THR",
+            kind: ParamType::Real32,
+            unit: "",
+            range_text: "[0, 1]",
+            description: "charge fraction where the vehicle lands (unless warn only)",
+            while_armed: true,
+            bounds: |_| Bounds::closed(0.0, 1.0),
+            get: |c| c.failsafe.battery_emergency,
+            set: |c, x| c.failsafe.battery_emergency = x,
+        },
+        ParamDef {
+            name: "COM_LOW_BAT_ACT",
+            kind: ParamType::Int32,
+            unit: "",
+            range_text: "0 warn, 2 land, 3 return then land (1 = 3)",
+            description: "action at the critical battery level",
+            while_armed: true,
+            bounds: |_| Bounds::closed(0.0, 3.0),
+            get: |c| f64::from(c.failsafe.battery_action.px4_code()),
+            set: |c, x| {
+                if let Some(a) = BatteryAction::from_px4_code(x as i32) {
+                    c.failsafe.battery_action = a;
+                }
+            },
+        },
+        ParamDef {
+            name: "GF_MAX_HOR_DIST",
+            kind: ParamType::Real32,
+            unit: "m",
+            range_text: "[0, 10000], 0 = no limit",
+            description: "geofence: largest horizontal distance from home",
+            while_armed: true,
+            bounds: |_| Bounds::closed(0.0, 10_000.0),
+            get: |c| c.failsafe.fence_max_horizontal_m,
+            set: |c, x| c.failsafe.fence_max_horizontal_m = x,
+        },
+        ParamDef {
+            name: "GF_MAX_VER_DIST",
+            kind: ParamType::Real32,
+            unit: "m",
+            range_text: "[0, 10000], 0 = no limit",
+            description: "geofence: largest height above home",
+            while_armed: true,
+            bounds: |_| Bounds::closed(0.0, 10_000.0),
+            get: |c| c.failsafe.fence_max_vertical_m,
+            set: |c, x| c.failsafe.fence_max_vertical_m = x,
+        },
+        ParamDef {
+            name: "GF_ACTION",
+            kind: ParamType::Int32,
+            unit: "",
+            range_text: "0 none, 1 warn, 2 hold, 3 return, 4 terminate, 5 land",
+            description: "action on a geofence breach",
+            while_armed: true,
+            bounds: |_| Bounds::closed(0.0, 5.0),
+            get: |c| f64::from(c.failsafe.fence_action.px4_code()),
+            set: |c, x| {
+                if let Some(a) = FenceAction::from_px4_code(x as i32) {
+                    c.failsafe.fence_action = a;
+                }
+            },
+        },
+        ParamDef {
+            name: "COM_IMU_LOSS_T",
+            kind: ParamType::Real32,
+            unit: "s",
+            range_text: "[0.01, 1]",
+            description: "no usable IMU sample this long in flight: motors off",
+            while_armed: true,
+            bounds: |_| Bounds::closed(0.01, 1.0),
+            get: |c| c.failsafe.imu_timeout_s,
+            set: |c, x| c.failsafe.imu_timeout_s = x,
+        },
+        ParamDef {
+            name: "COM_EST_LOSS_T",
+            kind: ParamType::Real32,
+            unit: "s",
+            range_text: "[0.1, 10]",
+            description: "invalid estimate this long in flight triggers COM_EST_ACT",
+            while_armed: true,
+            bounds: |_| Bounds::closed(0.1, 10.0),
+            get: |c| c.failsafe.estimator_timeout_s,
+            set: |c, x| c.failsafe.estimator_timeout_s = x,
+        },
+        ParamDef {
+            name: "COM_EST_ACT",
+            kind: ParamType::Int32,
+            unit: "",
+            range_text: "0 warn, 1 land, 2 terminate",
+            description: "action on an invalid estimate",
+            while_armed: true,
+            bounds: |_| Bounds::closed(0.0, 2.0),
+            get: |c| f64::from(c.failsafe.estimator_action.code()),
+            set: |c, x| {
+                if let Some(a) = EstimatorAction::from_code(x as i32) {
+                    c.failsafe.estimator_action = a;
+                }
+            },
+        },
+        ParamDef {
+            name: "SYS_FAILURE_EN",
+            kind: ParamType::Int32,
+            unit: "",
+            range_text: "0 off, 1 on",
+            description: "allow MAV_CMD_INJECT_FAILURE",
+            while_armed: true,
+            bounds: |_| Bounds::closed(0.0, 1.0),
+            get: |c| f64::from(u8::from(c.failsafe.failure_injection)),
+            set: |c, x| c.failsafe.failure_injection = x != 0.0,
+        },
+        ParamDef {
+            name: "APID_GAIN_BND",
+            kind: ParamType::Real32,
+            unit: "",
+            range_text: "[0, 1000], 0 = unbounded",
+            description: "adaptation bound, times each channel's gain scale (next take-off)",
+            while_armed: false,
+            bounds: |_| Bounds::closed(0.0, 1000.0),
+            get: |c| c.controller_config.apid.gain_bound_factor,
+            set: |c, x| c.controller_config.apid.gain_bound_factor = x,
+        },
+    ]
+}
 
 fn controller_code(kind: ControllerKind) -> f64 {
     match kind {

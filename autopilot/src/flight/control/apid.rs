@@ -102,8 +102,45 @@ pub struct ApidConfig {
     pub eta_sign_policy: EtaSignPolicy,
     /// Keep k̂p, k̂i, k̂d ≥ 0 (projection; off in the paper).
     pub gain_projection: bool,
+    /// Adaptation bound [E]: a channel whose |k̂| exceeds this many times its scale (the
+    /// largest of its Parrot-preset and initial gains), whose |r̂| exceeds this many times
+    /// scale·φ_f, or whose state is not finite, goes back to its initial gains, r̂ = 0, and
+    /// stops adapting for the rest of the flight (a fixed PID). 0 = no bound (the paper).
+    #[serde(default = "default_gain_bound_factor")]
+    pub gain_bound_factor: f64,
     /// Per-channel parameters.
     pub channels: PerAxis<ApidChannelParams>,
+}
+
+fn default_gain_bound_factor() -> f64 {
+    10.0
+}
+
+/// The bound of one channel's adaptive state (`ApidConfig::gain_bound_factor`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AdaptationBound {
+    /// Largest |k̂p|, |k̂i|, |k̂d|.
+    pub max_gain: f64,
+    /// Largest |r̂|.
+    pub max_r_hat: f64,
+}
+
+impl AdaptationBound {
+    /// The bound for a channel starting from `initial` gains, with `scale_gains` (the
+    /// Parrot preset's) setting the scale too, `factor` times it; None when `factor` ≤ 0.
+    pub fn new(factor: f64, initial: PidGains, scale_gains: PidGains, phi_f: f64) -> Option<Self> {
+        if !(factor.is_finite() && factor > 0.0) {
+            return None;
+        }
+        let scale = [initial, scale_gains]
+            .iter()
+            .flat_map(|g| [g.kp, g.ki, g.kd])
+            .fold(0.0_f64, |m, k| m.max(k.abs()));
+        Some(Self {
+            max_gain: factor * scale,
+            max_r_hat: factor * scale * phi_f,
+        })
+    }
 }
 
 /// The three PID gains of one channel.
@@ -151,6 +188,12 @@ pub struct ApidChannel {
     r_hat: f64,
     integral: f64,
     last_s: f64,
+    initial: PidGains,
+    bound: Option<AdaptationBound>,
+    /// Adaptation stopped at the bound (for the rest of the flight).
+    stopped: bool,
+    /// Stopped and not yet reported.
+    unreported: bool,
 }
 
 impl ApidChannel {
@@ -174,7 +217,27 @@ impl ApidChannel {
             r_hat: 0.0,
             integral: 0.0,
             last_s: 0.0,
+            initial: params.initial_gains(initial),
+            bound: None,
+            stopped: false,
+            unreported: false,
         }
+    }
+
+    /// The same channel with its adaptation bounded by `bound`.
+    pub fn with_bound(mut self, bound: Option<AdaptationBound>) -> Self {
+        self.bound = bound;
+        self
+    }
+
+    /// True once the adaptation reached its bound and stopped.
+    pub fn adaptation_stopped(&self) -> bool {
+        self.stopped
+    }
+
+    /// True the first time it is asked after the adaptation stopped.
+    pub fn take_stopped_report(&mut self) -> bool {
+        std::mem::take(&mut self.unreported)
     }
 
     /// Current adapted gains.
@@ -205,6 +268,9 @@ impl ApidChannel {
         let gains = self.gains;
         let u = gains.kp * e + gains.ki * big_e + gains.kd * e_dot + u_fzc;
 
+        if self.stopped {
+            return u;
+        }
         let k = p.sgn_g * s * dt_s;
         self.gains.kp += p.beta_p * k * e;
         self.gains.ki += p.beta_i * k * big_e;
@@ -215,7 +281,29 @@ impl ApidChannel {
             self.gains.kd = self.gains.kd.max(0.0);
         }
         self.r_hat += self.eta_r * s * m.sigma() * dt_s;
+        self.contain();
         u
+    }
+
+    /// Adaptation protection: outside the bound (or not finite), back to the initial gains
+    /// and a fixed PID.
+    fn contain(&mut self) {
+        let g = self.gains;
+        let finite =
+            g.kp.is_finite() && g.ki.is_finite() && g.kd.is_finite() && self.r_hat.is_finite();
+        let within = self.bound.is_none_or(|b| {
+            g.kp.abs() <= b.max_gain
+                && g.ki.abs() <= b.max_gain
+                && g.kd.abs() <= b.max_gain
+                && self.r_hat.abs() <= b.max_r_hat
+        });
+        if finite && within {
+            return;
+        }
+        self.gains = self.initial;
+        self.r_hat = 0.0;
+        self.stopped = true;
+        self.unreported = true;
     }
 }
 
@@ -302,6 +390,35 @@ mod tests {
         assert!((c.gains().ki - (0.5 + 0.5 * s * big_e * dt)).abs() < 1e-15);
         assert!((c.gains().kd - (0.25 + s * -0.2 * dt)).abs() < 1e-15);
         assert!((c.r_hat() - 0.1 * s * s.min(1.0) * dt).abs() < 1e-15);
+    }
+
+    #[test]
+    fn a_runaway_adaptation_stops_at_its_bound_and_restores_the_initial_gains() {
+        let p = ApidChannelParams {
+            beta_p: 1e6,
+            ..params()
+        };
+        let init = g(2.0, 0.5, 0.75);
+        let bound = AdaptationBound::new(10.0, init, init, p.phi_f);
+        assert_eq!(bound.map(|b| b.max_gain), Some(20.0));
+        let mut c = ApidChannel::new(p, init, EtaSignPolicy::Literal, false).with_bound(bound);
+        let input = input(1.0, 0.0);
+        c.update(input, 0.005);
+        assert!(c.adaptation_stopped());
+        assert!(c.take_stopped_report());
+        assert!(!c.take_stopped_report(), "reported once");
+        assert_eq!(c.gains(), init);
+        assert_eq!(c.r_hat(), 0.0);
+        for _ in 0..100 {
+            c.update(input, 0.005);
+        }
+        assert_eq!(c.gains(), init, "no more adaptation");
+        // Without a bound the same law runs away (only non-finite values are contained).
+        let mut free = ApidChannel::new(p, init, EtaSignPolicy::Literal, false);
+        free.update(input, 0.005);
+        assert!(free.gains().kp > 1000.0);
+        assert!(!free.adaptation_stopped());
+        assert_eq!(AdaptationBound::new(0.0, init, init, 1.0), None);
     }
 
     #[test]

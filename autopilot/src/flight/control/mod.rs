@@ -23,7 +23,7 @@ use std::str::FromStr;
 use config_loader::{ConfigError, Validator, load_toml};
 use serde::{Deserialize, Serialize};
 
-use self::apid::{ApidChannel, ApidConfig, OutputMapping};
+use self::apid::{AdaptationBound, ApidChannel, ApidConfig, InitialGainPreset, OutputMapping};
 use self::position::{CommandFilter, attitude_from_acceleration};
 use self::smc_sta::{StaChannel, StaChannelParams};
 use self::smc_tanh::{TanhChannel, TanhChannelParams};
@@ -199,10 +199,8 @@ impl ControllerConfig {
             self.outer.command_filter_omega_rad_s,
         )?;
         v.positive("outer.command_filter_zeta", self.outer.command_filter_zeta)?;
-        for (axis, name) in Axis::ALL
-            .iter()
-            .zip(["x", "y", "z", "roll", "pitch", "yaw"])
-        {
+        v.non_negative("apid.gain_bound_factor", self.apid.gain_bound_factor)?;
+        for (axis, name) in Axis::ALL.iter().zip(AXIS_NAMES) {
             let a = self.apid.channels.get(*axis);
             let key = |k: &str| format!("apid.channels.{name}.{k}");
             for (k, x) in [
@@ -232,6 +230,9 @@ impl ControllerConfig {
         Ok(())
     }
 }
+
+/// The channels' names in config files and messages, in `Axis::ALL` order.
+const AXIS_NAMES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
 
 /// One channel's law.
 #[derive(Debug, Clone)]
@@ -281,12 +282,18 @@ impl Controller {
         let laws = Axis::ALL.map(|axis| match kind {
             ControllerKind::Apid => {
                 let a = &config.apid;
-                Law::Apid(ApidChannel::new(
-                    a.channels.get(axis),
-                    a.initial_gains.gains(axis, a.mapping),
-                    a.eta_sign_policy,
-                    a.gain_projection,
-                ))
+                let params = a.channels.get(axis);
+                let preset = a.initial_gains.gains(axis, a.mapping);
+                let bound = AdaptationBound::new(
+                    a.gain_bound_factor,
+                    params.initial_gains(preset),
+                    InitialGainPreset::Parrot.gains(axis, a.mapping),
+                    params.phi_f,
+                );
+                Law::Apid(
+                    ApidChannel::new(params, preset, a.eta_sign_policy, a.gain_projection)
+                        .with_bound(bound),
+                )
             }
             ControllerKind::Sta => Law::Sta(StaChannel::new(config.sta.get(axis))),
             ControllerKind::Tanh => Law::Tanh(TanhChannel::new(config.tanh.get(axis))),
@@ -323,6 +330,18 @@ impl Controller {
             Law::Apid(c) => Some(c),
             _ => None,
         }
+    }
+
+    /// The name of an APID channel whose adaptation stopped at its bound since the last
+    /// call (one per call), for the operator's message.
+    pub fn take_adaptation_stopped(&mut self) -> Option<&'static str> {
+        self.laws
+            .iter_mut()
+            .zip(AXIS_NAMES)
+            .find_map(|(law, name)| match law {
+                Law::Apid(c) => c.take_stopped_report().then_some(name),
+                _ => None,
+            })
     }
 
     /// One control step of `dt_s` from the measured `state` towards `reference`.

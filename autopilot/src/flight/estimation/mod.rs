@@ -58,8 +58,6 @@ const DT_RANGE_S: (f64, f64) = (1e-4, 0.1);
 const INIT_MAG_WAIT_S: f64 = 0.1;
 /// Consecutive rejections after which a sensor's state variance is re-opened.
 const GATE_RESET_COUNT: u32 = 10;
-/// Plausibility limits of an IMU sample (beyond the Parrot's ±50 m/s², ±10 rad/s ranges).
-const IMU_LIMITS: (f64, f64) = (500.0, 100.0);
 /// Readings this close to a range limit are the sensor's clipped value, not a distance, m.
 const RANGE_CLIP_MARGIN_M: f64 = 1e-3;
 /// Weakest horizontal magnetic field used for heading, gauss.
@@ -367,11 +365,7 @@ impl Estimator {
 
     /// The IMU sample to use: this one if finite and plausible, else the last good one.
     fn accept_imu(&mut self, imu: &ImuSample) -> Option<ImuSample> {
-        let ok = finite3(&imu.accel_frd_m_s2)
-            && finite3(&imu.gyro_frd_rad_s)
-            && imu.accel_frd_m_s2.iter().all(|a| a.abs() < IMU_LIMITS.0)
-            && imu.gyro_frd_rad_s.iter().all(|w| w.abs() < IMU_LIMITS.1);
-        if ok {
+        if imu.is_plausible() {
             self.last_imu = Some(*imu);
         } else {
             self.rejected_inputs += 1;

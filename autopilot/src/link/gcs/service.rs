@@ -25,7 +25,7 @@ use super::mission_glue::{Anchor, nav_mission};
 use super::telemetry::{self, LinkProfile, Schedule, Snapshot, Stream};
 use crate::flight::commander::{Command, Phase, Refusal};
 use crate::flight::guidance::geo::{GeoPoint, LocalFrame};
-use crate::flight::navigation::LinkLossAction;
+use crate::flight::injection::{Mode as FailureMode, Sensor};
 use crate::flight::navigator::{Mode, NavCommand, NavEvent, OrbitRequest, Severity};
 use crate::flight::stack::{FlightStack, StackConfig};
 use crate::mission::{Event as MissionEvent, Limits, MissionServer, Peer, PlanKind, ServerConfig};
@@ -167,12 +167,10 @@ pub struct Service {
     frame: LocalFrame,
     recent: VecDeque<(CommandKey, MavResult, f64)>,
     next_heartbeat_ms: f64,
-    last_heartbeat: Option<(Phase, Mode)>,
+    last_heartbeat: Option<(Phase, Mode, u8)>,
     last_home: Option<[f64; 3]>,
     last_phase: Option<Phase>,
     last_mission: Option<(u16, u16, u32, u8)>,
-    gcs_seen_ms: Option<f64>,
-    link_lost: bool,
     pending_save: Option<StackConfig>,
 }
 
@@ -182,6 +180,10 @@ fn limits(stack: &FlightStack) -> Limits {
         max_alt_m: c.commander.max_altitude_m,
         max_speed_m_s: c.guidance.max_speed_m_s,
         home_alt_amsl_m: c.home.alt_amsl_m,
+        home_lat_deg: c.home.lat_deg,
+        home_lon_deg: c.home.lon_deg,
+        fence_max_horizontal_m: c.failsafe.fence_max_horizontal_m,
+        fence_max_vertical_m: c.failsafe.fence_max_vertical_m,
     }
 }
 
@@ -221,8 +223,6 @@ impl Service {
             last_home: None,
             last_phase: None,
             last_mission: None,
-            gcs_seen_ms: None,
-            link_lost: false,
             pending_save: None,
             config,
         }
@@ -372,12 +372,7 @@ impl Service {
         match msg {
             MavMessage::HEARTBEAT(h) => {
                 if h.mavtype == MavType::MAV_TYPE_GCS {
-                    self.gcs_seen_ms = Some(now_ms);
-                    if self.link_lost {
-                        self.link_lost = false;
-                        let m = telemetry::status_text(Severity::Info, "ground station regained");
-                        self.broadcast(&m, out);
-                    }
+                    stack.note_gcs_heartbeat();
                 }
             }
             MavMessage::COMMAND_LONG(c) => {
@@ -725,6 +720,9 @@ impl Service {
                 }
                 MavResult::MAV_RESULT_ACCEPTED
             }
+            MavCmd::MAV_CMD_INJECT_FAILURE => inject_failure(p, stack, |t| {
+                self.broadcast(&telemetry::status_text(Severity::Warning, t), out);
+            }),
             _ => MavResult::MAV_RESULT_UNSUPPORTED,
         }
     }
@@ -763,9 +761,9 @@ impl Service {
         }
     }
 
-    /// Everything due at `now_ms`: heartbeats (1 Hz, and at once on a mode or arming
-    /// change), the streams of each link, the navigator's events, mission re-requests and the
-    /// GCS-loss failsafe.
+    /// Everything due at `now_ms`: heartbeats (1 Hz, and at once on a mode, arming or
+    /// failsafe change), the streams of each link, the navigator's and the failsafes' events
+    /// and mission re-requests.
     pub fn on_tick(&mut self, now_ms: f64, stack: &mut FlightStack) -> Vec<Outgoing> {
         let mut out = Vec::new();
         // Mission upload re-requests.
@@ -776,11 +774,10 @@ impl Service {
             }
         }
         self.after_mission_events(stack, &mut out);
-        self.failsafe(now_ms, stack, &mut out);
 
         let events = stack.take_events();
         let snap = Snapshot::take(stack);
-        let hb_key = (snap.phase, snap.mode);
+        let hb_key = (snap.phase, snap.mode, telemetry::system_status(&snap) as u8);
         if now_ms >= self.next_heartbeat_ms || self.last_heartbeat != Some(hb_key) {
             self.next_heartbeat_ms = now_ms + 1000.0;
             self.last_heartbeat = Some(hb_key);
@@ -844,37 +841,25 @@ impl Service {
         }
         out
     }
+}
 
-    /// PX4's data-link-loss failsafe: after a ground station (MAV_TYPE_GCS heartbeats) has
-    /// been seen, COM_DL_LOSS_T seconds of wall time without one trigger NAV_DLL_ACT, in
-    /// flight only.
-    fn failsafe(&mut self, now_ms: f64, stack: &mut FlightStack, out: &mut Vec<Outgoing>) {
-        let fs = stack.config().failsafe;
-        let Some(seen) = self.gcs_seen_ms else { return };
-        if self.link_lost || fs.gcs_loss_action == LinkLossAction::Disabled {
-            return;
-        }
-        if now_ms - seen < fs.gcs_loss_timeout_s * 1000.0 {
-            return;
-        }
-        self.link_lost = true;
-        let flying = stack.phase().is_flying() && stack.phase() != Phase::Landing;
-        let text = format!("ground station lost: {:?}", fs.gcs_loss_action);
-        tracing::warn!("{text}");
-        self.broadcast(&telemetry::status_text(Severity::Warning, &text), out);
-        if !flying {
-            return;
-        }
-        let mode = match fs.gcs_loss_action {
-            LinkLossAction::Hold => Mode::Hold,
-            LinkLossAction::Return => Mode::Return,
-            LinkLossAction::Land => Mode::Land,
-            LinkLossAction::Disabled => return,
-        };
-        if let Err(e) = stack.navigate(NavCommand::SetMode(mode)) {
-            tracing::warn!("failsafe {mode:?} refused: {e}");
-        }
+/// MAV_CMD_INJECT_FAILURE (param1 FAILURE_UNIT, param2 FAILURE_TYPE), as PX4: DENIED
+/// unless SYS_FAILURE_EN is set, UNSUPPORTED for a unit or type this vehicle cannot fail.
+fn inject_failure(p: [f32; 4], stack: &mut FlightStack, mut text: impl FnMut(&str)) -> MavResult {
+    if !stack.config().failsafe.failure_injection {
+        text("failure injection is off (SYS_FAILURE_EN 0)");
+        return MavResult::MAV_RESULT_DENIED;
     }
+    let as_u32 =
+        |v: f32| (v.is_finite() && v >= 0.0 && v.fract() == 0.0 && v <= 255.0).then_some(v as u32);
+    let sensor = as_u32(p[0]).and_then(Sensor::from_failure_unit);
+    let mode = as_u32(p[1]).and_then(FailureMode::from_failure_type);
+    let (Some(sensor), Some(mode)) = (sensor, mode) else {
+        return MavResult::MAV_RESULT_UNSUPPORTED;
+    };
+    stack.inject_failure(sensor, mode);
+    text(&format!("failure injected: {sensor:?} {mode:?}"));
+    MavResult::MAV_RESULT_ACCEPTED
 }
 
 /// A refusal as a MAVLink command result.

@@ -17,6 +17,7 @@ use mavlink::dialects::common::{
 
 use crate::flight::commander::Phase;
 use crate::flight::control::Axis;
+use crate::flight::failsafe;
 use crate::flight::guidance::geo::{GeoPoint, LocalFrame};
 use crate::flight::navigator::{MissionState, Mode, Severity};
 use crate::flight::stack::{FlightStack, Status};
@@ -38,6 +39,10 @@ pub struct Snapshot {
     pub home_ned_m: [f64; 3],
     /// The APID's adapted gains per channel: (k̂p, k̂i, k̂d, r̂); empty for the SMC laws.
     pub gains: Vec<(Axis, [f64; 4])>,
+    /// The failsafes whose condition holds.
+    pub failsafes: failsafe::Active,
+    /// The most severe failsafe action taken since arming.
+    pub failsafe_action: Option<failsafe::Action>,
 }
 
 impl Snapshot {
@@ -61,6 +66,8 @@ impl Snapshot {
             mission_current: stack.mission_current(),
             home_ned_m: stack.home_ned_m(),
             gains,
+            failsafes: stack.failsafes(),
+            failsafe_action: stack.failsafe_action(),
         }
     }
 
@@ -97,6 +104,24 @@ pub fn mode_from_px4(main: u32, sub: u32) -> Option<Mode> {
     }
 }
 
+/// HEARTBEAT's system_status: EMERGENCY after the motors were stopped by a failsafe or
+/// while the IMU is lost, CRITICAL while another failsafe holds or its action is being
+/// flown, else ACTIVE in flight and STANDBY on the ground (PX4's use of MAV_STATE).
+pub fn system_status(s: &Snapshot) -> MavState {
+    let terminated = s.failsafe_action == Some(failsafe::Action::Terminate);
+    if terminated || s.failsafes.contains(failsafe::Kind::ImuLoss) {
+        MavState::MAV_STATE_EMERGENCY
+    } else if (s.phase.is_armed() && !s.failsafes.is_empty())
+        || (s.phase.is_flying() && s.failsafe_action.is_some())
+    {
+        MavState::MAV_STATE_CRITICAL
+    } else if s.phase.is_flying() {
+        MavState::MAV_STATE_ACTIVE
+    } else {
+        MavState::MAV_STATE_STANDBY
+    }
+}
+
 /// HEARTBEAT.
 pub fn heartbeat(s: &Snapshot) -> MavMessage {
     let mut base_mode = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -111,11 +136,7 @@ pub fn heartbeat(s: &Snapshot) -> MavMessage {
         mavtype: MavType::MAV_TYPE_QUADROTOR,
         autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
         base_mode,
-        system_status: if s.phase.is_flying() {
-            MavState::MAV_STATE_ACTIVE
-        } else {
-            MavState::MAV_STATE_STANDBY
-        },
+        system_status: system_status(s),
         mavlink_version: 3,
     })
 }
@@ -362,6 +383,8 @@ pub fn status_text(severity: Severity, text: &str) -> MavMessage {
         severity: match severity {
             Severity::Info => MavSeverity::MAV_SEVERITY_INFO,
             Severity::Warning => MavSeverity::MAV_SEVERITY_WARNING,
+            Severity::Critical => MavSeverity::MAV_SEVERITY_CRITICAL,
+            Severity::Emergency => MavSeverity::MAV_SEVERITY_EMERGENCY,
         },
         text: bytes.into(),
         id: 0,
