@@ -1,13 +1,12 @@
 //! Parameters over MAVLink against the real binaries: a set is echoed and persists in the
 //! `--params` file across a restart; a refused set echoes the unchanged value and leaves the
-//! file alone; the ground-station-loss failsafe (COM_DL_LOSS_T, NAV_DLL_ACT) set this way
-//! lands the vehicle once the ground station's heartbeats stop.
+//! file alone. (The failsafe parameters are tested in `sitl_failsafes.rs`.)
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::time::{Duration, Instant};
 
 use e2e::{gcs_for, options, out_dir, start};
-use sitl::gcs::{Gcs, MavCmd, MavParamType, takeoff_params};
+use sitl::gcs::{Gcs, MavParamType};
 use sitl::launcher::SitlOptions;
 
 fn with_params(o: &mut SitlOptions, file: &std::path::Path) {
@@ -72,43 +71,5 @@ fn a_parameter_set_over_mavlink_persists_across_a_restart_and_a_bad_one_changes_
     let sitl = start(o);
     connected(&mut gcs);
     assert_eq!(gcs.param_read("APID_X_BETA_P").unwrap().real(), 0.5);
-    sitl.stop().unwrap();
-}
-
-#[test]
-fn the_ground_station_loss_failsafe_lands_the_vehicle_after_com_dl_loss_t() {
-    let dir = out_dir("params-failsafe");
-    let mut o = options(2, &dir);
-    let mut gcs = gcs_for(&mut o);
-    let sitl = start(o);
-    connected(&mut gcs);
-    let int = |v: i32| f32::from_bits(v as u32);
-    let t = MavParamType::MAV_PARAM_TYPE_INT32;
-    assert_eq!(gcs.param_set("COM_DL_LOSS_T", int(5), t).unwrap().int(), 5);
-    assert_eq!(gcs.param_set("NAV_DLL_ACT", int(3), t).unwrap().int(), 3);
-    gcs.arm_when_ready(Duration::from_secs(30)).unwrap();
-    gcs.command_accepted(MavCmd::MAV_CMD_NAV_TAKEOFF, takeoff_params(f32::NAN))
-        .unwrap();
-    gcs.heartbeat().unwrap();
-    let last_heartbeat = Instant::now();
-    gcs.wait_until("the take-off", Duration::from_secs(30), |t| {
-        t.pos_ned_m.is_some_and(|p| p[2] < -0.9)
-    })
-    .unwrap();
-    // No more heartbeats: after 5 s of wall time the vehicle lands and disarms itself.
-    gcs.wait_until("the failsafe landing", Duration::from_secs(30), |t| {
-        t.armed == Some(false)
-    })
-    .unwrap();
-    let after = last_heartbeat.elapsed();
-    assert!(after >= Duration::from_secs(5), "landed after {after:?}");
-    assert!(after < Duration::from_secs(15), "landed after {after:?}");
-    assert!(
-        gcs.status_texts()
-            .iter()
-            .any(|t| t.contains("ground station lost")),
-        "{:?}",
-        gcs.status_texts()
-    );
     sitl.stop().unwrap();
 }

@@ -232,9 +232,11 @@ impl Monitor {
 
         // Ground-station link loss: only after one was seen, as PX4.
         if c.gcs_loss_action != LinkLossAction::Disabled {
-            let lost = o
-                .gcs_heartbeat_s
-                .is_some_and(|t| o.now_s - t >= c.gcs_loss_timeout_s);
+            // In flight only, as PX4: a vehicle that takes off after the link went quiet
+            // still gets the action when it is airborne.
+            let lost = o.airborne
+                && o.gcs_heartbeat_s
+                    .is_some_and(|t| o.now_s - t >= c.gcs_loss_timeout_s);
             let action = match c.gcs_loss_action {
                 LinkLossAction::Hold => Action::Hold,
                 LinkLossAction::Return => Action::Return,

@@ -34,7 +34,7 @@ use crate::params::ParamService;
 /// `param2` of COMPONENT_ARM_DISARM that forces a disarm in flight.
 pub const FORCE_DISARM_MAGIC: f32 = 21196.0;
 
-/// How long a command's answer is replayed for a duplicate instead of acting again, ms.
+/// How long an accepted command's answer is replayed for a duplicate instead of acting again, ms.
 const DUPLICATE_WINDOW_MS: f64 = 3000.0;
 
 /// One link's settings.
@@ -486,13 +486,17 @@ impl Service {
             Some(r) => r,
             None => {
                 let r = self.execute(link, peer, cmd, stack, out);
-                // Requests for messages are answered every time; actions only once.
-                if !matches!(
-                    cmd.command,
-                    MavCmd::MAV_CMD_REQUEST_MESSAGE
-                        | MavCmd::MAV_CMD_GET_HOME_POSITION
-                        | MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
-                ) {
+                // Requests for messages are answered every time; accepted actions only once.
+                // A refusal changed nothing, so a repeat is judged again (it may succeed
+                // now, e.g. after SYS_FAILURE_EN was set).
+                if r == MavResult::MAV_RESULT_ACCEPTED
+                    && !matches!(
+                        cmd.command,
+                        MavCmd::MAV_CMD_REQUEST_MESSAGE
+                            | MavCmd::MAV_CMD_GET_HOME_POSITION
+                            | MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
+                    )
+                {
                     self.recent.push_back((key, r, now_ms));
                     if self.recent.len() > 32 {
                         self.recent.pop_front();
