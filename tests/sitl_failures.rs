@@ -5,11 +5,12 @@
 use std::time::{Duration, Instant};
 
 use e2e::{gcs_for, options, out_dir, start};
-use sitl::gcs::{MavCmd, arm_params, takeoff_params};
+use mavlink::dialects::common::{MavMessage, MavState};
+use sitl::gcs::{Gcs, MavCmd, arm_params, takeoff_params};
 use sitl::launcher::{Sitl, pause, wait_timeout};
 
 /// Start a pair and fly it up to 0.5 m over MAVLink; returns it in flight.
-fn airborne(test: &str) -> (Sitl, std::path::PathBuf) {
+fn airborne(test: &str) -> (Sitl, std::path::PathBuf, Gcs) {
     let dir = out_dir(test);
     let mut o = options(3, &dir);
     o.autopilot_stderr = Some(dir.join("autopilot-stderr.txt"));
@@ -28,7 +29,25 @@ fn airborne(test: &str) -> (Sitl, std::path::PathBuf) {
         .unwrap();
     gcs.wait_until("0.5 m", cap, |t| t.pos_ned_m.is_some_and(|p| p[2] < -0.5))
         .unwrap();
-    (sitl, dir)
+    (sitl, dir, gcs)
+}
+
+/// The ground station heard "simulator lost" and an EMERGENCY heartbeat before the
+/// autopilot went (the datagrams wait in its socket).
+fn told_simulator_lost(gcs: &mut Gcs) {
+    let (mut text, mut emergency) = (false, false);
+    for m in gcs.poll(Duration::from_millis(300)).unwrap() {
+        match m {
+            MavMessage::STATUSTEXT(s) => {
+                text |= String::from_utf8_lossy(&s.text.to_vec()).contains("simulator lost");
+            }
+            MavMessage::HEARTBEAT(h) => {
+                emergency |= h.system_status == MavState::MAV_STATE_EMERGENCY;
+            }
+            _ => {}
+        }
+    }
+    assert!(text && emergency, "text {text}, emergency {emergency}");
 }
 
 fn stderr_of(dir: &std::path::Path, who: &str) -> String {
@@ -37,7 +56,7 @@ fn stderr_of(dir: &std::path::Path, who: &str) -> String {
 
 #[test]
 fn autopilot_reports_a_killed_simulator_and_exits_with_code_3_within_2_s() {
-    let (mut sitl, dir) = airborne("kill-simulator");
+    let (mut sitl, dir, mut gcs) = airborne("kill-simulator");
     sitl.simulator.kill().unwrap();
     let killed = Instant::now();
     let status = wait_timeout(&mut sitl.autopilot, "autopilot", Duration::from_secs(5))
@@ -52,11 +71,12 @@ fn autopilot_reports_a_killed_simulator_and_exits_with_code_3_within_2_s() {
         "stderr: {}",
         stderr_of(&dir, "autopilot")
     );
+    told_simulator_lost(&mut gcs);
 }
 
 #[test]
 fn simulator_reports_a_killed_autopilot_and_exits_with_code_3_within_2_s() {
-    let (mut sitl, dir) = airborne("kill-autopilot");
+    let (mut sitl, dir, _gcs) = airborne("kill-autopilot");
     sitl.autopilot.kill().unwrap();
     let killed = Instant::now();
     let status = wait_timeout(&mut sitl.simulator, "simulator", Duration::from_secs(5))
@@ -71,7 +91,7 @@ fn simulator_reports_a_killed_autopilot_and_exits_with_code_3_within_2_s() {
 
 #[test]
 fn autopilot_detects_a_hung_simulator_within_its_1_s_stall_timeout() {
-    let (mut sitl, dir) = airborne("hang-simulator");
+    let (mut sitl, dir, mut gcs) = airborne("hang-simulator");
     pause(&sitl.simulator, true);
     let hung = Instant::now();
     let status = wait_timeout(&mut sitl.autopilot, "autopilot", Duration::from_secs(5))
@@ -83,11 +103,12 @@ fn autopilot_detects_a_hung_simulator_within_its_1_s_stall_timeout() {
     assert!(took <= Duration::from_secs(2), "took {took:?}");
     assert_eq!(status.code(), Some(3));
     assert!(stderr_of(&dir, "autopilot").contains("sent nothing"));
+    told_simulator_lost(&mut gcs);
 }
 
 #[test]
 fn simulator_detects_a_hung_autopilot_within_2_s() {
-    let (mut sitl, _dir) = airborne("hang-autopilot");
+    let (mut sitl, _dir, _gcs) = airborne("hang-autopilot");
     pause(&sitl.autopilot, true);
     let hung = Instant::now();
     let status = wait_timeout(&mut sitl.simulator, "simulator", Duration::from_secs(5))
@@ -102,7 +123,7 @@ fn simulator_detects_a_hung_autopilot_within_2_s() {
 
 #[test]
 fn ctrl_c_stops_both_processes_cleanly_with_their_logs_written() {
-    let (sitl, dir) = airborne("ctrl-c");
+    let (sitl, dir, _gcs) = airborne("ctrl-c");
     let asked = Instant::now();
     let (a, s) = sitl.stop().unwrap();
     let took = asked.elapsed();

@@ -259,12 +259,24 @@ fn run(args: &RunArgs) -> Result<()> {
             signal_token.cancel();
         });
         let gcs_task = tokio::spawn(gcs::run(gcs, stack.clone(), shutdown.clone()));
+        let stack_for_report = stack.clone();
         let lockstep_token = shutdown.clone();
         let result = tokio::task::spawn_blocking(move || {
             lockstep::run(lockstep, stack, script, lockstep_token)
         })
         .await
         .unwrap_or_else(|e| Err(anyhow::anyhow!("lockstep loop panicked: {e}")));
+        // A lost simulator: tell the ground stations before going (the GCS task sends the
+        // STATUSTEXT and an EMERGENCY heartbeat on its next ticks).
+        let lost = match &result {
+            Ok(r) if r.end == LinkEnd::SimulatorClosed => Some("connection closed"),
+            Ok(r) if r.end == LinkEnd::SimulatorStalled => Some("no sensor data"),
+            _ => None,
+        };
+        if let Some(why) = lost {
+            gcs::lock(&stack_for_report).sensor_stream_lost(why);
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
         shutdown.cancel();
         match tokio::time::timeout(Duration::from_secs(2), gcs_task).await {
             Ok(Ok(Err(e))) => tracing::warn!("GCS link: {e:#}"),

@@ -48,10 +48,12 @@ pub enum Kind {
     Estimator,
     /// An APID channel's adaptation reached its bounds and was stopped.
     Adaptation,
+    /// The sensor stream (the simulator) stopped: nothing more can be flown.
+    SensorStreamLoss,
 }
 
 impl Kind {
-    const ALL: [Kind; 8] = [
+    const ALL: [Kind; 9] = [
         Kind::GcsLoss,
         Kind::BatteryLow,
         Kind::BatteryCritical,
@@ -60,6 +62,7 @@ impl Kind {
         Kind::ImuLoss,
         Kind::Estimator,
         Kind::Adaptation,
+        Kind::SensorStreamLoss,
     ];
 
     fn bit(self) -> u16 {
@@ -167,6 +170,11 @@ impl Monitor {
     /// The failsafes whose condition holds.
     pub fn active(&self) -> Active {
         self.active
+    }
+
+    /// The sensor stream stopped (the process's link reports it; no step follows).
+    pub fn sensor_stream_lost(&mut self) {
+        self.active.set(Kind::SensorStreamLoss, true);
     }
 
     /// The most severe action taken since the vehicle last armed.

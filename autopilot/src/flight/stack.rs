@@ -278,6 +278,16 @@ impl FlightStack {
         self.injection.set(sensor, mode);
     }
 
+    /// The sensor frames stopped coming (the simulator closed or stalled): no step will
+    /// follow, the motors get no more commands. Tells the operator and marks the failsafe.
+    pub fn sensor_stream_lost(&mut self, why: &str) {
+        self.failsafes.sensor_stream_lost();
+        self.events.push(NavEvent::Text(
+            super::navigator::Severity::Emergency,
+            format!("simulator lost: {why}"),
+        ));
+    }
+
     /// The failsafes whose condition holds.
     pub fn failsafes(&self) -> failsafe::Active {
         self.failsafes.active()

@@ -105,11 +105,14 @@ pub fn mode_from_px4(main: u32, sub: u32) -> Option<Mode> {
 }
 
 /// HEARTBEAT's system_status: EMERGENCY after the motors were stopped by a failsafe or
-/// while the IMU is lost, CRITICAL while another failsafe holds or its action is being
+/// while the IMU or the whole sensor stream is lost, CRITICAL while another failsafe holds or its action is being
 /// flown, else ACTIVE in flight and STANDBY on the ground (PX4's use of MAV_STATE).
 pub fn system_status(s: &Snapshot) -> MavState {
     let terminated = s.failsafe_action == Some(failsafe::Action::Terminate);
-    if terminated || s.failsafes.contains(failsafe::Kind::ImuLoss) {
+    if terminated
+        || s.failsafes.contains(failsafe::Kind::ImuLoss)
+        || s.failsafes.contains(failsafe::Kind::SensorStreamLoss)
+    {
         MavState::MAV_STATE_EMERGENCY
     } else if (s.phase.is_armed() && !s.failsafes.is_empty())
         || (s.phase.is_flying() && s.failsafe_action.is_some())
