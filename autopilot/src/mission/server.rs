@@ -455,18 +455,7 @@ impl MissionServer {
         if kind == PlanKind::Mission {
             if let Some((code, text)) = outside_fence(&item, &limits) {
                 self.upload = None;
-                return vec![
-                    Reply {
-                        link: from.link,
-                        msg: MavMessage::STATUSTEXT(STATUSTEXT_DATA {
-                            severity: MavSeverity::MAV_SEVERITY_WARNING,
-                            text: text.as_str().into(),
-                            id: 0,
-                            chunk_seq: 0,
-                        }),
-                    },
-                    self.ack(from, code, kind.into(), 0),
-                ];
+                return vec![warning(from, &text), self.ack(from, code, kind.into(), 0)];
             }
         }
         up.items.push(item);
@@ -564,15 +553,19 @@ impl MissionServer {
             self.events.push(Event::SetCurrent(seq));
             return Vec::new();
         }
-        let text = format!("mission: no item {seq}");
-        vec![Reply {
-            link: from.link,
-            msg: MavMessage::STATUSTEXT(STATUSTEXT_DATA {
-                severity: MavSeverity::MAV_SEVERITY_WARNING,
-                text: text.as_str().into(),
-                id: 0,
-                chunk_seq: 0,
-            }),
-        }]
+        vec![warning(from, &format!("mission: no item {seq}"))]
+    }
+}
+
+/// A STATUSTEXT warning for `to`.
+fn warning(to: Peer, text: &str) -> Reply {
+    Reply {
+        link: to.link,
+        msg: MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+            severity: MavSeverity::MAV_SEVERITY_WARNING,
+            text: text.into(),
+            id: 0,
+            chunk_seq: 0,
+        }),
     }
 }
