@@ -6,7 +6,7 @@
 
 use std::path::PathBuf;
 
-use autopilot::flight::commander::{Command, Phase};
+use autopilot::flight::commander::{Command, Phase, Refusal};
 use autopilot::flight::injection::{Mode as FailureMode, Sensor};
 use autopilot::flight::navigation::{BatteryAction, EstimatorAction, FenceAction, LinkLossAction};
 use autopilot::flight::navigator::{Mode, NavCommand, NavEvent};
@@ -192,18 +192,38 @@ fn a_draining_battery_warns_at_low_and_lands_at_critical_unless_set_to_warn_only
 
 #[test]
 fn leaving_the_geofence_lands_the_vehicle_just_past_its_edge_and_no_fence_lets_it_go() {
-    let (_, mut c) = config();
-    c.failsafe.fence_max_horizontal_m = 1.0;
-    c.failsafe.fence_action = FenceAction::Land;
-    let go = |t: f64, st: &mut FlightStack| {
+    let (_, plain) = config();
+    let fenced = |action: FenceAction| {
+        let mut c = plain.clone();
+        c.failsafe.fence_max_horizontal_m = 1.0;
+        c.failsafe.fence_action = action;
+        c
+    };
+    // A reposition beyond the fence is refused outright...
+    let mut refused = None;
+    hover(fenced(FenceAction::Land), 8.1, |t, st| {
         if (8.0..8.006).contains(&t) {
-            st.navigate(NavCommand::Reposition {
+            refused = Some(st.navigate(NavCommand::Reposition {
                 pos_ned_m: [2.0, 0.0, -1.0],
-            })
-            .expect("reposition");
+            }));
+        }
+    });
+    assert_eq!(refused, Some(Err(Refusal::OutsideFence)));
+    // ...so fly towards 2 m with no fence and set a 1 m one on the way (a parameter set).
+    let go = |action: FenceAction| {
+        let mut done = false;
+        move |t: f64, st: &mut FlightStack| {
+            if t >= 8.0 && !done {
+                done = true;
+                st.navigate(NavCommand::Reposition {
+                    pos_ned_m: [2.0, 0.0, -1.0],
+                })
+                .expect("reposition");
+                st.set_config(fenced(action));
+            }
         }
     };
-    let f = hover(c.clone(), 30.0, go);
+    let f = hover(plain.clone(), 30.0, go(FenceAction::Land));
     let breach = f.text_time("geofence breached").expect("breach");
     let r = f.at(breach);
     let d = r.pos_ned_m[0].hypot(r.pos_ned_m[1]);
@@ -213,10 +233,10 @@ fn leaving_the_geofence_lands_the_vehicle_just_past_its_edge_and_no_fence_lets_i
     let r = f.at(down);
     let d = r.pos_ned_m[0].hypot(r.pos_ned_m[1]);
     assert!(d < 1.5, "landed {d} m from home");
+    assert_eq!(f.worst_state(), MavState::MAV_STATE_CRITICAL);
 
-    // GF_ACTION 0: it flies to 2 m.
-    c.failsafe.fence_action = FenceAction::None;
-    let f = hover(c, 30.0, go);
+    // GF_ACTION 0: it flies on to 2 m.
+    let f = hover(plain.clone(), 30.0, go(FenceAction::None));
     assert_eq!(f.text_time("geofence"), None);
     let r = f.at(30.0);
     assert!((r.pos_ned_m[0] - 2.0).abs() < 0.1, "{:?}", r.pos_ned_m);

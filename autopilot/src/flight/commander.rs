@@ -142,6 +142,9 @@ pub enum Refusal {
     /// Mission mode without a mission.
     #[error("no mission uploaded")]
     NoMission,
+    /// The target lies outside the geofence.
+    #[error("outside the geofence")]
+    OutsideFence,
 }
 
 /// The commander's state.

@@ -225,12 +225,37 @@ impl FlightStack {
         self.navigate(NavCommand::Basic(cmd))
     }
 
-    /// Apply a navigation command (mode, mission, orbit …) now.
+    /// Apply a navigation command (mode, mission, orbit …) now. A reposition or an orbit
+    /// that would leave the geofence is refused.
     pub fn navigate(&mut self, cmd: NavCommand) -> Result<(), Refusal> {
+        let target = match &cmd {
+            NavCommand::Reposition { pos_ned_m } => Some((*pos_ned_m, 0.0)),
+            NavCommand::Orbit(r) => r.center_ned_m.map(|c| (c, r.radius_m)),
+            _ => None,
+        };
+        if let Some((p, radius_m)) = target {
+            if !self.inside_fence(p, radius_m) {
+                return Err(Refusal::OutsideFence);
+            }
+        }
         let est = self.estimator.estimate();
         let state: VehicleState = est.state;
         self.navigator
             .command(cmd, &mut self.commander, &state, est.is_valid())
+    }
+
+    /// True when `pos_ned_m` (NED, m; a NaN coordinate is "unchanged" and not checked),
+    /// widened by `radius_m`, lies inside the geofence around home.
+    pub fn inside_fence(&self, pos_ned_m: [f64; 3], radius_m: f64) -> bool {
+        let f = &self.config.failsafe;
+        let home = self.navigator.home_ned_m();
+        let d = (pos_ned_m[0] - home[0]).hypot(pos_ned_m[1] - home[1]) + radius_m;
+        let h = home[2] - pos_ned_m[2];
+        let horizontal_ok =
+            f.fence_max_horizontal_m <= 0.0 || d.is_nan() || d <= f.fence_max_horizontal_m;
+        let vertical_ok =
+            f.fence_max_vertical_m <= 0.0 || h.is_nan() || h <= f.fence_max_vertical_m;
+        horizontal_ok && vertical_ok
     }
 
     /// Replace the mission (local items).

@@ -876,7 +876,8 @@ pub fn refusal_result(r: Result<(), Refusal>) -> MavResult {
             | Refusal::NoMission
             | Refusal::NotArmed
             | Refusal::NotLanded
-            | Refusal::NotFlying,
+            | Refusal::NotFlying
+            | Refusal::OutsideFence,
         ) => MavResult::MAV_RESULT_DENIED,
     }
 }
