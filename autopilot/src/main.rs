@@ -90,6 +90,12 @@ struct RunArgs {
     /// Parameter file: loaded at start if it exists, written after every accepted PARAM_SET.
     #[arg(long)]
     params: Option<PathBuf>,
+    /// MAVLink 2 signing key file (64 hex digits, 32 raw bytes, or a one-line passphrase
+    /// hashed with SHA-256 like MAVProxy's `signing setup`). With it both links take only
+    /// frames signed with the key (unsigned HEARTBEAT and RADIO_STATUS are tolerated but do
+    /// nothing) and sign everything they send.
+    #[arg(long, value_name = "FILE")]
+    signing_key: Option<PathBuf>,
     /// Wall seconds without a simulator message before it is declared stalled.
     #[arg(long, default_value_t = 1.0)]
     stall_timeout: f64,
@@ -161,6 +167,21 @@ fn run(args: &RunArgs) -> Result<()> {
     let sim = parse_sim(args.sim.as_deref(), args.instance)?;
     let stall = positive_secs("stall-timeout", args.stall_timeout)?;
     let connect = positive_secs("connect-timeout", args.connect_timeout)?;
+    let key = match &args.signing_key {
+        Some(path) => {
+            let loaded =
+                gcs::signing::load_key_file(path).map_err(|e| UsageError(format!("{e}")))?;
+            if loaded.world_readable {
+                tracing::warn!(
+                    file = %path.display(),
+                    "the signing key file is readable by other users: chmod 600 it"
+                );
+            }
+            tracing::info!(file = %path.display(), format = %loaded.format, "signing key loaded");
+            Some(loaded.key)
+        }
+        None => None,
+    };
     let mut config = StackConfig::load(&args.config).map_err(|e| UsageError(format!("{e}")))?;
     if let Some(path) = &args.params {
         let n = param_file::load(path, &mut config)
@@ -258,7 +279,7 @@ fn run(args: &RunArgs) -> Result<()> {
             wait_for_signal().await;
             signal_token.cancel();
         });
-        let gcs_task = tokio::spawn(gcs::run(gcs, stack.clone(), shutdown.clone()));
+        let gcs_task = tokio::spawn(gcs::run(gcs, key, stack.clone(), shutdown.clone()));
         let lockstep_token = shutdown.clone();
         let result = tokio::task::spawn_blocking(move || {
             lockstep::run(lockstep, stack, script, lockstep_token)
@@ -411,5 +432,46 @@ fn main() -> ExitCode {
                 ExitCode::from(1)
             }
         }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+
+    fn run_args(argv: &[&str]) -> RunArgs {
+        let cli = Cli::try_parse_from(argv).unwrap();
+        let Command::Run(args) = cli.command else {
+            panic!("not run")
+        };
+        *args
+    }
+
+    #[test]
+    fn the_links_bind_to_loopback_and_sign_nothing_unless_told_otherwise() {
+        let args = run_args(&["autopilot", "run"]);
+        assert_eq!(args.bind, IpAddr::from([127, 0, 0, 1]));
+        assert!(args.signing_key.is_none());
+    }
+
+    #[test]
+    fn a_missing_or_malformed_key_file_is_a_usage_error_naming_the_file() {
+        let args = run_args(&["autopilot", "run", "--signing-key", "/nonexistent/gcs.key"]);
+        let e = run(&args).unwrap_err();
+        assert!(e.downcast_ref::<UsageError>().is_some(), "{e:#}");
+        let text = format!("{e:#}");
+        assert!(text.contains("/nonexistent/gcs.key"), "{text}");
+        let path = std::env::temp_dir().join(format!("ap-main-key-{}", std::process::id()));
+        std::fs::write(&path, "0123456789abcdef0123456789abcdef0123").unwrap();
+        let p = path.display().to_string();
+        let e = run(&run_args(&["autopilot", "run", "--signing-key", &p])).unwrap_err();
+        std::fs::remove_file(&path).unwrap();
+        let text = format!("{e:#}");
+        assert!(
+            text.contains(&p) && text.contains("36 hex digits"),
+            "{text}"
+        );
+        assert!(!text.contains("0123456789abcdef"), "{text}");
     }
 }

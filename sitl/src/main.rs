@@ -128,6 +128,11 @@ struct UpArgs {
     /// Autopilot parameter file (loaded if present, saved on every change).
     #[arg(long)]
     params: Option<PathBuf>,
+    /// MAVLink 2 signing key file for the autopilot's links (64 hex digits, 32 raw bytes or a
+    /// one-line passphrase, SHA-256 like MAVProxy's `signing setup`): only signed frames are
+    /// served, and everything the autopilot sends is signed.
+    #[arg(long, value_name = "FILE")]
+    signing_key: Option<PathBuf>,
     /// Stop both after this many simulated seconds.
     #[arg(long)]
     duration: Option<f64>,
@@ -193,6 +198,18 @@ fn up(cfg: &Path, args: &UpArgs) -> Result<()> {
                 .to_string(),
         );
     }
+    if let Some(k) = &args.signing_key {
+        // Refuse a bad key file here, before anything starts (the autopilot checks it again
+        // and warns if other users can read it).
+        autopilot::link::gcs::signing::load_key_file(k).map_err(|e| UsageError(e.to_string()))?;
+        o.autopilot_args.push("--signing-key".into());
+        o.autopilot_args.push(
+            std::path::absolute(k)
+                .unwrap_or(k.clone())
+                .display()
+                .to_string(),
+        );
+    }
     if let Some(d) = args.duration {
         o.autopilot_args.push("--duration".into());
         o.autopilot_args.push(d.to_string());
@@ -203,7 +220,7 @@ fn up(cfg: &Path, args: &UpArgs) -> Result<()> {
         signal_hook::flag::register(sig, stop.clone()).context("installing the Ctrl-C handler")?;
     }
     eprintln!(
-        "sitl up: simulator on tcp:{}, autopilot system {} with its GCS link on udp:{} (sends to {}) and its API link on udp:127.0.0.1:{} (sends to 127.0.0.1:{}); Ctrl-C stops both",
+        "sitl up: simulator on tcp:{}, autopilot system {} with its GCS link on udp:{} (sends to {}) and its API link on udp:127.0.0.1:{} (sends to 127.0.0.1:{}){}; Ctrl-C stops both",
         o.sim_addr(),
         o.instance + 1,
         o.gcs_addr(),
@@ -211,6 +228,11 @@ fn up(cfg: &Path, args: &UpArgs) -> Result<()> {
             .map_or("127.0.0.1:14550".to_string(), |a| a.to_string()),
         14580 + o.instance,
         14540 + o.instance,
+        if args.signing_key.is_some() {
+            ", MAVLink 2 signing on"
+        } else {
+            ""
+        },
     );
     let mut sitl = Sitl::start(o)?;
     loop {

@@ -104,6 +104,15 @@ const COMMAND_ACK_ID: u32 = 77;
 /// Decode every frame of one datagram (v1 and v2), skipping garbage and frames with a bad
 /// CRC.
 pub fn decode_datagram(bytes: &[u8]) -> Vec<Inbound> {
+    decode_datagram_with(bytes, |_| true)
+}
+
+/// [`decode_datagram`], keeping only the CRC-valid frames that `accept` takes (the signature
+/// check of a signed link, `signing::Signing::decode`).
+pub fn decode_datagram_with(
+    bytes: &[u8],
+    mut accept: impl FnMut(&mavlink::MAVLinkMessageRaw) -> bool,
+) -> Vec<Inbound> {
     use mavlink::Message as _;
     let mut out = Vec::new();
     let mut reader = mavlink::MavlinkReader::new(bytes);
@@ -114,6 +123,9 @@ pub fn decode_datagram(bytes: &[u8]) -> Vec<Inbound> {
             Err(mavlink::error::MessageReadError::Io(_)) => break,
             Err(_) => continue,
         };
+        if !accept(&raw) {
+            continue;
+        }
         let header = MavHeader {
             system_id: raw.system_id(),
             component_id: raw.component_id(),

@@ -6,23 +6,27 @@
 //!
 //! Each link also answers whoever last sent to it. Identity: system 1 + i, component 1,
 //! `MAV_TYPE_QUADROTOR`, `MAV_AUTOPILOT_PX4`, PX4 custom modes. MAVLink 2 out; 1 and 2 in.
-//! The services themselves are in [`service`]; this module only moves datagrams.
+//! The services themselves are in [`service`]; this module only moves datagrams. With a
+//! signing key ([`signing`]) it checks every incoming frame's signature before the services
+//! see it and signs every outgoing frame (link id = the link's index: 0 GCS, 1 API).
 
 pub mod codec;
 pub mod mission_glue;
 pub mod service;
+pub mod signing;
 pub mod telemetry;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime};
 
 use tokio::net::UdpSocket;
 use tokio_util::sync::CancellationToken;
 
 pub use codec::{COMPONENT_ID, Encoder, Inbound, SYSTEM_ID, decode_datagram, lock};
 pub use service::{Dest, LinkSpec, Outgoing, Service, ServiceConfig};
+pub use signing::{Signing, SigningKey};
 
 use crate::flight::navigator::Severity;
 use crate::flight::stack::{FlightStack, StackConfig};
@@ -36,9 +40,23 @@ const TICK_MS: u64 = 2;
 /// lock from the control loop without end.
 const DATAGRAMS_PER_TICK: u32 = 128;
 
+/// Refused frames are logged (debug) at most this often, as counts.
+const REJECT_LOG_PERIOD: Duration = Duration::from_secs(1);
+
+/// The signing timestamp of the wall clock now.
+fn wall_timestamp() -> u64 {
+    signing::timestamp_since_unix(
+        SystemTime::now()
+            .duration_since(SystemTime::UNIX_EPOCH)
+            .unwrap_or_default(),
+    )
+}
+
 /// Run the links until `shutdown` (they keep answering after the lockstep loop has ended).
+/// With `key`, both links take only frames signed with it and sign all they send.
 pub async fn run(
     config: ServiceConfig,
+    key: Option<SigningKey>,
     stack: Arc<Mutex<FlightStack>>,
     shutdown: CancellationToken,
 ) -> anyhow::Result<()> {
@@ -51,6 +69,12 @@ pub async fn run(
         sockets.push(s);
     }
     let remotes: Vec<SocketAddr> = config.links.iter().map(|l| l.remote).collect();
+    let mut signing = key.map(Signing::new);
+    if signing.is_some() {
+        tracing::info!("MAVLink 2 signing on: unsigned and badly signed frames are dropped");
+    }
+    let mut logged = signing::Counters::default();
+    let mut next_log = Instant::now();
     let (saver, save_errors) = ParamSaver::start();
     let mut service = Service::new(config, &lock(&stack));
     let start = Instant::now();
@@ -60,20 +84,27 @@ pub async fn run(
     let mut bufs: Vec<Vec<u8>> = sockets.iter().map(|_| vec![0u8; 4096]).collect();
     let mut budget = DATAGRAMS_PER_TICK;
 
-    let send = |service: &Service, sockets: &[UdpSocket], out: Vec<Outgoing>| {
+    let send = |service: &Service,
+                signing: &mut Option<Signing>,
+                sockets: &[UdpSocket],
+                out: Vec<Outgoing>| {
         for o in out {
             let Some(socket) = sockets.get(o.link) else {
                 continue;
             };
+            let bytes = match signing.as_mut() {
+                Some(s) => s.sign(o.link as u8, &o.bytes, wall_timestamp()),
+                None => o.bytes,
+            };
             match o.dest {
                 Dest::To(addr) => {
-                    let _ = socket.try_send_to(&o.bytes, addr);
+                    let _ = socket.try_send_to(&bytes, addr);
                 }
                 Dest::Broadcast => {
                     let remote = remotes[o.link];
-                    let _ = socket.try_send_to(&o.bytes, remote);
+                    let _ = socket.try_send_to(&bytes, remote);
                     if let Some(p) = service.last_peer(o.link).filter(|p| *p != remote) {
-                        let _ = socket.try_send_to(&o.bytes, p);
+                        let _ = socket.try_send_to(&bytes, p);
                     }
                 }
             }
@@ -100,22 +131,35 @@ pub async fn run(
             _ = tick.tick() => {
                 budget = DATAGRAMS_PER_TICK;
                 let out = service.on_tick(now_ms(), &mut lock(&stack));
-                send(&service, &sockets, out);
+                send(&service, &mut signing, &sockets, out);
                 while let Ok(e) = save_errors.try_recv() {
                     let out = service.text(Severity::Warning, &e);
-                    send(&service, &sockets, out);
+                    send(&service, &mut signing, &sockets, out);
+                }
+                if let Some(s) = &signing
+                    && Instant::now() >= next_log
+                    && s.counters().rejected() != logged.rejected()
+                {
+                    log_rejections(s.counters(), &logged);
+                    logged = s.counters();
+                    next_log = Instant::now() + REJECT_LOG_PERIOD;
                 }
             }
             (link, received) = recv_any, if budget > 0 => {
                 let Ok((n, peer)) = received else { continue };
                 budget -= 1;
-                // Garbage is dropped without touching the stack (no lock taken).
-                let frames = decode_datagram(&bufs[link][..n]);
+                // Garbage, and on a signed link everything not signed with the key, is
+                // dropped without touching the stack (no lock taken).
+                let bytes = &bufs[link][..n];
+                let frames = match signing.as_mut() {
+                    Some(s) => s.decode(bytes, wall_timestamp()),
+                    None => decode_datagram(bytes),
+                };
                 if frames.is_empty() {
                     continue;
                 }
                 let out = service.on_frames(link, peer, frames, now_ms(), &mut lock(&stack));
-                send(&service, &sockets, out);
+                send(&service, &mut signing, &sockets, out);
                 if let Some(save) = service.take_save() {
                     saver.save(save);
                 }
@@ -124,7 +168,31 @@ pub async fn run(
     };
     // Let the last accepted parameters reach the file before the process exits.
     saver.finish();
+    if let Some(s) = &signing {
+        let c = s.counters();
+        tracing::info!(
+            signed = c.signed,
+            unsigned_allowed = c.unsigned_allowed,
+            rejected = c.rejected(),
+            "signing: frames received"
+        );
+    }
     result
+}
+
+/// One debug line with the refused frames since the last one, by reason (no key material,
+/// no frame contents).
+fn log_rejections(now: signing::Counters, before: &signing::Counters) {
+    tracing::debug!(
+        unsigned = now.unsigned - before.unsigned,
+        bad_signature = now.bad_signature - before.bad_signature,
+        replay = now.replay - before.replay,
+        stale = now.stale - before.stale,
+        too_many_streams = now.too_many_streams - before.too_many_streams,
+        unknown_flags = now.unknown_flags - before.unknown_flags,
+        total = now.rejected(),
+        "signing: dropped frames"
+    );
 }
 
 /// Writes the parameter file on a thread of its own, newest configuration first: a slow
