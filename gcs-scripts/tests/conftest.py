@@ -66,7 +66,7 @@ def pick_instance() -> int:
 class Sitl:
     """A running `sitl up` and (optionally) a pymavlink link to its GCS port."""
 
-    def __init__(self, tmp_path, speed: str = "max"):
+    def __init__(self, tmp_path, speed: str = "max", extra_args=(), env=None):
         self.bin = sitl_bin()
         if not os.path.exists(self.bin):
             pytest.fail(f"build the release binaries first: {self.bin} is missing")
@@ -79,9 +79,9 @@ class Sitl:
         self.log_path = os.path.join(str(tmp_path), f"sitl-{self.instance}.log")
         self.cmd = [self.bin, "up", "--instance", str(self.instance), "--speed", speed,
                     "--seed", "1", "--gcs-remote", f"127.0.0.1:{self.gcs_port}",
-                    "--params", os.path.join(str(tmp_path), "params.toml")]
+                    "--params", os.path.join(str(tmp_path), "params.toml"), *extra_args]
         self._log = open(self.log_path, "w")
-        self.proc = subprocess.Popen(self.cmd, cwd=ROOT, stdout=self._log,
+        self.proc = subprocess.Popen(self.cmd, cwd=ROOT, stdout=self._log, env=env,
                                      stderr=subprocess.STDOUT, start_new_session=True)
         self.mav = None
 

@@ -174,6 +174,10 @@ pub async fn run(
             signed = c.signed,
             unsigned_allowed = c.unsigned_allowed,
             rejected = c.rejected(),
+            unsigned = c.unsigned,
+            bad_signature = c.bad_signature,
+            replay = c.replay,
+            stale = c.stale,
             "signing: frames received"
         );
     }

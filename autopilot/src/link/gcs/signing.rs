@@ -25,7 +25,9 @@
 //!   the services ([`Signing::decode`]): a HEARTBEAT would otherwise keep the GCS-loss
 //!   failsafe quiet and make its sender the peer that receives telemetry, and both must need
 //!   the key;
-//! - at most [`MAX_STREAMS`] streams are remembered; a new one beyond that is refused.
+//! - at most [`MAX_STREAMS`] streams are remembered; a new one beyond that is refused;
+//! - what we sign is remembered as a stream of ours, so our own frames sent back to us (a
+//!   reflection: a UDP echo, or an attacker replaying our telemetry) are refused as replays.
 
 use std::collections::HashMap;
 use std::fmt;
@@ -456,6 +458,10 @@ impl Signing {
             let crc = mavlink::calculate_crc(&frame[1..10 + len], MavMessage::extra_crc(id));
             frame[10 + len..].copy_from_slice(&crc.to_le_bytes());
             let ts = self.next_timestamp(now);
+            // Our own streams are remembered too: a frame of ours sent back to us (a
+            // reflection) is then an old timestamp on a known stream, not a new good frame.
+            let own = (link_id, u32::from(frame[5]), frame[6]);
+            self.streams.insert(own, ts);
             out.push(link_id);
             out.extend_from_slice(&ts.to_le_bytes()[..6]);
             let signature = self.key.sha256_48(&out[start..]);
@@ -853,6 +859,27 @@ mod tests {
         let ahead = signed(&key(), 0, NOW + 10 * SECOND, &arm());
         assert_eq!(verdict(&mut s, &ahead, NOW + SECOND), Verdict::Signed);
         assert_eq!(stamp(&mut s, NOW + SECOND), NOW + 10 * SECOND + 1);
+    }
+
+    #[test]
+    fn our_own_frames_sent_back_to_us_are_refused_as_replays() {
+        let mut s = Signing::new(key());
+        let mut ours = Vec::new();
+        mavlink::write_v2_msg(&mut ours, header(1, 1), &heartbeat()).unwrap();
+        let sent = s.sign(1, &ours, NOW);
+        assert_eq!(
+            verdict(&mut s, &sent, NOW + 10),
+            Verdict::Rejected(Reject::Replay)
+        );
+        // The same identity on another link id is another stream, and so is a client's.
+        assert_eq!(
+            verdict(&mut s, &Signing::new(key()).sign(0, &ours, NOW), NOW),
+            Verdict::Signed
+        );
+        assert_eq!(
+            verdict(&mut s, &signed(&key(), 1, NOW, &arm()), NOW),
+            Verdict::Signed
+        );
     }
 
     #[test]

@@ -1,0 +1,268 @@
+"""MAVLink 2 signing on the autopilot's links, with pymavlink's own signing (2.4.50).
+
+`sitl up --signing-key FILE` with a passphrase file: the key is SHA-256 of the passphrase,
+as MAVProxy's `signing setup PASSPHRASE` derives it. A client signed with that key is
+served and its replies verify; an unsigned client and a client with another key hear the
+heartbeats but get no answer and change nothing; a captured signed frame sent again, and a
+new stream more than a minute old, are refused. Every wait is bounded.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import socket
+import subprocess
+import time
+
+import pytest
+
+from conftest import ROOT, Sitl, mission_path, sitl_bin
+import upload_mission as um
+
+mavlink = um.mavlink
+
+PASSPHRASE = "mambo sitl signing test"
+KEY = hashlib.sha256(PASSPHRASE.encode("ascii")).digest()
+WRONG_KEY = hashlib.sha256(b"some other passphrase").digest()
+REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
+# Signing timestamps: 10 us units since 2015-01-01 (pymavlink's setup_signing default).
+EPOCH_2015 = 1420070400
+LOG_FILTER = "warn,autopilot::link::gcs=debug"
+
+
+def _write_key(tmp_path, mode=0o600) -> str:
+    path = os.path.join(str(tmp_path), "gcs.key")
+    with open(path, "w", encoding="ascii") as fh:
+        fh.write(PASSPHRASE + "\n")
+    os.chmod(path, mode)
+    return path
+
+
+@pytest.fixture
+def signed_sitl(tmp_path):
+    """`sitl up --signing-key` (speed max, gcs/api links at debug log level), heartbeat seen
+    by a pymavlink link that has no key yet."""
+    env = dict(os.environ, RUST_LOG=LOG_FILTER)
+    s = Sitl(tmp_path, extra_args=["--signing-key", _write_key(tmp_path)], env=env)
+    try:
+        s.connect()
+        yield s
+    finally:
+        rc = s.stop()
+    assert rc == 0, f"sitl up exited {rc} after SIGINT:\n{s.log()}"
+    with open(s.log_path, encoding="utf-8", errors="replace") as fh:
+        log = fh.read()
+    assert "MAVLink 2 signing on" in log, log
+    assert PASSPHRASE not in log and KEY.hex() not in log.lower(), "key material in the log"
+    assert "readable by other users" not in log, log
+
+
+def _final_counts(sitl) -> dict:
+    """Stop `sitl` and read the autopilot's closing count of received frames."""
+    assert sitl.stop() == 0
+    with open(sitl.log_path, encoding="utf-8", errors="replace") as fh:
+        log = re.sub(r"\x1b\[[0-9;]*m", "", fh.read())
+    line = [ln for ln in log.splitlines() if "signing: frames received" in ln]
+    assert line, log
+    return {k: int(v) for k, v in re.findall(r"(\w+)=(\d+)", line[-1])}
+
+
+def _sign(mav, key, link_id, **kw):
+    mav.setup_signing(key, sign_outgoing=True, link_id=link_id, **kw)
+
+
+def _messages(mav, seconds):
+    """Every message from the vehicle for `seconds` (BAD_DATA included)."""
+    end = time.monotonic() + seconds
+    out = []
+    while (left := end - time.monotonic()) > 0:
+        m = mav.recv_match(blocking=True, timeout=min(left, 0.2))
+        if m is not None and (m.get_type() == "BAD_DATA" or m.get_srcSystem() == mav.target_system):
+            out.append(m)
+    return out
+
+
+def _wait(mav, kind, pred=lambda m: True, timeout=5.0):
+    end = time.monotonic() + timeout
+    while (left := end - time.monotonic()) > 0:
+        m = mav.recv_match(type=kind, blocking=True, timeout=min(left, 0.5))
+        if m is not None and m.get_srcSystem() == mav.target_system and pred(m):
+            return m
+    return None
+
+
+def _param_set(mav, name, value):
+    """Send a PARAM_SET; return the datagram as sent (signed if signing is set up)."""
+    msg = mav.mav.param_set_encode(mav.target_system, 1, name.encode(), value, REAL32)
+    mav.mav.send(msg)
+    return bytes(msg.get_msgbuf())
+
+
+def _param_read(mav, name, timeout=5.0):
+    mav.mav.param_request_read_send(mav.target_system, 1, name.encode(), -1)
+    m = _wait(mav, "PARAM_VALUE", lambda m: m.param_id == name, timeout)
+    return None if m is None else m.param_value
+
+
+def _request_version(mav):
+    mav.mav.command_long_send(mav.target_system, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                              mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
+
+
+def _armed(hb) -> bool:
+    return bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+
+def test_a_signed_client_is_served_and_every_reply_is_signed_with_the_key(signed_sitl):
+    mav = signed_sitl.mav
+    _sign(mav, KEY, link_id=1)  # no allow_unsigned_callback: an unsigned reply is BAD_DATA
+    assert _param_read(mav, "MIS_TAKEOFF_ALT") == pytest.approx(1.0)
+    _request_version(mav)
+    ack = _wait(mav, "COMMAND_ACK", lambda m: m.command == mavlink.MAV_CMD_REQUEST_MESSAGE)
+    assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
+    items = um.load_mission(mission_path("square.waypoints"))
+    um.upload(mav, items, timeout=10)
+    assert len(um.download(mav, timeout=10)) == len(items)
+    # A parameter change takes effect.
+    _param_set(mav, "MIS_TAKEOFF_ALT", 1.5)
+    assert _param_read(mav, "MIS_TAKEOFF_ALT") == pytest.approx(1.5)
+    seen = _messages(mav, 1.5)
+    assert not [m for m in seen if m.get_type() == "BAD_DATA"], seen
+    assert any(m.get_type() == "HEARTBEAT" for m in seen)
+    # Every reply was signed on the GCS link (link id 0) and verified with the key.
+    assert all(m.get_signed() and m.get_link_id() == 0 for m in seen), seen
+    signing = mav.mav.signing
+    assert signing.goodsig_count > 20 and signing.badsig_count == 0
+
+
+def test_an_unsigned_client_hears_heartbeats_but_is_not_served(signed_sitl):
+    mav = signed_sitl.mav  # no key: it takes every frame, signed or not
+    mav.mav.param_request_read_send(mav.target_system, 1, b"MIS_TAKEOFF_ALT", -1)
+    _param_set(mav, "MIS_TAKEOFF_ALT", 2.5)
+    _request_version(mav)
+    mav.mav.mission_count_send(mav.target_system, 1, 3, 0)
+    seen = _messages(mav, 2.5)
+    kinds = {m.get_type() for m in seen}
+    assert "HEARTBEAT" in kinds, kinds
+    assert not kinds & {"PARAM_VALUE", "COMMAND_ACK", "AUTOPILOT_VERSION", "MISSION_REQUEST",
+                        "MISSION_REQUEST_INT", "MISSION_ACK"}, kinds
+    # The refused PARAM_SET changed nothing (read back by a signed client).
+    _sign(mav, KEY, link_id=2)
+    assert _param_read(mav, "MIS_TAKEOFF_ALT") == pytest.approx(1.0)
+    # The drops were counted and logged (debug, rate-limited, by reason).
+    end = time.monotonic() + 3.0
+    while "signing: dropped frames" not in signed_sitl.log() and time.monotonic() < end:
+        time.sleep(0.1)
+    assert "signing: dropped frames" in signed_sitl.log()
+    c = _final_counts(signed_sitl)
+    assert (c["unsigned"], c["rejected"], c["signed"]) == (4, 4, 1), c
+
+
+def test_a_client_with_another_key_hears_heartbeats_but_is_not_served(signed_sitl):
+    mav = signed_sitl.mav
+    # Signs with the wrong key, and takes every frame it cannot verify (ours included), so
+    # any answer from the vehicle would be seen.
+    _sign(mav, WRONG_KEY, link_id=1, allow_unsigned_callback=lambda _mav, _id: True)
+    mav.mav.param_request_read_send(mav.target_system, 1, b"MIS_TAKEOFF_ALT", -1)
+    _param_set(mav, "MIS_TAKEOFF_ALT", 2.5)
+    _request_version(mav)
+    seen = _messages(mav, 2.5)
+    kinds = {m.get_type() for m in seen}
+    assert "HEARTBEAT" in kinds, kinds
+    assert not kinds & {"PARAM_VALUE", "COMMAND_ACK", "AUTOPILOT_VERSION"}, kinds
+    assert mav.mav.signing.goodsig_count == 0 and mav.mav.signing.badsig_count > 0
+    _sign(mav, KEY, link_id=2)
+    assert _param_read(mav, "MIS_TAKEOFF_ALT") == pytest.approx(1.0)
+    c = _final_counts(signed_sitl)
+    assert (c["bad_signature"], c["rejected"], c["signed"]) == (3, 3, 1), c
+
+
+def test_a_replayed_signed_frame_and_a_stale_new_stream_are_refused(signed_sitl):
+    mav = signed_sitl.mav
+    _sign(mav, KEY, link_id=1)
+    # The vehicle stays armed on the ground until told (no pre-flight auto-disarm).
+    _param_set(mav, "COM_DISARM_PRFLT", 0.0)
+    assert _param_read(mav, "COM_DISARM_PRFLT") == pytest.approx(0.0)
+
+    # Arm (the estimator may need a moment): keep the bytes of the arm that was accepted.
+    arm, end = None, time.monotonic() + 20
+    while arm is None and time.monotonic() < end:
+        msg = mav.mav.command_long_encode(mav.target_system, 1,
+                                          mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0,
+                                          1, 0, 0, 0, 0, 0, 0)
+        mav.mav.send(msg)
+        ack = _wait(mav, "COMMAND_ACK",
+                    lambda m: m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        if ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED:
+            arm = bytes(msg.get_msgbuf())
+    assert arm is not None, "never armed"
+    assert arm[2] & 0x01, "the captured frame is signed"
+    mav.mav.command_long_send(mav.target_system, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0,
+                              0, 0, 0, 0, 0, 0, 0)
+    assert _wait(mav, "HEARTBEAT", lambda m: m.type != mavlink.MAV_TYPE_GCS and not _armed(m))
+    # Past the service's 3 s duplicate window: without signing this arm would run again.
+    time.sleep(3.5)
+    mav.write(arm)
+    seen = _messages(mav, 2.5)
+    hbs = [m for m in seen if m.get_type() == "HEARTBEAT"]
+    assert hbs and not any(_armed(h) for h in hbs), "the replayed arm armed the vehicle"
+    assert not [m for m in seen if m.get_type() == "COMMAND_ACK"], seen
+
+    # A parameter set, changed again, then the first one replayed (on both links).
+    first = _param_set(mav, "MIS_TAKEOFF_ALT", 2.0)
+    assert _wait(mav, "PARAM_VALUE", lambda m: m.param_id == "MIS_TAKEOFF_ALT").param_value == 2.0
+    _param_set(mav, "MIS_TAKEOFF_ALT", 1.5)
+    assert _wait(mav, "PARAM_VALUE", lambda m: m.param_id == "MIS_TAKEOFF_ALT").param_value == 1.5
+    mav.write(first)
+    api = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        api.sendto(first, ("127.0.0.1", 14580 + signed_sitl.instance))
+    finally:
+        api.close()
+    replies = [m for m in _messages(mav, 1.5) if m.get_type() == "PARAM_VALUE"]
+    assert not replies, replies
+    assert _param_read(mav, "MIS_TAKEOFF_ALT") == pytest.approx(1.5)
+
+    # A new stream (link id 9) whose timestamps start two minutes ago: refused.
+    now = int((time.time() - EPOCH_2015) * 100_000)
+    _sign(mav, KEY, link_id=9, initial_timestamp=now - 120 * 100_000)
+    _param_set(mav, "MIS_TAKEOFF_ALT", 3.0)
+    _sign(mav, KEY, link_id=1)
+    assert _param_read(mav, "MIS_TAKEOFF_ALT") == pytest.approx(1.5)
+    # The same half a minute ago (link id 10): inside the window, accepted.
+    _sign(mav, KEY, link_id=10, initial_timestamp=now - 30 * 100_000)
+    _param_set(mav, "MIS_TAKEOFF_ALT", 3.0)
+    assert _wait(mav, "PARAM_VALUE", lambda m: m.param_id == "MIS_TAKEOFF_ALT").param_value == 3.0
+    # Refused: the arm, the parameter set on each link, the stale stream.
+    c = _final_counts(signed_sitl)
+    assert (c["replay"], c["stale"], c["rejected"]) == (3, 1, 4), c
+
+
+def test_a_bad_key_file_stops_sitl_up_with_its_name_and_a_readable_one_is_warned_about(tmp_path):
+    missing = os.path.join(str(tmp_path), "no-such.key")
+    r = subprocess.run([sitl_bin(), "up", "--signing-key", missing], capture_output=True,
+                       text=True, timeout=30)
+    assert r.returncode == 2 and "no-such.key" in r.stderr, r.stderr
+    short = os.path.join(str(tmp_path), "short.key")
+    with open(short, "w", encoding="ascii") as fh:
+        fh.write("0123456789abcdef" * 3 + "\n")
+    r = subprocess.run([sitl_bin(), "up", "--signing-key", short], capture_output=True,
+                       text=True, timeout=30)
+    assert r.returncode == 2 and "48 hex digits" in r.stderr, r.stderr
+    assert "0123456789abcdef" not in r.stderr
+    # The autopilot alone: a key file others can read is used, with a warning. No simulator
+    # answers, so it gives up after the connect timeout (exit 3).
+    autopilot = os.path.join(os.path.dirname(sitl_bin()), "autopilot")
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        dead = s.getsockname()[1]
+    r = subprocess.run([autopilot, "run", "--sim", f"tcp:127.0.0.1:{dead}",
+                        "--connect-timeout", "0.5", "--gcs-port", "0", "--api-port", "0",
+                        "--gcs-remote", "127.0.0.1:9", "--api-remote", "127.0.0.1:9",
+                        "--signing-key", _write_key(tmp_path, 0o644)],
+                       capture_output=True, text=True, timeout=30,
+                       cwd=ROOT)
+    assert "readable by other users" in r.stderr, r.stderr
+    assert PASSPHRASE not in r.stderr
