@@ -266,3 +266,34 @@ def test_a_bad_key_file_stops_sitl_up_with_its_name_and_a_readable_one_is_warned
                        cwd=ROOT)
     assert "readable by other users" in r.stderr, r.stderr
     assert PASSPHRASE not in r.stderr
+
+
+def test_mavproxy_with_the_same_passphrase_uploads_and_lists_a_mission(tmp_path):
+    """MAVProxy 1.8.75's `signing key PASSPHRASE` derives the key as our key file does."""
+    from test_mavproxy import Proxy
+
+    passphrase = "mambo_sitl_signing"  # MAVProxy splits its arguments on spaces
+    key = os.path.join(str(tmp_path), "mavproxy.key")
+    with open(key, "w", encoding="ascii") as fh:
+        fh.write(passphrase + "\n")
+    os.chmod(key, 0o600)
+    s = Sitl(tmp_path, extra_args=["--signing-key", key])
+    proxy = None
+    try:
+        s.connect()
+        s.disconnect()
+        proxy = Proxy(s.gcs_url, str(tmp_path))
+        proxy.wait_for(rf"online system {s.system_id}", 20)
+        proxy.send("module load signing")
+        proxy.wait_for(r"Loaded module signing", 10)
+        proxy.send(f"signing key {passphrase}")
+        proxy.wait_for(r"Setup signing key", 10)
+        time.sleep(1.0)  # let the wp module finish its own start-up requests
+        proxy.send(f"wp load {mission_path('square.waypoints')}")
+        proxy.wait_for(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED", 15)
+        proxy.send("wp list")
+        proxy.wait_for(r"Requesting 7 waypoints", 10)
+    finally:
+        if proxy is not None:
+            proxy.close()
+        assert s.stop() == 0

@@ -1030,6 +1030,49 @@ mod tests {
     }
 
     #[test]
+    fn commands_are_served_only_for_our_system_or_zero_and_our_component_or_zero() {
+        let mut st = stack();
+        let mut s = service(&st);
+        for (ts, tc, served) in [
+            (1, 1, true),
+            (1, 0, true),
+            (0, 0, true),
+            (0, 1, true),
+            (2, 1, false),
+            (255, 0, false),
+            (1, 190, false),
+            (0, 100, false),
+        ] {
+            let MavMessage::COMMAND_LONG(mut c) = long(
+                MavCmd::MAV_CMD_REQUEST_MESSAGE,
+                [148.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                ts,
+            ) else {
+                unreachable!()
+            };
+            c.target_component = tc;
+            let out = send(&mut s, &mut st, &MavMessage::COMMAND_LONG(c), 0.0);
+            assert_eq!(ack_of(&out).is_some(), served, "target {ts}/{tc}");
+            assert_eq!(out.is_empty(), !served, "target {ts}/{tc}");
+        }
+        // A command id the dialect does not know, for system 2: no UNSUPPORTED answer.
+        use mavlink::Message as _;
+        let mut payload = vec![0u8; 33];
+        payload[28..30].copy_from_slice(&42424u16.to_le_bytes());
+        payload[30] = 2;
+        let mut f = vec![0xFD, 33, 0, 0, 0, GCS.0, GCS.1, 76, 0, 0];
+        f.extend_from_slice(&payload);
+        let crc = mavlink::calculate_crc(&f[1..], MavMessage::extra_crc(76));
+        f.extend_from_slice(&crc.to_le_bytes());
+        let peer: SocketAddr = "127.0.0.1:2".parse().unwrap();
+        assert!(s.on_datagram(0, peer, &f, 0.0, &mut st).is_empty());
+        f[10 + 30] = 1;
+        let crc = mavlink::calculate_crc(&f[1..43], MavMessage::extra_crc(76));
+        f[43..].copy_from_slice(&crc.to_le_bytes());
+        assert_eq!(s.on_datagram(0, peer, &f, 0.0, &mut st).len(), 1);
+    }
+
+    #[test]
     fn mission_mode_without_a_mission_is_denied_and_an_unknown_px4_mode_too() {
         let mut st = stack();
         let mut s = service(&st);
