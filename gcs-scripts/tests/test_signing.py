@@ -13,6 +13,7 @@ import hashlib
 import os
 import re
 import socket
+import struct
 import subprocess
 import time
 
@@ -238,6 +239,59 @@ def test_a_replayed_signed_frame_and_a_stale_new_stream_are_refused(signed_sitl)
     # Refused: the arm, the parameter set on each link, the stale stream.
     c = _final_counts(signed_sitl)
     assert (c["replay"], c["stale"], c["rejected"]) == (3, 1, 4), c
+
+
+def _int_param(v: int) -> float:
+    """An INT32 parameter value as PARAM_SET carries it (bytewise)."""
+    return struct.unpack("<f", struct.pack("<i", v))[0]
+
+
+def test_unsigned_gcs_heartbeats_do_not_hold_off_the_link_loss_failsafe(signed_sitl):
+    mav = signed_sitl.mav
+    _sign(mav, KEY, link_id=1)
+    for name, value in (("COM_DL_LOSS_T", 5), ("NAV_DLL_ACT", 3)):  # 5 s, then land
+        msg = mav.mav.param_set_encode(mav.target_system, 1, name.encode(), _int_param(value),
+                                       mavlink.MAV_PARAM_TYPE_INT32)
+        mav.mav.send(msg)
+        assert _wait(mav, "PARAM_VALUE", lambda m, n=name: m.param_id == n) is not None
+    end = time.monotonic() + 20
+    while time.monotonic() < end:
+        mav.mav.command_long_send(mav.target_system, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0,
+                                  1, 0, 0, 0, 0, 0, 0)
+        ack = _wait(mav, "COMMAND_ACK",
+                    lambda m: m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        if ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED:
+            break
+    else:
+        pytest.fail("never armed")
+    mav.mav.command_long_send(mav.target_system, 1, mavlink.MAV_CMD_NAV_TAKEOFF, 0,
+                              0, 0, 0, float("nan"), float("nan"), float("nan"), float("nan"))
+    ack = _wait(mav, "COMMAND_ACK", lambda m: m.command == mavlink.MAV_CMD_NAV_TAKEOFF)
+    assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
+    # One signed ground-station heartbeat starts the link-loss monitor.
+    mav.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    last_signed = time.monotonic()
+    assert _wait(mav, "GLOBAL_POSITION_INT", lambda m: m.relative_alt > 500, 20), "no take-off"
+    # From now on only unsigned ground-station heartbeats, twice a second.
+    mav.disable_signing()
+    texts, landed, next_hb = [], None, 0.0
+    end = time.monotonic() + 20
+    while landed is None and time.monotonic() < end:
+        if time.monotonic() >= next_hb:
+            mav.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            next_hb = time.monotonic() + 0.5
+        m = mav.recv_match(type=["HEARTBEAT", "STATUSTEXT"], blocking=True, timeout=0.1)
+        if m is None or m.get_srcSystem() != mav.target_system:
+            continue
+        if m.get_type() == "STATUSTEXT":
+            texts.append(m.text)
+        elif not _armed(m):
+            landed = time.monotonic() - last_signed
+    assert landed is not None, f"still armed 20 s after the last signed heartbeat: {texts}"
+    assert any("ground station lost" in t for t in texts), texts
+    print(f"disarmed {landed:.1f} s after the last signed heartbeat")
+    assert 5.0 <= landed < 15.0, landed
+    assert _final_counts(signed_sitl)["unsigned_allowed"] >= 8
 
 
 def test_a_bad_key_file_stops_sitl_up_with_its_name_and_a_readable_one_is_warned_about(tmp_path):
