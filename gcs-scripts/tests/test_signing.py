@@ -136,6 +136,12 @@ def test_a_signed_client_is_served_and_every_reply_is_signed_with_the_key(signed
     assert all(m.get_signed() and m.get_link_id() == 0 for m in seen), seen
     signing = mav.mav.signing
     assert signing.goodsig_count > 20 and signing.badsig_count == 0
+    # SETUP_SIGNING (signed, addressed to us) is ignored: the key stays the file's.
+    now = int((time.time() - EPOCH_2015) * 100_000)
+    mav.mav.setup_signing_send(mav.target_system, 1, list(WRONG_KEY), now)
+    time.sleep(0.5)
+    assert _param_read(mav, "MIS_TAKEOFF_ALT") == pytest.approx(1.5)
+    assert mav.mav.signing.badsig_count == 0
 
 
 def test_an_unsigned_client_hears_heartbeats_but_is_not_served(signed_sitl):
