@@ -23,7 +23,7 @@ use std::str::FromStr;
 use config_loader::{ConfigError, Validator, load_toml};
 use serde::{Deserialize, Serialize};
 
-use self::apid::{ApidChannel, ApidConfig, OutputMapping};
+use self::apid::{ApidChannel, ApidConfig, OutputMapping, PidGains};
 use self::position::{CommandFilter, attitude_from_acceleration};
 use self::smc_sta::{StaChannel, StaChannelParams};
 use self::smc_tanh::{TanhChannel, TanhChannelParams};
@@ -251,6 +251,46 @@ impl Law {
     }
 }
 
+/// What one channel's law holds besides its parameters, for logs: the APID's adapted gains,
+/// compensator height and sliding variable, or the SMC-STA's integral state. Units follow
+/// the channel and, for the APID, the output mapping (`spec/control.md` §3.4).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LawState {
+    /// APID (§3): k̂p, k̂i, k̂d after the last update (Eq. 31), r̂ (Eq. 51), and s of the
+    /// last update (Eq. 18; m/s on x, y, z, rad/s on roll, pitch, yaw).
+    Apid {
+        /// The adapted gains.
+        gains: PidGains,
+        /// Fuzzy-compensator height r̂, channel-output units.
+        r_hat: f64,
+        /// Sliding variable s of the last update.
+        s: f64,
+    },
+    /// SMC-STA (§4): the super-twisting integral state v, m/s² or rad/s².
+    Sta {
+        /// Integral state v.
+        v: f64,
+    },
+    /// SMC-TanH (§4): nothing adapts.
+    Tanh,
+}
+
+impl Law {
+    fn state(&self) -> LawState {
+        match self {
+            Law::Apid(c) => LawState::Apid {
+                gains: c.gains(),
+                r_hat: c.r_hat(),
+                s: c.sliding_variable(),
+            },
+            Law::Sta(c) => LawState::Sta {
+                v: c.integral_state(),
+            },
+            Law::Tanh(_) => LawState::Tanh,
+        }
+    }
+}
+
 /// How channel outputs turn into U.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Mapping {
@@ -323,6 +363,11 @@ impl Controller {
             Law::Apid(c) => Some(c),
             _ => None,
         }
+    }
+
+    /// Every channel's [`LawState`], in [`Axis::ALL`] order (x, y, z, roll, pitch, yaw).
+    pub fn law_states(&self) -> [LawState; 6] {
+        self.laws.each_ref().map(Law::state)
     }
 
     /// One control step of `dt_s` from the measured `state` towards `reference`.
@@ -427,5 +472,77 @@ pub fn wrap_pi(a: f64) -> f64 {
         w + std::f64::consts::TAU
     } else {
         w
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use crate::flight::stack::StackConfig;
+
+    fn config() -> StackConfig {
+        let path = Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/autopilot/mambo.toml"
+        ));
+        StackConfig::load(path).unwrap()
+    }
+
+    /// A second of hovering 0.5 m below a reference 1 m up (NED: the reference is above).
+    fn fly(kind: ControllerKind) -> Controller {
+        let c = config();
+        let mut ctl = Controller::new(kind, &c.controller_config, c.nominal);
+        let state = VehicleState {
+            pos_ned_m: [0.0, 0.0, -0.5],
+            ..VehicleState::default()
+        };
+        let reference = PositionReference {
+            pos_ned_m: [0.0, 0.0, -1.0],
+            ..PositionReference::default()
+        };
+        for _ in 0..200 {
+            ctl.update(&state, &reference, 0.005);
+        }
+        ctl
+    }
+
+    #[test]
+    fn apid_law_states_show_the_adapted_gains_and_the_sliding_variable() {
+        let c = config();
+        let start = Controller::new(ControllerKind::Apid, &c.controller_config, c.nominal);
+        let ctl = fly(ControllerKind::Apid);
+        let z = Axis::Z as usize;
+        let (LawState::Apid { gains: g0, .. }, LawState::Apid { gains, r_hat, s }) =
+            (start.law_states()[z], ctl.law_states()[z])
+        else {
+            panic!("not APID states: {:?}", ctl.law_states());
+        };
+        assert_eq!(Some(gains), ctl.apid_channel(Axis::Z).map(|ch| ch.gains()));
+        // A persisting altitude error of 0.5 m (e = r − q = −0.5 in NED) drives s·e > 0, so
+        // k̂p rises from its initial value; s carries e's sign.
+        assert!(gains.kp > g0.kp, "kp {} from {}", gains.kp, g0.kp);
+        assert!(s < -0.4, "s {s}");
+        assert_eq!(
+            r_hat,
+            ctl.apid_channel(Axis::Z).map_or(f64::NAN, |ch| ch.r_hat())
+        );
+    }
+
+    #[test]
+    fn smc_law_states_are_the_sta_integral_or_nothing() {
+        let sta = fly(ControllerKind::Sta).law_states();
+        let LawState::Sta { v } = sta[Axis::Z as usize] else {
+            panic!("{sta:?}");
+        };
+        // s < 0 for the whole second: v ramps down at k2 per second.
+        let k2 = config().controller_config.sta.z.k2;
+        assert!(k2 > 0.0 && (v + k2 * 1.0).abs() < 1e-9, "v {v}, k2 {k2}");
+        assert!(
+            fly(ControllerKind::Tanh)
+                .law_states()
+                .iter()
+                .all(|s| *s == LawState::Tanh)
+        );
     }
 }
