@@ -5,7 +5,6 @@
 //! `stall_timeout` of wall time, the loop ends with [`LinkEnd::SimulatorClosed`] or
 //! [`LinkEnd::SimulatorStalled`]; the binary logs it and exits with code 3.
 
-use std::fmt::Write as _;
 use std::io::Write;
 use std::net::{SocketAddr, TcpStream};
 use std::path::PathBuf;
@@ -18,10 +17,11 @@ use mavlink::dialects::common::{HEARTBEAT_DATA, MavAutopilot, MavMessage, MavSta
 use mavlink::error::MessageReadError;
 use tokio_util::sync::CancellationToken;
 
+use super::flight_log::FlightLog;
 use super::gcs::{Encoder, lock};
-use super::sim::{Assembled, FrameAssembler, Truth, actuator_message};
+use super::sim::{Assembled, FrameAssembler, actuator_message};
 use crate::flight::commander::AutoPilotScript;
-use crate::flight::stack::{FlightStack, StackOutput};
+use crate::flight::stack::FlightStack;
 
 /// Settings of the simulator link.
 #[derive(Debug, Clone)]
@@ -32,7 +32,8 @@ pub struct LockstepOptions {
     pub connect_timeout: Duration,
     /// Declare the simulator stalled after this long without a message (wall time).
     pub stall_timeout: Duration,
-    /// CSV flight log, one row per step.
+    /// CSV flight log, one row per step, written at least every second
+    /// ([`super::flight_log`]).
     pub log: Option<PathBuf>,
     /// Stop after this much simulated time, s (None: run until the simulator goes).
     pub duration_s: Option<f64>,
@@ -94,71 +95,6 @@ fn connect(
             }
             Err(_) => std::thread::sleep(Duration::from_millis(50)),
         }
-    }
-}
-
-/// The CSV flight log: estimate, reference, inputs, outputs, and truth for evaluation.
-pub struct FlightLog {
-    out: std::io::BufWriter<std::fs::File>,
-    origin: Option<Truth>,
-}
-
-/// The log's header line.
-pub const LOG_HEADER: &str = "time_us,phase,est_n_m,est_e_m,est_d_m,est_vn_m_s,est_ve_m_s,est_vd_m_s,\
-est_roll_rad,est_pitch_rad,est_yaw_rad,ref_n_m,ref_e_m,ref_d_m,u1_n,u2_n,u3_n,u4_n_m,\
-m1,m2,m3,m4,truth_n_m,truth_e_m,truth_d_m,truth_roll_rad,truth_pitch_rad,truth_yaw_rad,\
-est_pos_err_m,ref_roll_rad,ref_pitch_rad,ref_yaw_rad,mode";
-
-impl FlightLog {
-    /// Create (truncate) the log at `path`.
-    pub fn create(path: &std::path::Path) -> anyhow::Result<Self> {
-        let file = std::fs::File::create(path)
-            .with_context(|| format!("cannot create flight log {}", path.display()))?;
-        let mut out = std::io::BufWriter::new(file);
-        writeln!(out, "{LOG_HEADER}")?;
-        Ok(Self { out, origin: None })
-    }
-
-    /// One row. Truth positions are relative to the first truth sample (where the
-    /// estimator's frame starts).
-    pub fn row(&mut self, o: &StackOutput, truth: Option<Truth>) -> std::io::Result<()> {
-        let s = &o.status;
-        let e = s.estimate.state;
-        let r = s.reference.map(|r| r.pos_ned_m).unwrap_or([f64::NAN; 3]);
-        if self.origin.is_none() {
-            self.origin = truth;
-        }
-        let (tp, ta) = match (truth, self.origin) {
-            (Some(t), Some(origin)) => (t.pos_ned_from(&origin), t.euler_rad),
-            _ => ([f64::NAN; 3], [f64::NAN; 3]),
-        };
-        let err = (0..3)
-            .map(|i| (e.pos_ned_m[i] - tp[i]).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        let mut line = format!("{},{:?}", s.time_us, s.phase);
-        for v in e
-            .pos_ned_m
-            .iter()
-            .chain(&e.vel_ned_m_s)
-            .chain(&e.euler_rad)
-            .chain(&r)
-            .chain(&s.u)
-            .chain(&o.motor_cmd)
-            .chain(&tp)
-            .chain(&ta)
-            .chain(std::iter::once(&err))
-            .chain(&s.att_ref_rad.unwrap_or([f64::NAN; 3]))
-        {
-            let _ = write!(line, ",{v:?}");
-        }
-        let _ = write!(line, ",{:?}", s.mode);
-        writeln!(self.out, "{line}")
-    }
-
-    /// Flush to disk.
-    pub fn flush(&mut self) -> std::io::Result<()> {
-        self.out.flush()
     }
 }
 
@@ -255,6 +191,10 @@ pub fn run(
                 if last_message.elapsed() >= options.stall_timeout {
                     break LinkEnd::SimulatorStalled;
                 }
+                // Idle for a read poll: the rows of the last steps go to the OS now.
+                if let Some(l) = log.as_mut() {
+                    l.flush()?;
+                }
                 continue;
             }
             Err(MessageReadError::Io(_)) => break LinkEnd::SimulatorClosed,
@@ -266,7 +206,7 @@ pub fn run(
         };
         started.get_or_insert_with(Instant::now);
         let now_us = frame.time_us;
-        let output = {
+        let (output, laws) = {
             let mut stack = lock(&stack);
             if let Some(s) = script.as_mut() {
                 for cmd in s.due(now_us as f64 * 1e-6, stack.phase()) {
@@ -275,7 +215,11 @@ pub fn run(
                     }
                 }
             }
-            stack.step(&frame, now_us)
+            let output = stack.step(&frame, now_us);
+            (
+                output,
+                log.is_some().then(|| stack.controller().law_states()),
+            )
         };
         out.clear();
         encoder.encode_into(
@@ -288,8 +232,8 @@ pub fn run(
         if options.spin_wait > Duration::ZERO {
             spin_until_readable(&write_half, options.spin_wait);
         }
-        if let Some(l) = log.as_mut() {
-            l.row(&output, assembler.truth())?;
+        if let (Some(l), Some(laws)) = (log.as_mut(), laws) {
+            l.row(&output, assembler.truth(), &laws)?;
         }
         steps += 1;
         sim_time_s = now_us as f64 * 1e-6;

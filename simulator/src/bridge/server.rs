@@ -14,8 +14,7 @@
 //! reached ([`ServeEnd::Finished`]), the autopilot closes the link ([`ServeEnd::PeerClosed`])
 //! or stops answering ([`ServeEnd::PeerStalled`]). Every wait is bounded.
 
-use std::fmt::Write as _;
-use std::io::{BufWriter, ErrorKind, Write};
+use std::io::{ErrorKind, Write};
 use std::net::{IpAddr, SocketAddr, TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -27,6 +26,7 @@ use mavlink::dialects::common::{
 use mavlink::error::MessageReadError;
 
 use super::pacer::{Pacer, Speed};
+use super::row_file::RowFile;
 use super::{actuator_commands, encode_frames, sensor_messages};
 use crate::world::{SensorOutput, World};
 
@@ -159,10 +159,12 @@ impl BridgeError {
 }
 
 /// The CSV log: per step the simulated time, the truth after the step and the commands
-/// that produced it, every float in round-trip precision.
+/// that produced it, every float in round-trip precision. Written in whole rows at least
+/// once per simulated and per wall second ([`super::row_file`]), so a `kill -9` loses at
+/// most the last second.
 pub struct TruthLog {
     path: PathBuf,
-    out: BufWriter<std::fs::File>,
+    out: RowFile,
 }
 
 /// Header of the CSV log.
@@ -172,13 +174,10 @@ q_w,q_x,q_y,q_z,rate_p_rad_s,rate_q_rad_s,rate_r_rad_s,m1,m2,m3,m4";
 impl TruthLog {
     /// Create (truncate) the log at `path` and write its header.
     pub fn create(path: &Path) -> Result<Self, BridgeError> {
-        let err = |source| BridgeError::Log {
+        let out = RowFile::create(path, LOG_HEADER).map_err(|source| BridgeError::Log {
             path: path.to_path_buf(),
             source,
-        };
-        let file = std::fs::File::create(path).map_err(err)?;
-        let mut out = BufWriter::new(file);
-        writeln!(out, "{LOG_HEADER}").map_err(err)?;
+        })?;
         Ok(Self {
             path: path.to_path_buf(),
             out,
@@ -195,7 +194,9 @@ impl TruthLog {
     /// One row: the output of a step and the commands it was stepped with.
     pub fn row(&mut self, out: &SensorOutput, motor_cmd: &[f64; 4]) -> Result<(), BridgeError> {
         let t = &out.truth;
-        let mut line = out.time_us.to_string();
+        let line = self.out.row();
+        // Writing into a Vec cannot fail.
+        let _ = write!(line, "{}", out.time_us);
         for v in t
             .pos_ned_m
             .iter()
@@ -206,10 +207,11 @@ impl TruthLog {
         {
             let _ = write!(line, ",{v:?}");
         }
-        writeln!(self.out, "{line}").map_err(|e| self.err(e))
+        line.push(b'\n');
+        self.out.end_row(out.time_us).map_err(|e| self.err(e))
     }
 
-    /// Write everything buffered to disk.
+    /// Write every buffered row to the OS now.
     pub fn flush(&mut self) -> Result<(), BridgeError> {
         self.out.flush().map_err(|e| self.err(e))
     }

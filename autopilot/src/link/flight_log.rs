@@ -1,0 +1,347 @@
+//! The autopilot's CSV flight log (`autopilot run --log FILE`), one row per lockstep step:
+//! estimate, setpoints, inputs (U1..U4, motor commands), the truth as received, the mode,
+//! and every channel's adaptive state (the APID's k̂p, k̂i, k̂d, r̂ and s; the SMC-STA's v).
+//!
+//! # Crash safety
+//! Rows collect in memory and reach the operating system in whole rows, by one `write(2)`,
+//! at least once per simulated second and once per wall second in which rows were written
+//! ([`RowFile`]). A `kill -9` of the process loses at most the rows of the last second: what
+//! was written is in the kernel's page cache, which outlives the process (only a power cut
+//! or a kernel crash before the kernel writes it back loses more; the log is not fsynced).
+//! Because writes end on a row boundary, a killed process leaves no partial row either; the
+//! reader (`sitl::flight_log::Table`) still skips a final line without its newline, which a
+//! full disk or a power cut can leave.
+
+use std::fs::File;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use super::sim::Truth;
+use crate::flight::control::LawState;
+use crate::flight::stack::StackOutput;
+
+/// When buffered rows are due for the OS: once `sim_period_us` of simulated time or
+/// `wall_period` of wall time has passed since the last write. Pure: the caller passes the
+/// wall time in.
+#[derive(Debug, Clone, Copy)]
+pub struct FlushClock {
+    sim_period_us: u64,
+    wall_period: Duration,
+    last: Option<(u64, Instant)>,
+}
+
+impl FlushClock {
+    /// Due every `sim_period_us` of simulated time and every `wall_period`.
+    pub fn new(sim_period_us: u64, wall_period: Duration) -> Self {
+        Self {
+            sim_period_us,
+            wall_period,
+            last: None,
+        }
+    }
+
+    /// A row of simulated time `sim_us` was just buffered at wall time `now`: true when the
+    /// buffer should be written now (the clock then restarts from this row). The first row
+    /// only starts the clock.
+    pub fn due(&mut self, sim_us: u64, now: Instant) -> bool {
+        let Some((sim0, wall0)) = self.last else {
+            self.last = Some((sim_us, now));
+            return false;
+        };
+        // A simulated clock that went backwards (a new run) also counts as due.
+        let due = sim_us
+            .checked_sub(sim0)
+            .is_none_or(|d| d >= self.sim_period_us)
+            || now.saturating_duration_since(wall0) >= self.wall_period;
+        if due {
+            self.last = Some((sim_us, now));
+        }
+        due
+    }
+}
+
+/// Bytes buffered before a write regardless of the clocks (about a simulated second of rows
+/// at the lockstep rate).
+const BUFFER_LIMIT: usize = 256 * 1024;
+
+/// A CSV file written in whole rows (module doc): [`RowFile::row`] gives the buffer to append
+/// one row to, [`RowFile::end_row`] writes the buffer when [`FlushClock`] says so.
+pub struct RowFile {
+    file: File,
+    path: PathBuf,
+    buf: Vec<u8>,
+    clock: FlushClock,
+}
+
+impl RowFile {
+    /// Create (truncate) `path`, write `header` and a newline to it at once, and flush rows
+    /// every simulated second and every wall second.
+    pub fn create(path: &Path, header: &str) -> std::io::Result<Self> {
+        Self::with_clock(
+            path,
+            header,
+            FlushClock::new(1_000_000, Duration::from_secs(1)),
+        )
+    }
+
+    fn with_clock(path: &Path, header: &str, clock: FlushClock) -> std::io::Result<Self> {
+        let mut file = File::create(path)?;
+        file.write_all(format!("{header}\n").as_bytes())?;
+        Ok(Self {
+            file,
+            path: path.to_path_buf(),
+            buf: Vec::with_capacity(BUFFER_LIMIT + 4096),
+            clock,
+        })
+    }
+
+    /// The file's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The buffer to append one row to (ending with `\n`), then call [`RowFile::end_row`].
+    pub fn row(&mut self) -> &mut Vec<u8> {
+        &mut self.buf
+    }
+
+    /// The row of simulated time `sim_us` is complete: write the buffer if it is due.
+    pub fn end_row(&mut self, sim_us: u64) -> std::io::Result<()> {
+        if self.clock.due(sim_us, Instant::now()) || self.buf.len() >= BUFFER_LIMIT {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Write every buffered row to the OS now.
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        if !self.buf.is_empty() {
+            self.file.write_all(&self.buf)?;
+            self.buf.clear();
+        }
+        Ok(())
+    }
+}
+
+impl Drop for RowFile {
+    fn drop(&mut self) {
+        let _ = self.flush();
+    }
+}
+
+/// The log's header line. Units are in the names; the APID gains and r̂ are in the units of
+/// the channel's output mapping (`docs/sitl.md`, Logs).
+pub const LOG_HEADER: &str = "time_us,phase,est_n_m,est_e_m,est_d_m,est_vn_m_s,est_ve_m_s,est_vd_m_s,\
+est_roll_rad,est_pitch_rad,est_yaw_rad,ref_n_m,ref_e_m,ref_d_m,u1_n,u2_n,u3_n,u4_n_m,\
+m1,m2,m3,m4,truth_n_m,truth_e_m,truth_d_m,truth_roll_rad,truth_pitch_rad,truth_yaw_rad,\
+est_pos_err_m,ref_roll_rad,ref_pitch_rad,ref_yaw_rad,mode,ref_vn_m_s,ref_ve_m_s,ref_vd_m_s,\
+kp_x,ki_x,kd_x,r_hat_x,s_x_m_s,sta_v_x_m_s2,\
+kp_y,ki_y,kd_y,r_hat_y,s_y_m_s,sta_v_y_m_s2,\
+kp_z,ki_z,kd_z,r_hat_z,s_z_m_s,sta_v_z_m_s2,\
+kp_roll,ki_roll,kd_roll,r_hat_roll,s_roll_rad_s,sta_v_roll_rad_s2,\
+kp_pitch,ki_pitch,kd_pitch,r_hat_pitch,s_pitch_rad_s,sta_v_pitch_rad_s2,\
+kp_yaw,ki_yaw,kd_yaw,r_hat_yaw,s_yaw_rad_s,sta_v_yaw_rad_s2";
+
+/// The six per-channel columns of a [`LawState`]: k̂p, k̂i, k̂d, r̂, s, v (NaN where the law
+/// has no such state).
+fn law_columns(s: &LawState) -> [f64; 6] {
+    let nan = f64::NAN;
+    match *s {
+        LawState::Apid { gains, r_hat, s } => [gains.kp, gains.ki, gains.kd, r_hat, s, nan],
+        LawState::Sta { v } => [nan, nan, nan, nan, nan, v],
+        LawState::Tanh => [nan; 6],
+    }
+}
+
+/// The CSV flight log (module doc).
+pub struct FlightLog {
+    out: RowFile,
+    origin: Option<Truth>,
+}
+
+impl FlightLog {
+    /// Create (truncate) the log at `path` and write its header.
+    pub fn create(path: &Path) -> anyhow::Result<Self> {
+        use anyhow::Context as _;
+        let out = RowFile::create(path, LOG_HEADER)
+            .with_context(|| format!("cannot create flight log {}", path.display()))?;
+        Ok(Self { out, origin: None })
+    }
+
+    /// One row: the step's output, the truth last received, and the control law's states
+    /// (in `Axis::ALL` order). Truth positions are relative to the first truth sample (where
+    /// the estimator's frame starts). Written to the file within a second (module doc).
+    pub fn row(
+        &mut self,
+        o: &StackOutput,
+        truth: Option<Truth>,
+        laws: &[LawState; 6],
+    ) -> std::io::Result<()> {
+        let s = &o.status;
+        let e = s.estimate.state;
+        let r = s.reference.map(|r| r.pos_ned_m).unwrap_or([f64::NAN; 3]);
+        let rv = s.reference.map(|r| r.vel_ned_m_s).unwrap_or([f64::NAN; 3]);
+        if self.origin.is_none() {
+            self.origin = truth;
+        }
+        let (tp, ta) = match (truth, self.origin) {
+            (Some(t), Some(origin)) => (t.pos_ned_from(&origin), t.euler_rad),
+            _ => ([f64::NAN; 3], [f64::NAN; 3]),
+        };
+        let err = (0..3)
+            .map(|i| (e.pos_ned_m[i] - tp[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let line = self.out.row();
+        // Writing into a Vec cannot fail.
+        let _ = write!(line, "{},{:?}", s.time_us, s.phase);
+        for v in e
+            .pos_ned_m
+            .iter()
+            .chain(&e.vel_ned_m_s)
+            .chain(&e.euler_rad)
+            .chain(&r)
+            .chain(&s.u)
+            .chain(&o.motor_cmd)
+            .chain(&tp)
+            .chain(&ta)
+            .chain(std::iter::once(&err))
+            .chain(&s.att_ref_rad.unwrap_or([f64::NAN; 3]))
+        {
+            let _ = write!(line, ",{v:?}");
+        }
+        let _ = write!(line, ",{:?}", s.mode);
+        for v in rv.into_iter().chain(laws.iter().flat_map(law_columns)) {
+            let _ = write!(line, ",{v:?}");
+        }
+        line.push(b'\n');
+        self.out.end_row(s.time_us)
+    }
+
+    /// Write every buffered row to the OS now.
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        self.out.flush()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use crate::flight::control::apid::PidGains;
+    use crate::flight::sensors::SensorFrame;
+    use crate::flight::stack::{FlightStack, StackConfig};
+
+    fn temp_file(test: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("autopilot-log-{}-{test}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir.join("log.csv")
+    }
+
+    #[test]
+    fn the_clock_is_due_after_a_simulated_second_or_a_wall_second_whichever_comes_first() {
+        let t0 = Instant::now();
+        let ms = Duration::from_millis;
+        let mut c = FlushClock::new(1_000_000, Duration::from_secs(1));
+        assert!(!c.due(5_000, t0), "the first row only starts the clock");
+        assert!(!c.due(1_004_999, t0 + ms(10)));
+        // Fast run: a simulated second in 10 ms of wall time.
+        assert!(c.due(1_005_000, t0 + ms(10)));
+        assert!(!c.due(1_500_000, t0 + ms(999)));
+        // Slow run: a wall second with only 0.5 s simulated.
+        assert!(c.due(1_505_000, t0 + ms(1010)));
+        assert!(!c.due(1_510_000, t0 + ms(1020)));
+        // A new run starting again at t = 0.
+        assert!(c.due(0, t0 + ms(1030)));
+    }
+
+    #[test]
+    fn rows_reach_the_file_in_whole_rows_once_a_simulated_second_has_passed() {
+        let path = temp_file("rows");
+        // The wall period is out of reach, so that a slow machine cannot flush early.
+        let clock = FlushClock::new(1_000_000, Duration::from_secs(3600));
+        let mut f = RowFile::with_clock(&path, "time_us,x", clock).unwrap();
+        let on_disk = || std::fs::read_to_string(&path).unwrap();
+        assert_eq!(on_disk(), "time_us,x\n", "the header is written at once");
+        // 5 ms steps, as the lockstep loop: nothing reaches the file before 1 s simulated.
+        for k in 0..200u64 {
+            let t = k * 5000;
+            let _ = writeln!(f.row(), "{t},{k}");
+            f.end_row(t).unwrap();
+        }
+        assert_eq!(on_disk().lines().count(), 1);
+        let _ = writeln!(f.row(), "1000000,200");
+        f.end_row(1_000_000).unwrap();
+        // Read as another process would after a kill: every row of the first second, the
+        // last one complete.
+        let text = on_disk();
+        assert_eq!(text.lines().count(), 1 + 201);
+        assert!(
+            text.ends_with("1000000,200\n"),
+            "{}",
+            &text[text.len() - 30..]
+        );
+        // Dropping (a clean exit) writes the rest.
+        let _ = writeln!(f.row(), "1005000,201");
+        f.end_row(1_005_000).unwrap();
+        assert_eq!(on_disk().lines().count(), 202);
+        drop(f);
+        assert!(on_disk().ends_with("1005000,201\n"));
+        let _ = std::fs::remove_dir_all(path.parent().unwrap());
+    }
+
+    #[test]
+    fn each_row_has_a_value_for_every_header_column_and_the_law_states_in_axis_order() {
+        let path = temp_file("columns");
+        let config = StackConfig::load(Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/autopilot/mambo.toml"
+        )))
+        .unwrap();
+        let mut stack = FlightStack::new(config);
+        let out = stack.step(&SensorFrame::default(), 5000);
+        let apid = LawState::Apid {
+            gains: PidGains {
+                kp: 0.8,
+                ki: 0.0,
+                kd: 0.3,
+            },
+            r_hat: -0.25,
+            s: 1e-3,
+        };
+        let laws = [
+            LawState::Sta { v: 0.125 },
+            LawState::Tanh,
+            apid,
+            apid,
+            apid,
+            apid,
+        ];
+        let mut log = FlightLog::create(&path).unwrap();
+        log.row(&out, None, &laws).unwrap();
+        log.flush().unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let row: Vec<&str> = lines.next().unwrap().split(',').collect();
+        assert_eq!(header.len(), 36 + 36);
+        assert_eq!(row.len(), header.len());
+        let cell = |name: &str| row[header.iter().position(|h| *h == name).unwrap()];
+        assert_eq!(cell("time_us"), "5000");
+        assert_eq!(cell("phase"), "Disarmed");
+        assert_eq!(cell("sta_v_x_m_s2"), "0.125");
+        assert_eq!(cell("kp_x"), "NaN");
+        assert_eq!(cell("kp_y"), "NaN");
+        assert_eq!(cell("sta_v_y_m_s2"), "NaN");
+        assert_eq!(
+            ["kp_z", "ki_z", "kd_z", "r_hat_z", "s_z_m_s", "sta_v_z_m_s2"].map(cell),
+            ["0.8", "0.0", "0.3", "-0.25", "0.001", "NaN"]
+        );
+        assert_eq!(cell("s_yaw_rad_s"), "0.001");
+        // On the ground there is no reference.
+        assert_eq!(cell("ref_vd_m_s"), "NaN");
+        let _ = std::fs::remove_dir_all(path.parent().unwrap());
+    }
+}

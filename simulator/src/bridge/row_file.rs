@@ -1,0 +1,154 @@
+//! A CSV file written in whole rows, at least once per simulated second and once per wall
+//! second in which rows were written, for the truth log (`simulator serve --log FILE`).
+//!
+//! Rows collect in memory and go to the operating system in one `write(2)` that ends on a row
+//! boundary. A `kill -9` of the simulator therefore loses at most the last second of rows
+//! and leaves no partial row: what was written sits in the kernel's page cache, which
+//! outlives the process (a power cut or kernel crash can lose more; the log is not fsynced).
+//! The autopilot's flight log is written the same way (`autopilot::link::flight_log`; the two
+//! processes share no crate besides configuration loading, so each has its copy).
+
+use std::fs::File;
+use std::io::Write;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// When buffered rows are due: once `sim_period_us` of simulated time or `wall_period` of
+/// wall time has passed since the last write. Pure: the caller passes the wall time in.
+#[derive(Debug, Clone, Copy)]
+pub struct FlushClock {
+    sim_period_us: u64,
+    wall_period: Duration,
+    last: Option<(u64, Instant)>,
+}
+
+impl FlushClock {
+    /// Due every `sim_period_us` of simulated time and every `wall_period`.
+    pub fn new(sim_period_us: u64, wall_period: Duration) -> Self {
+        Self {
+            sim_period_us,
+            wall_period,
+            last: None,
+        }
+    }
+
+    /// A row of simulated time `sim_us` was just buffered at wall time `now`: true when the
+    /// buffer should be written (the clock restarts from this row). The first row only
+    /// starts the clock; simulated time going backwards counts as due.
+    pub fn due(&mut self, sim_us: u64, now: Instant) -> bool {
+        let Some((sim0, wall0)) = self.last else {
+            self.last = Some((sim_us, now));
+            return false;
+        };
+        let due = sim_us
+            .checked_sub(sim0)
+            .is_none_or(|d| d >= self.sim_period_us)
+            || now.saturating_duration_since(wall0) >= self.wall_period;
+        if due {
+            self.last = Some((sim_us, now));
+        }
+        due
+    }
+}
+
+/// Bytes buffered before a write regardless of the clocks.
+const BUFFER_LIMIT: usize = 256 * 1024;
+
+/// The file: append a row to [`RowFile::row`], then call [`RowFile::end_row`].
+pub struct RowFile {
+    file: File,
+    buf: Vec<u8>,
+    clock: FlushClock,
+}
+
+impl RowFile {
+    /// Create (truncate) `path`, write `header` and a newline at once, and write rows every
+    /// simulated second and every wall second.
+    pub fn create(path: &Path, header: &str) -> std::io::Result<Self> {
+        Self::with_clock(
+            path,
+            header,
+            FlushClock::new(1_000_000, Duration::from_secs(1)),
+        )
+    }
+
+    fn with_clock(path: &Path, header: &str, clock: FlushClock) -> std::io::Result<Self> {
+        let mut file = File::create(path)?;
+        file.write_all(format!("{header}\n").as_bytes())?;
+        Ok(Self {
+            file,
+            buf: Vec::with_capacity(BUFFER_LIMIT + 4096),
+            clock,
+        })
+    }
+
+    /// The buffer to append one row to, ending with `\n`.
+    pub fn row(&mut self) -> &mut Vec<u8> {
+        &mut self.buf
+    }
+
+    /// The row of simulated time `sim_us` is complete: write the buffer if it is due.
+    pub fn end_row(&mut self, sim_us: u64) -> std::io::Result<()> {
+        if self.clock.due(sim_us, Instant::now()) || self.buf.len() >= BUFFER_LIMIT {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Write every buffered row to the OS now.
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        if !self.buf.is_empty() {
+            self.file.write_all(&self.buf)?;
+            self.buf.clear();
+        }
+        Ok(())
+    }
+}
+
+impl Drop for RowFile {
+    fn drop(&mut self) {
+        let _ = self.flush();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn the_clock_is_due_after_a_simulated_second_or_a_wall_second_whichever_comes_first() {
+        let t0 = Instant::now();
+        let ms = Duration::from_millis;
+        let mut c = FlushClock::new(1_000_000, Duration::from_secs(1));
+        assert!(!c.due(5_000, t0));
+        assert!(!c.due(1_004_999, t0 + ms(10)));
+        assert!(c.due(1_005_000, t0 + ms(10)));
+        assert!(!c.due(1_500_000, t0 + ms(999)));
+        assert!(c.due(1_505_000, t0 + ms(1010)));
+        assert!(c.due(0, t0 + ms(1020)));
+    }
+
+    #[test]
+    fn a_second_of_rows_reaches_the_file_whole_before_the_file_is_closed() {
+        let dir = std::env::temp_dir().join(format!("simulator-rows-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("truth.csv");
+        let clock = FlushClock::new(1_000_000, Duration::from_secs(3600));
+        let mut f = RowFile::with_clock(&path, "time_us,x", clock).unwrap();
+        let lines = || std::fs::read_to_string(&path).unwrap().lines().count();
+        for k in 1..=200u64 {
+            let _ = writeln!(f.row(), "{},{k}", k * 5000);
+            f.end_row(k * 5000).unwrap();
+        }
+        // Rows at 5 ms … 1 s: the clock started at 5 ms, so 1.005 s is the first due row.
+        assert_eq!(lines(), 1);
+        let _ = writeln!(f.row(), "1005000,201");
+        f.end_row(1_005_000).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(text.lines().count(), 202);
+        assert!(text.ends_with("1005000,201\n"));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
