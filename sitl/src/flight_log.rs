@@ -1,6 +1,10 @@
 //! Reading the two SITL logs back: the autopilot's flight log (estimate, reference, phase,
 //! motors, truth as received) and the simulator's truth log (exact truth, motor commands
 //! received). Columns are found by their header names.
+//!
+//! Both logs are read while they are written, or after a `kill -9`: a final line without
+//! its newline is a row cut off mid-write (the writers write whole rows, but a full disk or a
+//! power cut can still cut one) and is skipped, not read as a short row.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -36,17 +40,31 @@ pub struct Table {
 }
 
 impl Table {
-    /// Read `path`.
+    /// Read `path`, skipping a final line without its newline (module doc).
     pub fn read(path: &Path) -> Result<Self, LogError> {
-        let text = std::fs::read_to_string(path).map_err(|source| LogError::Io {
+        let bytes = std::fs::read(path).map_err(|source| LogError::Io {
             path: path.to_path_buf(),
             source,
         })?;
-        let mut lines = text.lines();
-        let header = lines.next().ok_or_else(|| LogError::Format {
+        Self::parse(&bytes, path)
+    }
+
+    /// Parse the bytes of a log read from `path` (named in errors), as [`Table::read`].
+    pub fn parse(bytes: &[u8], path: &Path) -> Result<Self, LogError> {
+        let format = |what: &str| LogError::Format {
             path: path.to_path_buf(),
-            what: "empty file".into(),
-        })?;
+            what: what.into(),
+        };
+        // Everything up to the last newline; a torn row cannot split a UTF-8 sequence
+        // before it.
+        let complete = match bytes.iter().rposition(|b| *b == b'\n') {
+            Some(end) => &bytes[..=end],
+            None if bytes.is_empty() => return Err(format("empty file")),
+            None => return Err(format("no complete header line")),
+        };
+        let text = std::str::from_utf8(complete).map_err(|e| format(&format!("not UTF-8: {e}")))?;
+        let mut lines = text.lines();
+        let header = lines.next().ok_or_else(|| format("empty file"))?;
         let columns = header
             .split(',')
             .enumerate()
@@ -239,4 +257,55 @@ pub fn hover_figures(
         landing_s: disarmed_at - landing_from,
         end_s: t.last().map_or(0.0, |v| *v as f64 * 1e-6),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn parse(text: &str) -> Result<Table, LogError> {
+        Table::parse(text.as_bytes(), Path::new("log.csv"))
+    }
+
+    #[test]
+    fn a_final_row_cut_off_mid_write_is_skipped() {
+        // A kill or a full disk in the middle of the third row: "2000,0.2" of "2000,0.25,Hold".
+        let t = parse("time_us,x,phase\n0,0.5,Idle\n1000,-1e-7,Hold\n2000,0.2").unwrap();
+        assert_eq!(t.len(), 2);
+        assert_eq!(t.integers("time_us").unwrap(), vec![0, 1000]);
+        assert_eq!(t.numbers("x").unwrap(), vec![0.5, -1e-7]);
+        assert_eq!(t.text("phase").unwrap(), vec!["Idle", "Hold"]);
+    }
+
+    #[test]
+    fn a_cut_inside_the_time_stamp_does_not_give_a_wrong_time() {
+        // "20" is what is left of "2000,…": read as a row it would be t = 20 µs.
+        let t = parse("time_us,x\n0,1.0\n1000,2.0\n20").unwrap();
+        assert_eq!(t.integers("time_us").unwrap(), vec![0, 1000]);
+    }
+
+    #[test]
+    fn complete_files_read_every_row_and_a_torn_header_is_an_error() {
+        let t = parse("time_us,x\n0,1.0\n1000,NaN\n").unwrap();
+        assert_eq!(t.len(), 2);
+        assert!(t.numbers("x").unwrap()[1].is_nan());
+        assert_eq!(parse("time_us,x\n").unwrap().len(), 0);
+        for (text, what) in [("", "empty file"), ("time_us,x", "no complete header line")] {
+            match parse(text) {
+                Err(LogError::Format { what: w, .. }) => assert_eq!(w, what),
+                other => panic!("{text:?}: {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn a_torn_multibyte_character_at_the_end_is_skipped_with_its_row() {
+        let mut bytes = b"time_us,mode\n0,Hold\n5000,\xc3".to_vec();
+        let t = Table::parse(&bytes, Path::new("log.csv")).unwrap();
+        assert_eq!(t.len(), 1);
+        bytes.extend_from_slice(b"\xa9\n");
+        let t = Table::parse(&bytes, Path::new("log.csv")).unwrap();
+        assert_eq!(t.text("mode").unwrap(), vec!["Hold", "\u{e9}"]);
+    }
 }
