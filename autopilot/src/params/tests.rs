@@ -555,6 +555,53 @@ fn save_then_load_gives_back_every_value_bit_for_bit() {
 }
 
 #[test]
+fn a_save_that_fails_before_the_rename_leaves_the_old_file_whole() {
+    let path = temp_path("failed-save");
+    let mut old = config();
+    ParamTable::set(&mut old, "MIS_TAKEOFF_ALT", ParamValue::Real32(0.75), false).unwrap();
+    file::save(&path, &old).unwrap();
+    let before = std::fs::read(&path).unwrap();
+    // The temporary file cannot be created (a folder of its name stands there), as when the
+    // disk is full or read-only: the save fails and the old file is untouched.
+    let tmp = path.with_file_name("params.toml.tmp");
+    std::fs::create_dir(&tmp).unwrap();
+    let mut new = config();
+    ParamTable::set(&mut new, "MIS_TAKEOFF_ALT", ParamValue::Real32(2.5), false).unwrap();
+    let err = file::save(&path, &new).unwrap_err();
+    assert!(
+        matches!(&err, ParamFileError::Write { path: p, .. } if *p == tmp),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(&path).unwrap(), before);
+    let mut loaded = config();
+    file::load(&path, &mut loaded).unwrap();
+    assert_eq!(loaded.commander.takeoff_altitude_m, f64::from(0.75f32));
+    let _ = std::fs::remove_dir_all(path.parent().unwrap());
+}
+
+#[test]
+fn a_torn_temporary_file_left_by_a_killed_save_is_ignored_and_replaced() {
+    let path = temp_path("killed-save");
+    let mut old = config();
+    ParamTable::set(&mut old, "MIS_TAKEOFF_ALT", ParamValue::Real32(0.75), false).unwrap();
+    file::save(&path, &old).unwrap();
+    // A process killed while writing FILE.tmp leaves half a file beside the real one.
+    let tmp = path.with_file_name("params.toml.tmp");
+    let text = file::render(&old);
+    std::fs::write(&tmp, &text[..text.len() / 2]).unwrap();
+    let mut loaded = config();
+    assert_eq!(file::load(&path, &mut loaded).unwrap(), 68);
+    assert_eq!(loaded.commander.takeoff_altitude_m, f64::from(0.75f32));
+    // The next save writes over the leftover and renames it into place.
+    let mut new = config();
+    ParamTable::set(&mut new, "MIS_TAKEOFF_ALT", ParamValue::Real32(2.5), false).unwrap();
+    file::save(&path, &new).unwrap();
+    assert!(!tmp.exists());
+    assert_eq!(std::fs::read_to_string(&path).unwrap(), file::render(&new));
+    let _ = std::fs::remove_dir_all(path.parent().unwrap());
+}
+
+#[test]
 fn a_missing_file_applies_nothing() {
     let path = temp_path("missing");
     let mut c = config();
