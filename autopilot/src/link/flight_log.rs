@@ -194,6 +194,12 @@ impl FlightLog {
             .sum::<f64>()
             .sqrt();
         let line = self.out.row();
+        // Shortest round-trip text, as `{:?}` but several times faster (zmij).
+        let mut num = zmij::Buffer::new();
+        let mut cell = |line: &mut Vec<u8>, v: f64| {
+            line.push(b',');
+            line.extend_from_slice(num.format(v).as_bytes());
+        };
         // Writing into a Vec cannot fail.
         let _ = write!(line, "{},{:?}", s.time_us, s.phase);
         for v in e
@@ -209,11 +215,11 @@ impl FlightLog {
             .chain(std::iter::once(&err))
             .chain(&s.att_ref_rad.unwrap_or([f64::NAN; 3]))
         {
-            let _ = write!(line, ",{v:?}");
+            cell(line, *v);
         }
         let _ = write!(line, ",{:?}", s.mode);
         for v in rv.into_iter().chain(laws.iter().flat_map(law_columns)) {
-            let _ = write!(line, ",{v:?}");
+            cell(line, v);
         }
         line.push(b'\n');
         self.out.end_row(s.time_us)
@@ -290,6 +296,30 @@ mod tests {
         drop(f);
         assert!(on_disk().ends_with("1005000,201\n"));
         let _ = std::fs::remove_dir_all(path.parent().unwrap());
+    }
+
+    #[test]
+    fn logged_numbers_read_back_bit_for_bit() {
+        let mut num = zmij::Buffer::new();
+        for v in [
+            0.0,
+            -0.0,
+            1.0,
+            -0.25,
+            0.1 + 0.2,
+            1e-7,
+            -3.0e-310,
+            1e16,
+            f64::MAX,
+            f64::MIN_POSITIVE,
+            std::f64::consts::PI,
+        ] {
+            let text = num.format(v);
+            let back: f64 = text.parse().unwrap();
+            assert_eq!(back.to_bits(), v.to_bits(), "{v:?} written as {text}");
+        }
+        assert_eq!(num.format(f64::NAN), "NaN");
+        assert_eq!(num.format(f64::NEG_INFINITY), "-inf");
     }
 
     #[test]

@@ -159,7 +159,7 @@ impl BridgeError {
 }
 
 /// The CSV log: per step the simulated time, the truth after the step and the commands
-/// that produced it, every float in round-trip precision. Written in whole rows at least
+/// that produced it, every float in its shortest round-trip form. Written in whole rows at least
 /// once per simulated and per wall second ([`super::row_file`]), so a `kill -9` loses at
 /// most the last second.
 pub struct TruthLog {
@@ -197,6 +197,7 @@ impl TruthLog {
         let line = self.out.row();
         // Writing into a Vec cannot fail.
         let _ = write!(line, "{}", out.time_us);
+        let mut num = zmij::Buffer::new();
         for v in t
             .pos_ned_m
             .iter()
@@ -205,7 +206,8 @@ impl TruthLog {
             .chain(&t.rate_frd_rad_s)
             .chain(motor_cmd)
         {
-            let _ = write!(line, ",{v:?}");
+            line.push(b',');
+            line.extend_from_slice(num.format(*v).as_bytes());
         }
         line.push(b'\n');
         self.out.end_row(out.time_us).map_err(|e| self.err(e))
