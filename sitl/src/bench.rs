@@ -58,13 +58,15 @@ pub fn parse_closing_line(text: &str) -> Option<TimedRun> {
     })
 }
 
-/// Fly the scripted flight for `duration_s` simulated seconds at `speed`.
+/// Fly the scripted flight for `duration_s` simulated seconds at `speed`; with `logs`, both
+/// processes write their CSV logs into `out_dir`.
 pub fn timed_run(
     config_dir: &Path,
     out_dir: &Path,
     speed: Speed,
     duration_s: f64,
     seed: u64,
+    logs: bool,
 ) -> Result<TimedRun, BenchError> {
     std::fs::create_dir_all(out_dir).map_err(|e| BenchError::Run(format!("{e}")))?;
     let stderr: PathBuf = out_dir.join("autopilot-stderr.txt");
@@ -73,6 +75,10 @@ pub fn timed_run(
     o.speed = speed;
     o.seed = seed;
     o.autopilot_stderr = Some(stderr.clone());
+    if logs {
+        o.autopilot_log = Some(out_dir.join("autopilot.csv"));
+        o.sim_log = Some(out_dir.join("simulator.csv"));
+    }
     o.autopilot_args = vec![
         "--auto-takeoff".into(),
         "1.0".into(),

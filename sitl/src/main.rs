@@ -178,6 +178,10 @@ struct BenchArgs {
     /// Folder for the runs' files.
     #[arg(long, default_value = "out/bench")]
     out: PathBuf,
+    /// Also write both CSV logs (autopilot.csv, simulator.csv in each run's folder), to
+    /// measure what logging costs.
+    #[arg(long)]
+    logs: bool,
 }
 
 fn up(cfg: &Path, args: &UpArgs) -> Result<()> {
@@ -343,6 +347,7 @@ fn bench_cmd(cfg: &Path, args: &BenchArgs) -> Result<()> {
         Speed::Max,
         args.duration,
         args.seed,
+        args.logs,
     )?;
     println!(
         "lockstep at --speed max: {:.1} s simulated in {:.3} s wall: {:.0}x real time, {:.1} us per 5 ms step",
@@ -358,6 +363,7 @@ fn bench_cmd(cfg: &Path, args: &BenchArgs) -> Result<()> {
             Speed::Factor(1.0),
             args.pace_duration,
             args.seed,
+            args.logs,
         )?;
         println!(
             "pacing at --speed 1: {:.3} s simulated in {:.3} s wall: error {:+.2} % ({:+.1} ms)",
