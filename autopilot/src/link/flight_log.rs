@@ -14,7 +14,7 @@
 
 use std::fs::File;
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use super::sim::Truth;
@@ -69,7 +69,6 @@ const BUFFER_LIMIT: usize = 256 * 1024;
 /// one row to, [`RowFile::end_row`] writes the buffer when [`FlushClock`] says so.
 pub struct RowFile {
     file: File,
-    path: PathBuf,
     buf: Vec<u8>,
     clock: FlushClock,
 }
@@ -90,15 +89,9 @@ impl RowFile {
         file.write_all(format!("{header}\n").as_bytes())?;
         Ok(Self {
             file,
-            path: path.to_path_buf(),
             buf: Vec::with_capacity(BUFFER_LIMIT + 4096),
             clock,
         })
-    }
-
-    /// The file's path.
-    pub fn path(&self) -> &Path {
-        &self.path
     }
 
     /// The buffer to append one row to (ending with `\n`), then call [`RowFile::end_row`].
@@ -239,7 +232,7 @@ mod tests {
     use crate::flight::sensors::SensorFrame;
     use crate::flight::stack::{FlightStack, StackConfig};
 
-    fn temp_file(test: &str) -> PathBuf {
+    fn temp_file(test: &str) -> std::path::PathBuf {
         let dir = std::env::temp_dir().join(format!("autopilot-log-{}-{test}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
