@@ -159,9 +159,9 @@ impl BridgeError {
 }
 
 /// The CSV log: per step the simulated time, the truth after the step and the commands
-/// that produced it, every float in its shortest round-trip form. Written in whole rows at least
-/// once per simulated and per wall second ([`super::row_file`]), so a `kill -9` loses at
-/// most the last second.
+/// that produced it, every float in its shortest round-trip form. Written in whole rows at
+/// least once per simulated and per wall second ([`super::row_file`]), so a `kill -9` loses
+/// at most the last second.
 pub struct TruthLog {
     path: PathBuf,
     out: RowFile,
