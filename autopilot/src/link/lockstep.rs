@@ -21,6 +21,7 @@ use tokio_util::sync::CancellationToken;
 use super::gcs::{Encoder, lock};
 use super::sim::{Assembled, FrameAssembler, Truth, actuator_message};
 use crate::flight::commander::AutoPilotScript;
+use crate::flight::sensors::SensorFrame;
 use crate::flight::stack::{FlightStack, StackOutput};
 
 /// Settings of the simulator link.
@@ -185,6 +186,61 @@ fn spin_until_readable(stream: &TcpStream, budget: Duration) {
     }
 }
 
+/// What one read from the simulator link gave.
+// Short-lived: each message is handled as soon as it is read.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, PartialEq)]
+pub enum SimRead {
+    /// A message of the common dialect.
+    Message(MavMessage),
+    /// Nothing arrived within the socket's read timeout.
+    Idle,
+    /// The simulator closed the connection, or the socket failed.
+    Closed,
+    /// A CRC-valid frame the dialect cannot parse: skipped (the reader has consumed it).
+    Skipped,
+}
+
+/// The next message from the simulator link. Generic over the byte source so that the
+/// fuzzer and the tests drive the loop's own reading with bytes.
+pub fn read_next<R: std::io::Read>(reader: &mut MavlinkReader<R>) -> SimRead {
+    match reader.read_any_message::<MavMessage>() {
+        Ok((_, msg)) => SimRead::Message(msg),
+        Err(MessageReadError::Io(e))
+            if matches!(
+                e.kind(),
+                std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+            ) =>
+        {
+            SimRead::Idle
+        }
+        Err(MessageReadError::Io(_)) => SimRead::Closed,
+        // A corrupt frame: skip it (the reader resynchronises on the next magic byte).
+        Err(_) => SimRead::Skipped,
+    }
+}
+
+/// One lockstep step on a complete sensor frame: the scripted commands due at the frame's
+/// simulated time, the stack stepped at that time, and the `HIL_ACTUATOR_CONTROLS` to answer
+/// with.
+pub fn step_on_frame(
+    stack: &mut FlightStack,
+    script: Option<&mut AutoPilotScript>,
+    frame: &SensorFrame,
+) -> (StackOutput, MavMessage) {
+    let now_us = frame.time_us;
+    if let Some(s) = script {
+        for cmd in s.due(now_us as f64 * 1e-6, stack.phase()) {
+            if let Err(why) = stack.command(cmd) {
+                tracing::warn!(?cmd, %why, "scripted command refused");
+            }
+        }
+    }
+    let output = stack.step(frame, now_us);
+    let answer = actuator_message(now_us, output.motor_cmd, output.status.phase.is_armed());
+    (output, answer)
+}
+
 /// How long one blocking read waits before the loop checks for a shutdown request.
 const POLL: Duration = Duration::from_millis(100);
 
@@ -241,47 +297,28 @@ pub fn run(
         if shutdown.is_cancelled() {
             break LinkEnd::Shutdown;
         }
-        let msg = match reader.read_any_message::<MavMessage>() {
-            Ok((_, msg)) => {
+        let msg = match read_next(&mut reader) {
+            SimRead::Message(msg) => {
                 last_message = Instant::now();
                 msg
             }
-            Err(MessageReadError::Io(e))
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                ) =>
-            {
+            SimRead::Idle => {
                 if last_message.elapsed() >= options.stall_timeout {
                     break LinkEnd::SimulatorStalled;
                 }
                 continue;
             }
-            Err(MessageReadError::Io(_)) => break LinkEnd::SimulatorClosed,
-            // A corrupt frame: skip it (the reader resynchronises on the next magic byte).
-            Err(_) => continue,
+            SimRead::Closed => break LinkEnd::SimulatorClosed,
+            SimRead::Skipped => continue,
         };
         let Assembled::Frame(frame) = assembler.push(&msg) else {
             continue;
         };
         started.get_or_insert_with(Instant::now);
         let now_us = frame.time_us;
-        let output = {
-            let mut stack = lock(&stack);
-            if let Some(s) = script.as_mut() {
-                for cmd in s.due(now_us as f64 * 1e-6, stack.phase()) {
-                    if let Err(why) = stack.command(cmd) {
-                        tracing::warn!(?cmd, %why, "scripted command refused");
-                    }
-                }
-            }
-            stack.step(&frame, now_us)
-        };
+        let (output, answer) = step_on_frame(&mut lock(&stack), script.as_mut(), &frame);
         out.clear();
-        encoder.encode_into(
-            &actuator_message(now_us, output.motor_cmd, output.status.phase.is_armed()),
-            &mut out,
-        );
+        encoder.encode_into(&answer, &mut out);
         if write_half.write_all(&out).is_err() {
             break LinkEnd::SimulatorClosed;
         }

@@ -15,7 +15,7 @@
 //! or stops answering ([`ServeEnd::PeerStalled`]). Every wait is bounded.
 
 use std::fmt::Write as _;
-use std::io::{BufWriter, ErrorKind, Write};
+use std::io::{BufWriter, ErrorKind, Read, Write};
 use std::net::{IpAddr, SocketAddr, TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -256,10 +256,15 @@ fn accept(listener: &TcpListener, timeout: Duration) -> Result<TcpStream, Bridge
 
 /// What waiting for a message gave (short-lived: its size does not matter).
 #[allow(clippy::large_enum_variant)]
-enum Received {
+#[derive(Debug)]
+pub enum Received {
+    /// A message of the common dialect.
     Message(mavlink::MavHeader, MavMessage),
+    /// The autopilot closed the connection.
     Closed,
+    /// Nothing decodable before the deadline.
     TimedOut,
+    /// A stop was requested.
     Stopped,
 }
 
@@ -299,9 +304,10 @@ fn spin_until_readable(stream: &TcpStream, budget: Duration) {
 /// How long one blocking read waits before the deadline is checked again.
 const READ_POLL: Duration = Duration::from_millis(20);
 
-/// The next decodable message before `deadline` (undecodable frames are skipped).
-fn receive(
-    reader: &mut MavlinkReader<TcpStream>,
+/// The next decodable message before `deadline` (undecodable frames are skipped). Generic
+/// over the byte source so that the fuzzer drives the server's own reading with bytes.
+pub fn receive<R: Read>(
+    reader: &mut MavlinkReader<R>,
     deadline: Instant,
 ) -> Result<Received, BridgeError> {
     loop {
@@ -365,8 +371,43 @@ fn handle_command(
     Some((ack, rate))
 }
 
+/// What the server does with one message from the autopilot (short-lived: its size does
+/// not matter).
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, PartialEq)]
+pub enum FromAutopilot {
+    /// `HIL_ACTUATOR_CONTROLS`: step the world with these motor commands (0..1, NaN → 0).
+    Actuators([f64; 4]),
+    /// A `COMMAND_LONG` to answer with `ack`; `truth_every` is the new truth decimation
+    /// (steps between `HIL_STATE_QUATERNION`s, `None` = off) if the command set one.
+    Command {
+        /// The COMMAND_ACK to send.
+        ack: MavMessage,
+        /// The new truth decimation, if the command set one.
+        truth_every: Option<Option<u64>>,
+    },
+    /// Anything else: ignored.
+    Ignored,
+}
+
+/// The meaning of one message from the autopilot (pure: the loop acts on it).
+pub fn on_autopilot_message(
+    from: &mavlink::MavHeader,
+    msg: &MavMessage,
+    period_us: u64,
+) -> FromAutopilot {
+    match msg {
+        MavMessage::HIL_ACTUATOR_CONTROLS(d) => FromAutopilot::Actuators(actuator_commands(d)),
+        MavMessage::COMMAND_LONG(c) => match handle_command(c, from, period_us) {
+            Some((ack, truth_every)) => FromAutopilot::Command { ack, truth_every },
+            None => FromAutopilot::Ignored,
+        },
+        _ => FromAutopilot::Ignored,
+    }
+}
+
 /// One step's messages, without the truth when it is not due.
-fn step_frames(out: &SensorOutput, send_truth: bool, sequence: &mut u8, buf: &mut Vec<u8>) {
+pub fn step_frames(out: &SensorOutput, send_truth: bool, sequence: &mut u8, buf: &mut Vec<u8>) {
     let mut msgs = sensor_messages(out);
     if !send_truth {
         msgs.retain(|m| !matches!(m, MavMessage::HIL_STATE_QUATERNION(_)));
@@ -403,8 +444,10 @@ pub fn serve_on(
     match receive(&mut reader, hello_deadline)? {
         Received::Message(h, m) => {
             tracing::debug!(id = mavlink::Message::message_id(&m), "first message");
-            if let MavMessage::COMMAND_LONG(c) = &m
-                && let Some((ack, rate)) = handle_command(c, &h, period_us)
+            if let FromAutopilot::Command {
+                ack,
+                truth_every: rate,
+            } = on_autopilot_message(&h, &m, period_us)
             {
                 if let Some(r) = rate {
                     truth_rate = r;
@@ -452,12 +495,10 @@ pub fn serve_on(
         let deadline = Instant::now() + options.stall_timeout;
         let cmd = loop {
             match receive(&mut reader, deadline)? {
-                Received::Message(_, MavMessage::HIL_ACTUATOR_CONTROLS(d)) => {
-                    break Ok(actuator_commands(&d));
-                }
-                Received::Message(h, MavMessage::COMMAND_LONG(c)) => {
-                    if let Some((ack, rate)) = handle_command(&c, &h, period_us) {
-                        if let Some(r) = rate {
+                Received::Message(h, m) => match on_autopilot_message(&h, &m, period_us) {
+                    FromAutopilot::Actuators(cmd) => break Ok(cmd),
+                    FromAutopilot::Command { ack, truth_every } => {
+                        if let Some(r) = truth_every {
                             tracing::info!(every_steps = ?r, "truth rate set");
                             truth_rate = r;
                         }
@@ -467,8 +508,8 @@ pub fn serve_on(
                             break Err(ServeEnd::PeerClosed);
                         }
                     }
-                }
-                Received::Message(..) => {}
+                    FromAutopilot::Ignored => {}
+                },
                 // Under a Ctrl-C both processes stop: the autopilot leaving is then expected.
                 Received::Closed if stop_requested() => break Err(ServeEnd::Stopped),
                 Received::Closed => break Err(ServeEnd::PeerClosed),
