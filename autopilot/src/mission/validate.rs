@@ -39,6 +39,10 @@ const LOITER_RADIUS_M: (f32, f32) = (0.05, 100.0);
 const MAX_YAW_DEG: f32 = 360.0;
 /// Largest |x|, |y| accepted in LOCAL_NED, m.
 const MAX_LOCAL_M: f64 = 10_000.0;
+/// Largest vertex count of a fence polygon (the fence plan holds at most 64 items).
+const MAX_FENCE_VERTICES: f32 = 64.0;
+/// Largest fence circle radius accepted, m.
+const MAX_FENCE_RADIUS_M: f32 = 100_000.0;
 
 /// Check one item of a `kind` plan. `Ok(())` or the MAV_MISSION_RESULT to answer with.
 pub fn validate(item: &Item, kind: PlanKind, limits: &Limits) -> Result<(), MavMissionResult> {
@@ -209,7 +213,12 @@ fn validate_mission(item: &Item, limits: &Limits) -> Result<(), MavMissionResult
                 p3.is_nan() || p3 == -1.0 || p3 == -2.0 || (0.0..=100.0).contains(&p3),
                 P3,
             )?;
-            ok_if(reserved32(p4), P4)
+            ok_if(reserved32(p4), P4)?;
+            // Params 5..7 are unused here; clients send 0 or NaN, and an infinite value is
+            // refused like everywhere else (found by the mission_validate fuzz target).
+            ok_if(!item.x.is_infinite(), P5)?;
+            ok_if(!item.y.is_infinite(), P6)?;
+            ok_if(!item.z.is_infinite(), P7)
         }
         _ => Err(MavMissionResult::MAV_MISSION_UNSUPPORTED),
     }
@@ -233,6 +242,25 @@ fn validate_geo(item: &Item, kind: PlanKind) -> Result<(), MavMissionResult> {
         matches!(item.frame as u32, 0 | 3 | 5 | 6),
         MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME,
     )?;
+    // Stored and sent back to every client that downloads the plan: a polygon's vertex
+    // count must be a count, a circle's radius a length, and no parameter infinite (found
+    // by the mission_validate fuzz target: a vertex with param1 NaN, param2 +Inf was kept).
+    let [p1, p2, p3, p4] = item.param;
+    let not_inf = |v: f32| !v.is_infinite();
+    match item.command {
+        MavCmd::MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
+        | MavCmd::MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION => ok_if(
+            p1.is_finite() && p1.fract() == 0.0 && (3.0..=MAX_FENCE_VERTICES).contains(&p1),
+            P1,
+        )?,
+        MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION | MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION => {
+            ok_if(p1.is_finite() && p1 > 0.0 && p1 <= MAX_FENCE_RADIUS_M, P1)?
+        }
+        _ => ok_if(not_inf(p1), P1)?,
+    }
+    ok_if(not_inf(p2), P2)?;
+    ok_if(not_inf(p3), P3)?;
+    ok_if(not_inf(p4), P4)?;
     // Fence vertices and rally points are not flown to by a mission: any finite altitude.
     horizontal(item)?;
     ok_if(item.z.is_finite(), P7)
@@ -475,5 +503,83 @@ mod tests {
             ..vertex
         };
         assert_eq!(validate(&rally, PlanKind::Rally, &LIMITS), Err(P5));
+    }
+
+    /// Found by the mission_validate fuzz target: DO_CHANGE_SPEED kept z = +Inf.
+    #[test]
+    fn change_speed_refuses_infinite_unused_coordinates_and_keeps_nan() {
+        let fuzzed = item(
+            MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            [f32::NAN, 1.838_473_2e-35, -2.0, 0.0],
+            0.0,
+            2.56e-5,
+            f32::INFINITY,
+        );
+        assert_eq!(validate(&fuzzed, PlanKind::Mission, &LIMITS), Err(P7));
+        // MAVSDK's DO_CHANGE_SPEED: MISSION frame, x = y = 0, z = NaN.
+        let mavsdk = Item {
+            frame: MavFrame::MAV_FRAME_MISSION,
+            param: [1.0, 2.5, -1.0, 0.0],
+            z: f32::NAN,
+            ..fuzzed
+        };
+        assert_eq!(validate(&mavsdk, PlanKind::Mission, &LIMITS), Ok(()));
+        for (x, y, code) in [(f64::INFINITY, 0.0, P5), (0.0, f64::NEG_INFINITY, P6)] {
+            let bad = Item { x, y, ..mavsdk };
+            assert_eq!(validate(&bad, PlanKind::Mission, &LIMITS), Err(code));
+        }
+    }
+
+    /// Found by the mission_validate fuzz target: a polygon vertex with a NaN vertex count
+    /// and an infinite param2 was accepted and stored.
+    #[test]
+    fn fence_items_need_a_vertex_count_or_radius_and_no_infinite_parameter() {
+        let fuzzed = item(
+            MavCmd::MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+            MavFrame::MAV_FRAME_GLOBAL,
+            [f32::NAN, f32::INFINITY, 4.136_799e-25, 5.0],
+            0.0,
+            0.0,
+            10.0,
+        );
+        assert_eq!(validate(&fuzzed, PlanKind::Fence, &LIMITS), Err(P1));
+        let count = |n: f32| Item {
+            param: [n, 0.0, 0.0, 0.0],
+            ..fuzzed
+        };
+        assert_eq!(validate(&count(4.0), PlanKind::Fence, &LIMITS), Ok(()));
+        assert_eq!(validate(&count(3.0), PlanKind::Fence, &LIMITS), Ok(()));
+        for bad in [2.0, 4.5, 65.0, f32::INFINITY] {
+            assert_eq!(
+                validate(&count(bad), PlanKind::Fence, &LIMITS),
+                Err(P1),
+                "{bad}"
+            );
+        }
+        let inf2 = Item {
+            param: [4.0, f32::INFINITY, 0.0, 0.0],
+            ..fuzzed
+        };
+        assert_eq!(validate(&inf2, PlanKind::Fence, &LIMITS), Err(P2));
+        let circle = |r: f32| Item {
+            command: MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+            param: [r, 0.0, 0.0, 0.0],
+            ..fuzzed
+        };
+        assert_eq!(validate(&circle(25.0), PlanKind::Fence, &LIMITS), Ok(()));
+        for bad in [0.0, -5.0, f32::NAN, f32::INFINITY] {
+            assert_eq!(
+                validate(&circle(bad), PlanKind::Fence, &LIMITS),
+                Err(P1),
+                "{bad}"
+            );
+        }
+        let rally = Item {
+            command: MavCmd::MAV_CMD_NAV_RALLY_POINT,
+            param: [0.0, 0.0, f32::NEG_INFINITY, 0.0],
+            ..fuzzed
+        };
+        assert_eq!(validate(&rally, PlanKind::Rally, &LIMITS), Err(P3));
     }
 }
