@@ -37,8 +37,10 @@ const MISSION_TYPES: [u8; 5] = [0, 1, 2, 255, 7];
 /// Frames: GLOBAL, LOCAL_NED, MISSION, GLOBAL_RELATIVE_ALT, the _INT ones, others, unknown.
 const FRAMES: [u8; 10] = [0, 1, 2, 3, 5, 6, 7, 10, 21, 200];
 
-/// Cap on lockstep steps per input (60 s of simulated flight).
-const MAX_STEPS: u32 = 12_000;
+/// Cap on lockstep steps per input (15 s of simulated flight: enough to arm, take off and
+/// fly a short mission). An input at the cap runs in about 1 s under AddressSanitizer,
+/// half the 2 s stall watchdog of run.sh.
+const MAX_STEPS: u32 = 3_000;
 
 struct Rig {
     lp: Loop,
@@ -46,6 +48,8 @@ struct Rig {
     offset_ms: f64,
     steps: u32,
     peer: SocketAddr,
+    /// Highest true altitude reached, m (for MAMBO_FUZZ_TRACE).
+    highest_m: f64,
 }
 
 impl Rig {
@@ -71,6 +75,7 @@ impl Rig {
             offset_ms: 0.0,
             steps: 0,
             peer: SocketAddr::from(([127, 0, 0, 1], 40000)),
+            highest_m: 0.0,
         }
     }
 
@@ -111,6 +116,7 @@ impl Rig {
             self.steps += 1;
             self.lp.step();
             check_stack(&self.lp.stack);
+            self.highest_m = self.highest_m.max(-self.lp.world.truth().pos_ned_m[2]);
             let now = self.now_ms();
             let _ = self.service.on_tick(now, &mut self.lp.stack);
         }
@@ -315,6 +321,17 @@ fn run(data: &[u8]) {
                 let _ = rig.service.on_tick(now, &mut rig.lp.stack);
             }
         }
+    }
+    if std::env::var_os("MAMBO_FUZZ_TRACE").is_some() {
+        eprintln!(
+            "steps {} sim {:.2} s, phase {:?}, mode {:?}, highest {:.2} m, mission {:?}",
+            rig.steps,
+            rig.lp.time_ms() * 1e-3,
+            rig.lp.stack.phase(),
+            rig.lp.stack.mode(),
+            rig.highest_m,
+            rig.lp.stack.mission_state(),
+        );
     }
     // The link still works: a parameter read is answered and the heartbeat still goes out.
     let read = FrameSpec::gcs(20, payload::param_request_read(0, b"", (1, 1))).build();

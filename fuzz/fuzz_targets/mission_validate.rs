@@ -196,7 +196,9 @@ fn check_nav(item: &Item, home_ned_m: [f64; 3]) {
     assert!(ok, "accepted item {item:?} became {nav:?}");
 }
 
-/// The item as the server would see it: typed if the dialect parses it, else raw.
+/// The item as the server would see it: typed if the dialect parses it, else raw
+/// (short-lived: its size does not matter).
+#[allow(clippy::large_enum_variant)]
 enum Parsed {
     Typed(MavMessage),
     Raw(autopilot::mission::UnparsedItem),
@@ -264,7 +266,7 @@ fn run(data: &[u8]) {
         let from = peers[usize::from(op >> 7)];
         let target = (1u8, if op & 0x40 != 0 { 0 } else { 1 });
         let replies = match op % 8 {
-            0 | 1 | 2 => {
+            0..=2 => {
                 // An item: validator, conversion, and the server.
                 let f = fields(&mut inp);
                 let float = op % 8 == 2;
