@@ -594,7 +594,10 @@ fn a_torn_temporary_file_left_by_a_killed_save_is_ignored_and_replaced() {
     let text = file::render(&old);
     std::fs::write(&tmp, &text[..text.len() / 2]).unwrap();
     let mut loaded = config();
-    assert_eq!(file::load(&path, &mut loaded).unwrap(), ParamTable::describe().count());
+    assert_eq!(
+        file::load(&path, &mut loaded).unwrap(),
+        ParamTable::describe().count()
+    );
     assert_eq!(loaded.commander.takeoff_altitude_m, f64::from(0.75f32));
     // The next save writes over the leftover and renames it into place.
     let mut new = config();
