@@ -10,6 +10,8 @@ echo "== cargo fmt --check"
 cargo fmt --all -- --check
 echo "== cargo clippy --all-targets -- -D warnings"
 cargo clippy --workspace --all-targets -- -D warnings
+echo "== cargo check of the fuzz targets (their own workspace; fuzz/run.sh runs them)"
+RUSTC_BOOTSTRAP=1 cargo check --manifest-path fuzz/Cargo.toml --bins --examples
 echo "== cargo build --release (binaries used by the Python tests)"
 cargo build --workspace --release --bins
 echo "== cargo test"

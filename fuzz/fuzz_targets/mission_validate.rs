@@ -37,6 +37,12 @@ fn limits() -> Limits {
         max_alt_m: c.commander.max_altitude_m,
         max_speed_m_s: c.guidance.max_speed_m_s,
         home_alt_amsl_m: c.home.alt_amsl_m,
+        home_lat_deg: c.home.lat_deg,
+        home_lon_deg: c.home.lon_deg,
+        // A horizontal fence, so that the upload's fence check runs too (it only ever
+        // refuses more, so the oracle below still holds).
+        fence_max_horizontal_m: 50.0,
+        fence_max_vertical_m: 0.0,
     }
 }
 
