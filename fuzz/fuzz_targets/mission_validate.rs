@@ -334,7 +334,12 @@ fn run(data: &[u8]) {
                 server.poll(now_ms)
             }
         };
-        assert!(replies.len() <= 1, "more than one reply: {replies:?}");
+        // One protocol answer at most; a refusal may come with a STATUSTEXT for the operator.
+        let answers = replies
+            .iter()
+            .filter(|r| !matches!(r.msg, MavMessage::STATUSTEXT(_)))
+            .count();
+        assert!(answers <= 1, "more than one answer: {replies:?}");
         for r in &replies {
             assert!(r.link < peers.len());
             let (ts, tc) = (r.msg.target_system_id(), r.msg.target_component_id());
