@@ -31,6 +31,9 @@ fn int(v: i32) -> f32 {
 fn wait_text(gcs: &mut Gcs, text: &str, cap: Duration) -> (Duration, MavState) {
     let start = Instant::now();
     let mut worst = MavState::MAV_STATE_STANDBY;
+    if gcs.status_texts().iter().any(|t| t.contains(text)) {
+        return (Duration::ZERO, worst);
+    }
     while start.elapsed() < cap {
         let mut found = false;
         for m in gcs.poll(Duration::from_millis(20)).unwrap() {
@@ -138,7 +141,9 @@ fn failure_injection_is_refused_until_enabled_and_a_lost_imu_stops_the_motors() 
             .unwrap(),
         MavResult::MAV_RESULT_ACCEPTED
     );
-    let (_, worst) = wait_text(&mut gcs, "IMU lost", Duration::from_secs(10));
+    // (The EMERGENCY heartbeat sent with the text may already have been read while waiting
+    // for the COMMAND_ACK: the heartbeats after it are checked below.)
+    wait_text(&mut gcs, "IMU lost", Duration::from_secs(10));
     gcs.wait_until("motors off", Duration::from_secs(10), |t| {
         t.armed == Some(false)
     })
@@ -154,9 +159,8 @@ fn failure_injection_is_refused_until_enabled_and_a_lost_imu_stops_the_motors() 
         assert!(states.len() < 100);
     }
     assert!(
-        worst == MavState::MAV_STATE_EMERGENCY
-            && states.iter().all(|s| *s == MavState::MAV_STATE_EMERGENCY),
-        "{worst:?} {states:?}"
+        states.iter().all(|s| *s == MavState::MAV_STATE_EMERGENCY),
+        "{states:?}"
     );
     sitl.stop().unwrap();
 }

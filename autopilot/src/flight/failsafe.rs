@@ -218,7 +218,12 @@ impl Monitor {
             self.estimate_bad_since_s = Some(o.now_s);
         }
         let bad_for = self.estimate_bad_since_s.map_or(0.0, |t| o.now_s - t);
-        let est_failed = self.estimate_bad_since_s.is_some() && bad_for >= c.estimator_timeout_s;
+        // Fires in flight; once fired it holds until the estimate is valid again.
+        let est_failed = if self.active.contains(Kind::Estimator) {
+            !o.estimate_valid
+        } else {
+            self.estimate_bad_since_s.is_some() && bad_for >= c.estimator_timeout_s
+        };
         let est_action = match c.estimator_action {
             EstimatorAction::Warn => Action::Warn,
             EstimatorAction::Land => Action::Land,
@@ -242,9 +247,11 @@ impl Monitor {
         if c.gcs_loss_action != LinkLossAction::Disabled {
             // In flight only, as PX4: a vehicle that takes off after the link went quiet
             // still gets the action when it is airborne.
-            let lost = o.airborne
-                && o.gcs_heartbeat_s
-                    .is_some_and(|t| o.now_s - t >= c.gcs_loss_timeout_s);
+            let silent = o
+                .gcs_heartbeat_s
+                .is_some_and(|t| o.now_s - t >= c.gcs_loss_timeout_s);
+            // Once fired it holds (after the landing too) until a heartbeat comes.
+            let lost = silent && (o.airborne || self.active.contains(Kind::GcsLoss));
             let action = match c.gcs_loss_action {
                 LinkLossAction::Hold => Action::Hold,
                 LinkLossAction::Return => Action::Return,
@@ -327,10 +334,13 @@ impl Monitor {
                 FenceAction::Land => Action::Land,
             };
             let (d, h) = (o.home_distance_m, o.home_height_m);
+            // Fires in flight; once fired it holds until the vehicle is back inside.
+            let breached =
+                (over_h || over_v) && (o.airborne || self.active.contains(Kind::Geofence));
             self.edge(
                 &mut out,
                 Kind::Geofence,
-                o.airborne && (over_h || over_v),
+                breached,
                 || {
                     let what = if over_h {
                         format!("{d:.1} m from home")
@@ -481,6 +491,14 @@ mod tests {
         let (t, tr) = &fired[0];
         assert!((*t - 5.0).abs() < 0.006, "fired at {t}");
         assert_eq!(tr.action, Some(Action::Return));
+        assert!(m.active().contains(Kind::GcsLoss));
+        // Landed, still silent: it holds (no "regained").
+        let landed = Observation {
+            airborne: false,
+            gcs_heartbeat_s: Some(0.0),
+            ..flying(9.0)
+        };
+        assert!(m.update(&landed).is_empty());
         assert!(m.active().contains(Kind::GcsLoss));
         let back = m.update(&flying(10.0));
         assert_eq!(back[0].text, "ground station regained");
