@@ -5,7 +5,7 @@
 //!   ([`actuator_commands`]). The in-process harness calls them too, so that in-process and
 //!   two-process runs see the same f32-quantised values.
 //! - [`server`]: the TCP server, lockstep loop and CSV log; [`pacer`]: wall-clock pacing;
-//!   [`row_file`]: the log's file, written in whole rows at least every second.
+//!   the truth log is written by the `row_file` crate, in whole rows at least every second.
 //!
 //! # Messages of one step, in order
 //! 1. `HIL_GPS` (when a fix is due): lat/lon degE7, alt mm MSL, eph/epv cm (PX4 reads
@@ -31,7 +31,6 @@ use mavlink::dialects::common::{
 use crate::world::SensorOutput;
 
 pub mod pacer;
-pub mod row_file;
 pub mod server;
 
 /// MAVLink system id the simulator sends with.

@@ -26,9 +26,9 @@ use mavlink::dialects::common::{
 use mavlink::error::MessageReadError;
 
 use super::pacer::{Pacer, Speed};
-use super::row_file::RowFile;
 use super::{actuator_commands, encode_frames, sensor_messages};
 use crate::world::{SensorOutput, World};
+use row_file::RowFile;
 
 /// `HIL_STATE_QUATERNION`'s message id.
 const HIL_STATE_QUATERNION_ID: f32 = 115.0;
@@ -160,7 +160,7 @@ impl BridgeError {
 
 /// The CSV log: per step the simulated time, the truth after the step and the commands
 /// that produced it, every float in its shortest round-trip form. Written in whole rows at
-/// least once per simulated and per wall second ([`super::row_file`]), so a `kill -9` loses
+/// least once per simulated and per wall second ([`row_file`]), so a `kill -9` loses
 /// at most the last second.
 pub struct TruthLog {
     path: PathBuf,
