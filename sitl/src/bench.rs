@@ -28,6 +28,8 @@ pub struct TimedRun {
     pub sim_s: f64,
     /// Wall time from the first frame to the last, s.
     pub wall_s: f64,
+    /// The autopilot's peak resident set (VmHWM), KiB, last read before it exited.
+    pub autopilot_peak_kib: Option<u64>,
 }
 
 impl TimedRun {
@@ -55,6 +57,7 @@ pub fn parse_closing_line(text: &str) -> Option<TimedRun> {
         steps,
         sim_s,
         wall_s,
+        autopilot_peak_kib: None,
     })
 }
 
@@ -89,7 +92,7 @@ pub fn timed_run(
     ];
     let mut sitl = Sitl::start(o)?;
     let wall_cap = Duration::from_secs_f64(duration_s * 3.0 + 30.0);
-    let status = crate::launcher::wait_timeout(&mut sitl.autopilot, "autopilot", wall_cap)?;
+    let (status, peak) = wait_sampling_peak(&mut sitl.autopilot, wall_cap)?;
     drop(sitl);
     let Some(status) = status else {
         return Err(BenchError::Run(format!(
@@ -104,8 +107,142 @@ pub fn timed_run(
             text.lines().last().unwrap_or("")
         )));
     }
-    parse_closing_line(&text)
-        .ok_or_else(|| BenchError::Run(format!("no closing line in {}", stderr.display())))
+    let mut run = parse_closing_line(&text)
+        .ok_or_else(|| BenchError::Run(format!("no closing line in {}", stderr.display())))?;
+    run.autopilot_peak_kib = peak;
+    Ok(run)
+}
+
+/// The peak resident set (`VmHWM`) of process `pid`, KiB (Linux; None elsewhere or once the
+/// process has gone).
+pub fn peak_rss_kib(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    parse_vm_hwm(&status)
+}
+
+/// The `VmHWM:` value of a `/proc/<pid>/status` text, KiB.
+pub fn parse_vm_hwm(status: &str) -> Option<u64> {
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// Wait at most `wall_cap` for `child`, reading its peak resident set every 10 ms (the high
+/// water mark only grows, so the last reading is within 10 ms of the end).
+fn wait_sampling_peak(
+    child: &mut std::process::Child,
+    wall_cap: Duration,
+) -> Result<(Option<std::process::ExitStatus>, Option<u64>), BenchError> {
+    let deadline = std::time::Instant::now() + wall_cap;
+    let mut peak = None;
+    loop {
+        if let Some(kib) = peak_rss_kib(child.id()) {
+            peak = Some(kib);
+        }
+        match child.try_wait() {
+            Ok(Some(s)) => return Ok((Some(s), peak)),
+            Ok(None) => {}
+            Err(e) => return Err(BenchError::Run(format!("waiting for the autopilot: {e}"))),
+        }
+        if std::time::Instant::now() >= deadline {
+            return Ok((None, peak));
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// A mission upload timed over loopback.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UploadRun {
+    /// Items uploaded.
+    pub items: usize,
+    /// Wall time from MISSION_COUNT to the MISSION_ACK, s (the mission is downloaded
+    /// again afterwards and compared, untimed).
+    pub wall_s: f64,
+    /// The autopilot's peak resident set after the upload, KiB.
+    pub autopilot_peak_kib: Option<u64>,
+}
+
+/// `n` waypoints 1 m above home on a 1e-6° (about 0.1 m) grid of 25 × ⌈n/25⌉ points, on
+/// the 1e-7° grid of MISSION_ITEM_INT so that they travel exactly.
+pub fn grid_mission(
+    n: usize,
+    home_lat_deg: f64,
+    home_lon_deg: f64,
+) -> Vec<autopilot::mission::Item> {
+    use mavlink::dialects::common::{MavCmd, MavFrame};
+    let lat0 = (home_lat_deg * 1e7).round() as i64;
+    let lon0 = (home_lon_deg * 1e7).round() as i64;
+    (0..n)
+        .map(|k| autopilot::mission::Item {
+            seq: k as u16,
+            frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            current: k == 0,
+            autocontinue: true,
+            param: [0.0, 0.2, 0.0, f32::NAN],
+            x: (lat0 + (k % 25) as i64 * 10) as f64 / 1e7,
+            y: (lon0 + (k / 25) as i64 * 10) as f64 / 1e7,
+            z: 1.0,
+        })
+        .collect()
+}
+
+/// Start the two processes at `--speed 1` (a simulation at full speed would take the CPU the
+/// link needs on a small machine), upload `n` waypoints with [`crate::gcs::Gcs`] and time it
+/// from MISSION_COUNT to the MISSION_ACK.
+pub fn mission_upload(
+    config_dir: &Path,
+    out_dir: &Path,
+    n: usize,
+    seed: u64,
+) -> Result<UploadRun, BenchError> {
+    use mavlink::dialects::common::MavMissionResult;
+    std::fs::create_dir_all(out_dir).map_err(|e| BenchError::Run(format!("{e}")))?;
+    let stack =
+        autopilot::flight::stack::StackConfig::load(&config_dir.join("autopilot/mambo.toml"))
+            .map_err(|e| BenchError::Run(format!("{e}")))?;
+    let items = grid_mission(n, stack.home.lat_deg, stack.home.lon_deg);
+    let mut o = SitlOptions::new(config_dir);
+    o.instance = free_instance()?;
+    o.speed = Speed::Factor(1.0);
+    o.seed = seed;
+    o.autopilot_stderr = Some(out_dir.join("autopilot-stderr.txt"));
+    let gcs_err = |e: crate::gcs::GcsError| BenchError::Run(format!("mission upload: {e}"));
+    let mut gcs = crate::gcs::Gcs::bind(0, o.gcs_addr()).map_err(gcs_err)?;
+    o.gcs_remote = Some(gcs.local_addr().map_err(gcs_err)?);
+    let sitl = Sitl::start(o)?;
+    gcs.heartbeat().map_err(gcs_err)?;
+    gcs.wait_until("telemetry", Duration::from_secs(30), |t| {
+        t.system_id.is_some()
+    })
+    .map_err(gcs_err)?;
+    let t0 = std::time::Instant::now();
+    let result = gcs
+        .upload_mission(&items, Duration::from_secs(60))
+        .map_err(gcs_err)?;
+    let wall_s = t0.elapsed().as_secs_f64();
+    if result != MavMissionResult::MAV_MISSION_ACCEPTED {
+        return Err(BenchError::Run(format!(
+            "the autopilot answered the {n}-item upload with {result:?}"
+        )));
+    }
+    // The figure counts only if the autopilot stored exactly what was sent.
+    let stored = gcs
+        .download_mission(Duration::from_secs(60))
+        .map_err(gcs_err)?;
+    let peak = peak_rss_kib(sitl.autopilot.id());
+    drop(sitl);
+    if stored.len() != items.len() || !stored.iter().zip(&items).all(|(a, b)| a.same_bits(b)) {
+        return Err(BenchError::Run(format!(
+            "the mission downloaded after the upload differs ({} items stored)",
+            stored.len()
+        )));
+    }
+    Ok(UploadRun {
+        items: n,
+        wall_s,
+        autopilot_peak_kib: peak,
+    })
 }
 
 #[cfg(test)]
@@ -121,5 +258,38 @@ mod tests {
         assert_eq!(r.sim_s, 60.0);
         assert_eq!(r.wall_s, 0.25);
         assert_eq!(r.real_time_factor(), 240.0);
+        assert_eq!(r.autopilot_peak_kib, None);
+    }
+
+    #[test]
+    fn vm_hwm_is_read_in_kib_from_a_proc_status_text() {
+        let t = "Name:\tautopilot\nVmPeak:\t  812345 kB\nVmHWM:\t    6120 kB\nVmRSS:\t 6000 kB\n";
+        assert_eq!(parse_vm_hwm(t), Some(6120));
+        assert_eq!(parse_vm_hwm("Name: x\n"), None);
+    }
+
+    #[test]
+    fn this_process_has_a_peak_resident_set() {
+        if cfg!(target_os = "linux") {
+            let kib = peak_rss_kib(std::process::id()).unwrap();
+            assert!(kib > 100, "{kib} KiB");
+        }
+    }
+
+    #[test]
+    fn the_grid_mission_numbers_its_items_and_stays_within_a_few_metres_of_home() {
+        let m = grid_mission(500, 47.397742, 8.545594);
+        assert_eq!(m.len(), 500);
+        assert!(m.iter().enumerate().all(|(k, i)| usize::from(i.seq) == k));
+        let max_dlat = m
+            .iter()
+            .map(|i| (i.x - 47.397742).abs())
+            .fold(0.0, f64::max);
+        let max_dlon = m.iter().map(|i| (i.y - 8.545594).abs()).fold(0.0, f64::max);
+        // 24 × 1e-6° ≈ 2.7 m north, 19 × 1e-6° ≈ 1.4 m east.
+        assert!(
+            max_dlat < 2.5e-5 && max_dlon < 2.0e-5,
+            "{max_dlat} {max_dlon}"
+        );
     }
 }

@@ -15,14 +15,20 @@
 //! - [`inprocess`]: the SITL lockstep loop (world + flight stack + MAVLink codec) in one
 //!   process, for determinism checks and fast runs.
 //! - [`scenario`]: the paper's §4.3 orbit and square as MAVLink missions.
-//! - [`bench`]: the lockstep real-time factor and the pacing error.
+//! - [`bench`]: the lockstep real-time factor, the pacing error, the mission upload and
+//!   the autopilot's peak memory; [`bench_micro`]: control, physics and world steps;
+//!   [`bench_report`]: the `sitl bench` table and JSON, and the RotorPy peer run.
+//! - [`hover_circle`]: the hover-and-circle flight compared with RotorPy.
 
 pub mod bench;
+pub mod bench_micro;
+pub mod bench_report;
 pub mod flight_log;
 pub mod fly;
 pub mod fly_mission;
 pub mod gcs;
 pub mod harness;
+pub mod hover_circle;
 pub mod inprocess;
 pub mod launcher;
 pub mod metrics;

@@ -160,3 +160,18 @@ fn overrides_change_the_flight_the_seed_only_the_perturbed_runs() {
         "literal start is 1 m off the circle in y"
     );
 }
+
+#[test]
+fn bench_refuses_bad_durations_and_upload_sizes_before_measuring_anything() {
+    assert_usage_error(
+        &["bench", "--duration", "5"],
+        "--duration must be at least 20 s",
+    );
+    assert_usage_error(
+        &["bench", "--pace-duration=-1"],
+        "--pace-duration must be >= 0 s",
+    );
+    assert_usage_error(&["bench", "--upload-items", "1001"], "at most 1000");
+    // A flag the command does not have is clap's usage error.
+    assert_usage_error(&["bench", "--rotorpy"], "--rotorpy");
+}

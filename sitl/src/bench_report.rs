@@ -1,0 +1,460 @@
+//! The figures of one `sitl bench` run, as one text table or one JSON object, and the
+//! RotorPy peer run they are compared with.
+
+use std::fmt::Write as _;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::{Value, json};
+
+use crate::bench::{TimedRun, UploadRun};
+use crate::hover_circle::HoverCircleRun;
+
+/// A row that was measured, skipped on request or for a missing prerequisite, or failed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome<T> {
+    /// Measured.
+    Done(T),
+    /// Not measured, and why (not an error: a flag, or a missing peer).
+    Skipped(String),
+    /// The measurement failed, and why.
+    Failed(String),
+}
+
+impl<T> Outcome<T> {
+    /// The value when measured.
+    pub fn done(&self) -> Option<&T> {
+        match self {
+            Outcome::Done(v) => Some(v),
+            _ => None,
+        }
+    }
+
+    /// True for a failed measurement.
+    pub fn failed(&self) -> bool {
+        matches!(self, Outcome::Failed(_))
+    }
+
+    fn json(&self, f: impl FnOnce(&T) -> Value) -> Value {
+        match self {
+            Outcome::Done(v) => f(v),
+            Outcome::Skipped(why) => json!({ "skipped": why }),
+            Outcome::Failed(why) => json!({ "failed": why }),
+        }
+    }
+
+    fn text(&self, f: impl FnOnce(&T) -> String) -> String {
+        match self {
+            Outcome::Done(v) => f(v),
+            Outcome::Skipped(why) => format!("skipped: {why}"),
+            Outcome::Failed(why) => format!("FAILED: {why}"),
+        }
+    }
+}
+
+/// What the RotorPy script printed.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+pub struct RotorPyRun {
+    /// Wall time of the simulation, s.
+    pub wall_s: f64,
+    /// Simulated time, s.
+    pub sim_s: f64,
+    /// Wall seconds per simulated second.
+    pub wall_s_per_sim_s: f64,
+    /// RMS distance from the reference trajectory, m.
+    pub rms_tracking_error_m: f64,
+    /// The RotorPy package version.
+    pub rotorpy_version: String,
+}
+
+/// Parse the script's output: the last line of stdout that is a JSON object.
+pub fn parse_rotorpy(stdout: &str) -> Result<RotorPyRun, String> {
+    let line = stdout
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('{'))
+        .ok_or_else(|| "no JSON object on the script's stdout".to_string())?;
+    let r: RotorPyRun =
+        serde_json::from_str(line).map_err(|e| format!("the script's JSON: {e}"))?;
+    if !(r.wall_s_per_sim_s.is_finite() && r.wall_s_per_sim_s > 0.0) {
+        return Err(format!(
+            "the script's wall_s_per_sim_s is {}",
+            r.wall_s_per_sim_s
+        ));
+    }
+    Ok(r)
+}
+
+/// Run `python script --duration D --json` (at most `wall_cap`); a missing python or script
+/// is a skip, a failing script a failure.
+pub fn run_rotorpy(
+    python: &Path,
+    script: &Path,
+    duration_s: f64,
+    wall_cap: Duration,
+) -> Outcome<RotorPyRun> {
+    if !python.is_file() {
+        return Outcome::Skipped(format!("no python at {}", python.display()));
+    }
+    if !script.is_file() {
+        return Outcome::Skipped(format!("no script at {}", script.display()));
+    }
+    let child = Command::new(python)
+        .arg(script)
+        .args(["--duration", &format!("{duration_s}"), "--json"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn();
+    let mut child = match child {
+        Ok(c) => c,
+        Err(e) => return Outcome::Failed(format!("starting {}: {e}", python.display())),
+    };
+    // The output is small (one JSON line and a few warnings): read it once it has exited.
+    let deadline = Instant::now() + wall_cap;
+    loop {
+        match child.try_wait() {
+            Ok(Some(_)) => break,
+            Ok(None) if Instant::now() >= deadline => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return Outcome::Failed(format!(
+                    "no answer within {:.0} s",
+                    wall_cap.as_secs_f64()
+                ));
+            }
+            Ok(None) => std::thread::sleep(Duration::from_millis(20)),
+            Err(e) => return Outcome::Failed(format!("waiting for the script: {e}")),
+        }
+    }
+    let out = match child.wait_with_output() {
+        Ok(o) => o,
+        Err(e) => return Outcome::Failed(format!("reading the script's output: {e}")),
+    };
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        let last = err
+            .lines()
+            .rev()
+            .find(|l| !l.trim().is_empty())
+            .unwrap_or("");
+        // A script that cannot import RotorPy is a missing prerequisite, not our failure.
+        if err.contains("No module named") {
+            return Outcome::Skipped(format!("the script cannot import its modules: {last}"));
+        }
+        return Outcome::Failed(format!("the script exited with {}: {last}", out.status));
+    }
+    match parse_rotorpy(&stdout) {
+        Ok(r) => Outcome::Done(r),
+        Err(e) => Outcome::Failed(e),
+    }
+}
+
+/// Every figure of one run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchReport {
+    /// One control step per law (name, µs).
+    pub control_us: Vec<(String, f64)>,
+    /// One RK4 step of the rigid body, µs.
+    pub physics_step_us: f64,
+    /// RK4 sub-steps per world step.
+    pub physics_substeps: u32,
+    /// One world step (sub-steps, wind, sensors), µs.
+    pub world_step_us: f64,
+    /// The in-process hover-and-circle flight.
+    pub inprocess: Outcome<HoverCircleRun>,
+    /// The two-process flight at --speed max.
+    pub lockstep: Outcome<TimedRun>,
+    /// The mission upload over loopback.
+    pub upload: Outcome<UploadRun>,
+    /// The paced flight at --speed 1.
+    pub pacing: Outcome<TimedRun>,
+    /// The RotorPy peer on the same scenario.
+    pub rotorpy: Outcome<RotorPyRun>,
+}
+
+impl BenchReport {
+    /// The autopilot's peak resident set over the two-process runs, KiB.
+    pub fn autopilot_peak_kib(&self) -> Option<u64> {
+        let a = self.lockstep.done().and_then(|r| r.autopilot_peak_kib);
+        let b = self.upload.done().and_then(|r| r.autopilot_peak_kib);
+        a.max(b)
+    }
+
+    /// RotorPy's wall time per simulated second over ours (> 1: we are faster).
+    pub fn rotorpy_ratio(&self) -> Option<f64> {
+        let ours = self.inprocess.done()?.wall_per_sim();
+        let theirs = self.rotorpy.done()?.wall_s_per_sim_s;
+        Some(theirs / ours)
+    }
+
+    /// True when a measurement failed (a skip is not a failure).
+    pub fn any_failed(&self) -> bool {
+        self.inprocess.failed()
+            || self.lockstep.failed()
+            || self.upload.failed()
+            || self.pacing.failed()
+            || self.rotorpy.failed()
+    }
+
+    /// One JSON object.
+    pub fn to_json(&self) -> Value {
+        let control: serde_json::Map<String, Value> = self
+            .control_us
+            .iter()
+            .map(|(k, v)| (k.clone(), json!(v)))
+            .collect();
+        json!({
+            "control_step_us": control,
+            "physics_step_us": self.physics_step_us,
+            "physics_substeps": self.physics_substeps,
+            "world_step_us": self.world_step_us,
+            "inprocess_hover_circle": self.inprocess.json(|r| json!({
+                "steps": r.steps,
+                "sim_s": r.sim_s,
+                "wall_s": r.wall_s,
+                "step_us": r.step_us(),
+                "real_time_factor": r.real_time_factor(),
+                "wall_s_per_sim_s": r.wall_per_sim(),
+                "radius_rms_m": r.radius_rms_m,
+                "altitude_rms_m": r.altitude_rms_m,
+            })),
+            "lockstep_max": self.lockstep.json(|r| json!({
+                "steps": r.steps,
+                "sim_s": r.sim_s,
+                "wall_s": r.wall_s,
+                "step_us": r.step_us(),
+                "real_time_factor": r.real_time_factor(),
+            })),
+            "mission_upload": self.upload.json(|r| json!({
+                "items": r.items,
+                "wall_s": r.wall_s,
+            })),
+            "autopilot_peak_kib": self.autopilot_peak_kib(),
+            "pacing_1x": self.pacing.json(|r| json!({
+                "sim_s": r.sim_s,
+                "wall_s": r.wall_s,
+                "error_percent": (r.wall_s / r.sim_s - 1.0) * 100.0,
+            })),
+            "rotorpy": self.rotorpy.json(|r| json!({
+                "wall_s": r.wall_s,
+                "sim_s": r.sim_s,
+                "wall_s_per_sim_s": r.wall_s_per_sim_s,
+                "rms_tracking_error_m": r.rms_tracking_error_m,
+                "rotorpy_version": r.rotorpy_version,
+            })),
+            "rotorpy_over_ours": self.rotorpy_ratio(),
+        })
+    }
+
+    /// The text table: one row per figure.
+    pub fn table(&self) -> String {
+        let mut rows: Vec<(String, String)> = Vec::new();
+        for (law, us) in &self.control_us {
+            rows.push((format!("control step, {law}"), format!("{us:.3} us")));
+        }
+        rows.push(("physics step (one RK4)".into(), {
+            format!("{:.3} us", self.physics_step_us)
+        }));
+        rows.push((
+            format!(
+                "world step ({} RK4 + wind + sensors)",
+                self.physics_substeps
+            ),
+            format!("{:.3} us", self.world_step_us),
+        ));
+        rows.push((
+            "in-process hover-and-circle".into(),
+            self.inprocess.text(|r| {
+                format!(
+                    "{:.1} s simulated in {:.3} s wall: {:.2} us/step, {:.0}x real time, radius error RMS {:.1} mm",
+                    r.sim_s,
+                    r.wall_s,
+                    r.step_us(),
+                    r.real_time_factor(),
+                    r.radius_rms_m * 1e3
+                )
+            }),
+        ));
+        rows.push((
+            "lockstep two-process, --speed max".into(),
+            self.lockstep.text(|r| {
+                format!(
+                    "{:.1} s simulated in {:.3} s wall: {:.0}x real time, {:.2} us/step",
+                    r.sim_s,
+                    r.wall_s,
+                    r.real_time_factor(),
+                    r.step_us()
+                )
+            }),
+        ));
+        rows.push((
+            "mission upload over loopback".into(),
+            self.upload
+                .text(|r| format!("{} items in {:.3} s wall", r.items, r.wall_s)),
+        ));
+        rows.push((
+            "autopilot peak memory (VmHWM)".into(),
+            match self.autopilot_peak_kib() {
+                Some(k) => format!("{:.1} MiB", k as f64 / 1024.0),
+                None => "skipped: no two-process run read it".into(),
+            },
+        ));
+        rows.push((
+            "pacing at --speed 1".into(),
+            self.pacing.text(|r| {
+                format!(
+                    "{:.3} s simulated in {:.3} s wall: error {:+.2} %",
+                    r.sim_s,
+                    r.wall_s,
+                    (r.wall_s / r.sim_s - 1.0) * 100.0
+                )
+            }),
+        ));
+        rows.push((
+            "RotorPy, same scenario".into(),
+            self.rotorpy.text(|r| {
+                format!(
+                    "{:.1} s simulated in {:.3} s wall (RotorPy {}), tracking error RMS {:.1} mm",
+                    r.sim_s,
+                    r.wall_s,
+                    r.rotorpy_version,
+                    r.rms_tracking_error_m * 1e3
+                )
+            }),
+        ));
+        let ours = self.inprocess.done().map(HoverCircleRun::wall_per_sim);
+        let theirs = self.rotorpy.done().map(|r| r.wall_s_per_sim_s);
+        rows.push((
+            "wall s per simulated s".into(),
+            match (ours, theirs) {
+                (Some(o), Some(t)) => format!(
+                    "ours {:.6}, RotorPy {:.6}: RotorPy/ours = {:.1}",
+                    o,
+                    t,
+                    t / o
+                ),
+                (Some(o), None) => format!("ours {o:.6}, RotorPy not measured"),
+                _ => "not measured".into(),
+            },
+        ));
+        let width = rows
+            .iter()
+            .map(|(k, _)| k.chars().count())
+            .max()
+            .unwrap_or(0);
+        let mut out = String::new();
+        let _ = writeln!(out, "{:<width$}  figure", "benchmark");
+        let _ = writeln!(out, "{}  {}", "-".repeat(width), "-".repeat(40));
+        for (k, v) in rows {
+            let _ = writeln!(out, "{k:<width$}  {v}");
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report() -> BenchReport {
+        BenchReport {
+            control_us: vec![
+                ("apid".into(), 0.1),
+                ("sta".into(), 0.2),
+                ("tanh".into(), 0.3),
+            ],
+            physics_step_us: 0.5,
+            physics_substeps: 4,
+            world_step_us: 3.0,
+            inprocess: Outcome::Done(HoverCircleRun {
+                steps: 12000,
+                sim_s: 60.0,
+                wall_s: 0.12,
+                radius_rms_m: 0.01,
+                altitude_rms_m: 0.005,
+            }),
+            lockstep: Outcome::Done(TimedRun {
+                steps: 12000,
+                sim_s: 60.0,
+                wall_s: 0.2,
+                autopilot_peak_kib: Some(8192),
+            }),
+            upload: Outcome::Done(UploadRun {
+                items: 500,
+                wall_s: 0.4,
+                autopilot_peak_kib: Some(10240),
+            }),
+            pacing: Outcome::Skipped("--pace-duration 0".into()),
+            rotorpy: Outcome::Done(RotorPyRun {
+                wall_s: 30.0,
+                sim_s: 60.0,
+                wall_s_per_sim_s: 0.5,
+                rms_tracking_error_m: 0.02,
+                rotorpy_version: "2.0.0".into(),
+            }),
+        }
+    }
+
+    #[test]
+    fn the_json_object_carries_every_row_and_the_rotorpy_ratio() {
+        let v = report().to_json();
+        let near = |x: &Value, want: f64| {
+            let got = x.as_f64().unwrap_or(f64::NAN);
+            assert!((got - want).abs() < 1e-9 * want, "{got} != {want}");
+        };
+        assert_eq!(v["control_step_us"]["sta"], 0.2);
+        near(&v["inprocess_hover_circle"]["step_us"], 10.0);
+        near(&v["inprocess_hover_circle"]["real_time_factor"], 500.0);
+        near(&v["lockstep_max"]["real_time_factor"], 300.0);
+        assert_eq!(v["mission_upload"]["items"], 500);
+        // The larger of the two runs' peaks.
+        assert_eq!(v["autopilot_peak_kib"], 10240);
+        assert_eq!(v["pacing_1x"]["skipped"], "--pace-duration 0");
+        // RotorPy: 0.5 wall s per simulated s, ours 0.002: 250 times as long.
+        let ratio = v["rotorpy_over_ours"].as_f64().unwrap();
+        assert!((ratio - 250.0).abs() < 1e-9, "{ratio}");
+    }
+
+    #[test]
+    fn the_table_has_one_line_per_row_and_says_what_was_skipped() {
+        let t = report().table();
+        // Header, rule, 3 laws, physics, world, in-process, lockstep, upload, memory,
+        // pacing, RotorPy, ratio.
+        assert_eq!(t.lines().count(), 14, "{t}");
+        assert!(t.contains("control step, tanh"));
+        assert!(t.contains("300x real time"));
+        assert!(t.contains("500 items in 0.400 s"));
+        assert!(t.contains("10.0 MiB"));
+        assert!(t.contains("skipped: --pace-duration 0"));
+        assert!(t.contains("RotorPy/ours = 250.0"));
+    }
+
+    #[test]
+    fn a_missing_peer_is_a_skip_not_a_failure() {
+        let mut r = report();
+        r.rotorpy = run_rotorpy(
+            Path::new("/nonexistent/python"),
+            Path::new("x.py"),
+            60.0,
+            Duration::from_secs(1),
+        );
+        assert!(matches!(r.rotorpy, Outcome::Skipped(_)));
+        assert!(!r.any_failed());
+        assert_eq!(r.rotorpy_ratio(), None);
+        assert_eq!(r.to_json()["rotorpy_over_ours"], Value::Null);
+    }
+
+    #[test]
+    fn the_rotorpy_line_is_the_last_json_object_on_stdout() {
+        let out = "warning: something\n{\"wall_s\": 12.0, \"sim_s\": 60.0, \"wall_s_per_sim_s\": 0.2, \"rms_tracking_error_m\": 0.01, \"rotorpy_version\": \"1.1\"}\n";
+        let r = parse_rotorpy(out).unwrap();
+        assert_eq!(r.wall_s_per_sim_s, 0.2);
+        assert_eq!(r.rotorpy_version, "1.1");
+        assert!(parse_rotorpy("no json").is_err());
+        assert!(parse_rotorpy("{\"wall_s\": 1}").is_err());
+    }
+}
