@@ -79,6 +79,9 @@ pub struct Telemetry {
     pub landed_state: Option<u8>,
 }
 
+/// The read timeout of the ground station's socket.
+const READ_TIMEOUT: Duration = Duration::from_millis(50);
+
 /// A UDP ground station bound to 127.0.0.1.
 pub struct Gcs {
     socket: UdpSocket,
@@ -93,7 +96,7 @@ impl Gcs {
     /// Bind 127.0.0.1:`local_port` (0 = any free port) and talk to `vehicle`.
     pub fn bind(local_port: u16, vehicle: SocketAddr) -> Result<Self, GcsError> {
         let socket = UdpSocket::bind(("127.0.0.1", local_port))?;
-        socket.set_read_timeout(Some(Duration::from_millis(50)))?;
+        socket.set_read_timeout(Some(READ_TIMEOUT))?;
         Ok(Self {
             socket,
             vehicle,
@@ -147,13 +150,43 @@ impl Gcs {
     /// Read what has arrived (for at most `wait`); returns the messages and updates the
     /// telemetry.
     pub fn poll(&mut self, wait: Duration) -> Result<Vec<MavMessage>, GcsError> {
+        self.read_for(wait, false)
+    }
+
+    /// Wait at most `wait` for a datagram, then read whatever else is already queued and
+    /// return: for request/answer transfers, which should answer each message at once.
+    pub fn poll_any(&mut self, wait: Duration) -> Result<Vec<MavMessage>, GcsError> {
+        self.read_for(wait, true)
+    }
+
+    fn read_for(
+        &mut self,
+        wait: Duration,
+        return_early: bool,
+    ) -> Result<Vec<MavMessage>, GcsError> {
         let mut out = Vec::new();
         let deadline = Instant::now() + wait;
         let mut buf = [0u8; 2048];
-        // Bounded by the deadline; each recv waits at most the 50 ms read timeout.
-        loop {
+        let mut received = false;
+        // Bounded by the deadline: each recv waits at most the time left (at least 1 ms, at
+        // most the read timeout); with `return_early`, once a datagram has arrived only what
+        // is already queued is read. (Waiting the whole read timeout after a datagram had
+        // arrived kept a transfer from answering it: an upload advanced one item per
+        // telemetry datagram, about 30 ms, not per round trip.)
+        let result = loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let timeout = left.clamp(Duration::from_millis(1), READ_TIMEOUT);
+            let set = if received && return_early {
+                self.socket.set_nonblocking(true)
+            } else {
+                self.socket.set_read_timeout(Some(timeout))
+            };
+            if let Err(e) = set {
+                break Err(e.into());
+            }
             match self.socket.recv_from(&mut buf) {
                 Ok((n, _)) => {
+                    received = true;
                     for inbound in decode_datagram(&buf[..n]) {
                         if let Inbound::Message(h, m) = inbound {
                             if matches!(&m, MavMessage::HEARTBEAT(hb) if hb.mavtype != MavType::MAV_TYPE_GCS)
@@ -169,13 +202,22 @@ impl Gcs {
                     if matches!(
                         e.kind(),
                         std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                    ) => {}
-                Err(e) => return Err(e.into()),
+                    ) =>
+                {
+                    if received && return_early {
+                        break Ok(out);
+                    }
+                }
+                Err(e) => break Err(e.into()),
             }
             if Instant::now() >= deadline {
-                return Ok(out);
+                break Ok(out);
             }
-        }
+        };
+        // Readers of the raw socket keep the documented blocking read and its timeout.
+        self.socket.set_nonblocking(false)?;
+        self.socket.set_read_timeout(Some(READ_TIMEOUT))?;
+        result
     }
 
     /// The STATUSTEXTs received so far (the last 64).
@@ -480,7 +522,7 @@ impl Gcs {
             // Wait up to 100 ms for the item (returning as soon as it is here), then ask again.
             let asked = Instant::now();
             while items.len() == usize::from(seq) && asked.elapsed() < Duration::from_millis(100) {
-                for m in self.poll(Duration::from_millis(1))? {
+                for m in self.poll_any(Duration::from_millis(1))? {
                     if let MavMessage::MISSION_ITEM_INT(i) = m
                         && i.seq == seq
                         && items.len() == usize::from(seq)
@@ -520,7 +562,7 @@ impl Gcs {
         let mut requested = false;
         let mut last_resend = Instant::now();
         while Instant::now() < deadline {
-            for m in self.poll(Duration::from_millis(1))? {
+            for m in self.poll_any(Duration::from_millis(1))? {
                 let seq = match &m {
                     MavMessage::MISSION_REQUEST_INT(r) => Some(r.seq),
                     #[allow(deprecated)]
