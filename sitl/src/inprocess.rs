@@ -53,7 +53,9 @@ pub struct InProcessSpec {
 fn round_trip(msgs: &[MavMessage], sequence: &mut u8, buf: &mut Vec<u8>) -> Vec<MavMessage> {
     buf.clear();
     encode_frames(msgs, sequence, buf);
-    let mut reader = mavlink::MavlinkReader::new(&buf[..]);
+    // A read-ahead buffer of the bytes' size: the default (16 KiB, zeroed on creation) cost
+    // a third of a step's instructions when made twice per step.
+    let mut reader = mavlink::MavlinkReader::with_capacity(buf.len(), &buf[..]);
     let mut out = Vec::with_capacity(msgs.len());
     for _ in 0..msgs.len() {
         match reader.read_any_message::<MavMessage>() {
@@ -127,7 +129,8 @@ pub fn fly_with(
         };
         ap_seq = ap_seq.wrapping_add(1);
         let _ = mavlink::write_v2_msg(&mut buf, header, &reply);
-        let decoded = mavlink::MavlinkReader::new(&buf[..]).read_any_message::<MavMessage>();
+        let decoded = mavlink::MavlinkReader::with_capacity(buf.len(), &buf[..])
+            .read_any_message::<MavMessage>();
         let motor_cmd = match decoded {
             Ok((_, MavMessage::HIL_ACTUATOR_CONTROLS(d))) => actuator_commands(&d),
             _ => [0.0; 4],

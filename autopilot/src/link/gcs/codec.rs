@@ -115,7 +115,9 @@ pub fn decode_datagram_with(
 ) -> Vec<Inbound> {
     use mavlink::Message as _;
     let mut out = Vec::new();
-    let mut reader = mavlink::MavlinkReader::new(bytes);
+    // A read-ahead buffer of the datagram's size (raised to one maximum frame): the
+    // default capacity (16 KiB, zeroed) cost more than decoding a small datagram.
+    let mut reader = mavlink::MavlinkReader::with_capacity(bytes.len(), bytes);
     // Bounded: each successful read consumes at least one frame's bytes.
     for _ in 0..64 {
         let raw = match reader.read_any_raw_message::<MavMessage>() {
