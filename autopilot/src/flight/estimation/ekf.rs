@@ -125,7 +125,13 @@ impl Ekf {
 
     /// True when the state and covariance are finite.
     pub fn is_finite(&self) -> bool {
-        self.x.is_finite() && self.p.iter().all(|c| c.is_finite())
+        // Over the slice, without short-circuit: the compiler vectorises it.
+        self.x.is_finite()
+            && self
+                .p
+                .as_slice()
+                .iter()
+                .fold(true, |ok, c| ok & c.is_finite())
     }
 
     /// Propagate over `dt_s` with the specific force `accel_frd_m_s2` and rate
@@ -147,16 +153,8 @@ impl Ekf {
         let att = self.x.att * UnitQuaternion::from_scaled_axis(omega * dt_s);
         self.x.att = UnitQuaternion::new_normalize(att.into_inner());
 
-        let mut f = Cov::identity();
-        f.fixed_view_mut::<3, 3>(idx::ATT, idx::GYRO_BIAS)
-            .copy_from(&(-r * dt_s));
-        f.fixed_view_mut::<3, 3>(idx::VEL, idx::ATT)
-            .copy_from(&(-skew(&f_ned) * dt_s));
-        f.fixed_view_mut::<3, 3>(idx::VEL, idx::ACCEL_BIAS)
-            .copy_from(&(-r * dt_s));
-        f.fixed_view_mut::<3, 3>(idx::POS, idx::VEL)
-            .copy_from(&(Matrix3::identity() * dt_s));
-        self.p = f * self.p * f.transpose();
+        let f = Transition::new(&(-r * dt_s), &(-skew(&f_ned) * dt_s), dt_s);
+        self.p = f.propagate(&self.p);
         for i in 0..3 {
             self.p[(idx::ATT + i, idx::ATT + i)] += q.gyro * dt_s;
             self.p[(idx::VEL + i, idx::VEL + i)] += q.accel * dt_s;
@@ -182,7 +180,7 @@ impl Ekf {
         if !innovation.is_finite() || !variance.is_finite() || variance <= 0.0 {
             return Fusion::Rejected;
         }
-        let ph = self.p * h;
+        let ph = sparse_product(&self.p, h);
         let s = h.dot(&ph) + variance;
         if !s.is_finite() || s <= 0.0 {
             return Fusion::Rejected;
@@ -193,8 +191,18 @@ impl Ekf {
             }
         }
         let k = ph / s;
-        self.p -= k * ph.transpose();
-        self.condition();
+        // P − k·phᵀ, made symmetric: (a_ij + a_ji)/2, the upper triangle computed once (the
+        // same values as the full update followed by `condition`, in half the work).
+        for i in 0..N {
+            for j in i..N {
+                let a = self.p[(i, j)] - k[i] * ph[j];
+                let b = self.p[(j, i)] - k[j] * ph[i];
+                let v = (a + b) * 0.5;
+                self.p[(i, j)] = v;
+                self.p[(j, i)] = v;
+            }
+        }
+        self.clamp_diagonal();
         self.inject(&(k * innovation));
         Fusion::Accepted
     }
@@ -234,15 +242,125 @@ impl Ekf {
         self.x.baro_offset_m += dx[idx::BARO_OFFSET];
     }
 
-    /// Keep P symmetric with a positive diagonal.
+    /// Keep P symmetric with a positive diagonal (in place: (p_ij + p_ji)/2 on each pair;
+    /// the diagonal is unchanged by it).
     fn condition(&mut self) {
-        let pt = self.p.transpose();
-        self.p = (self.p + pt) * 0.5;
+        for i in 0..N {
+            for j in i + 1..N {
+                let v = (self.p[(i, j)] + self.p[(j, i)]) * 0.5;
+                self.p[(i, j)] = v;
+                self.p[(j, i)] = v;
+            }
+        }
+        self.clamp_diagonal();
+    }
+
+    fn clamp_diagonal(&mut self) {
         for i in 0..N {
             if self.p[(i, i)] < MIN_VARIANCE {
                 self.p[(i, i)] = MIN_VARIANCE;
             }
         }
+    }
+}
+
+/// P·h over the non-zero entries of h only, in ascending order (the terms a dense product
+/// adds are zeros): a measurement row has one to six non-zeros of 16.
+fn sparse_product(p: &Cov, h: &Row) -> Row {
+    let mut out = Row::zeros();
+    let mut first = true;
+    for (k, &hk) in h.iter().enumerate() {
+        if hk == 0.0 {
+            continue;
+        }
+        for i in 0..N {
+            let term = p[(i, k)] * hk;
+            out[i] = if first { term } else { out[i] + term };
+        }
+        first = false;
+    }
+    out
+}
+
+/// Most non-zero entries in a row of the transition matrix F.
+const MAX_ROW: usize = 7;
+
+/// The error-state transition F = I + blocks (δθ ← δb_g, δv ← δθ and δb_a, δp ← δv), kept
+/// as its rows' entries in ascending column order, so that F·P·Fᵀ costs about a tenth of
+/// two dense 16×16 products. Within the blocks every entry is kept (zeros included) and the
+/// sums run in the dense product's order, so the result is the dense one's.
+struct Transition {
+    /// (column, value) of each row's entries; `len[i]` of them are used.
+    rows: [[(usize, f64); MAX_ROW]; N],
+    len: [usize; N],
+}
+
+impl Transition {
+    /// F from −R·dt (`neg_r_dt`), −[f]×·dt (`neg_skew_dt`) and dt.
+    fn new(neg_r_dt: &Matrix3<f64>, neg_skew_dt: &Matrix3<f64>, dt_s: f64) -> Self {
+        let mut rows = [[(0usize, 0.0f64); MAX_ROW]; N];
+        let mut len = [0usize; N];
+        let mut push = |i: usize, k: usize, v: f64| {
+            if let (Some(row), Some(n)) = (rows.get_mut(i), len.get_mut(i)) {
+                if let Some(slot) = row.get_mut(*n) {
+                    *slot = (k, v);
+                    *n += 1;
+                }
+            }
+        };
+        let dt_block = Matrix3::<f64>::identity() * dt_s;
+        for i in 0..N {
+            let r = i % 3;
+            match i {
+                _ if (idx::ATT..idx::ATT + 3).contains(&i) => {
+                    push(i, i, 1.0);
+                    for c in 0..3 {
+                        push(i, idx::GYRO_BIAS + c, neg_r_dt[(r, c)]);
+                    }
+                }
+                _ if (idx::VEL..idx::VEL + 3).contains(&i) => {
+                    for c in 0..3 {
+                        push(i, idx::ATT + c, neg_skew_dt[(r, c)]);
+                    }
+                    push(i, i, 1.0);
+                    for c in 0..3 {
+                        push(i, idx::ACCEL_BIAS + c, neg_r_dt[(r, c)]);
+                    }
+                }
+                _ if (idx::POS..idx::POS + 3).contains(&i) => {
+                    for c in 0..3 {
+                        push(i, idx::VEL + c, dt_block[(r, c)]);
+                    }
+                    push(i, i, 1.0);
+                }
+                _ => push(i, i, 1.0),
+            }
+        }
+        Self { rows, len }
+    }
+
+    /// M·Fᵀ: column i is Σ over row i's entries (k, v) of v·M[:, k], in order (16-wide
+    /// column operations).
+    fn times_ft(&self, m: &Cov) -> Cov {
+        let mut out = Cov::zeros();
+        for (i, (row, &n)) in self.rows.iter().zip(&self.len).enumerate() {
+            let mut entries = row.iter().take(n);
+            let Some(&(k0, v0)) = entries.next() else {
+                continue;
+            };
+            let mut acc: Row = m.column(k0) * v0;
+            for &(k, v) in entries {
+                acc += m.column(k) * v;
+            }
+            out.set_column(i, &acc);
+        }
+        out
+    }
+
+    /// F·P·Fᵀ for a symmetric P: F·P = (P·Fᵀ)ᵀ, then (F·P)·Fᵀ.
+    fn propagate(&self, p: &Cov) -> Cov {
+        let fp = self.times_ft(p).transpose();
+        self.times_ft(&fp)
     }
 }
 
