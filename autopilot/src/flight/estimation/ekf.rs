@@ -191,18 +191,12 @@ impl Ekf {
             }
         }
         let k = ph / s;
-        // P − k·phᵀ, made symmetric: (a_ij + a_ji)/2, the upper triangle computed once (the
-        // same values as the full update followed by `condition`, in half the work).
-        for i in 0..N {
-            for j in i..N {
-                let a = self.p[(i, j)] - k[i] * ph[j];
-                let b = self.p[(j, i)] - k[j] * ph[i];
-                let v = (a + b) * 0.5;
-                self.p[(i, j)] = v;
-                self.p[(j, i)] = v;
-            }
+        // P − k·phᵀ a column at a time (16-wide), then made symmetric in place.
+        for (j, &phj) in ph.iter().enumerate() {
+            let mut col = self.p.column_mut(j);
+            col -= k * phj;
         }
-        self.clamp_diagonal();
+        self.condition();
         self.inject(&(k * innovation));
         Fusion::Accepted
     }
