@@ -18,6 +18,7 @@
 //! - [`bench`]: the lockstep real-time factor and the pacing error.
 
 pub mod bench;
+pub mod campaign;
 pub mod flight_log;
 pub mod fly;
 pub mod fly_mission;
@@ -32,3 +33,4 @@ pub mod report;
 pub mod scenario;
 pub mod scenarios;
 pub mod trace;
+pub mod tune;

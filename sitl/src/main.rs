@@ -67,6 +67,12 @@ enum Command {
     Fly(FlyArgs),
     /// Measure the two-process lockstep real-time factor and the pacing error.
     Bench(BenchArgs),
+    /// A robustness campaign: N in-process flights in parallel over drawn mass/inertia errors,
+    /// motor gains, winds and estimate errors; ISE/IAE distributions per law, plots, JSON.
+    Campaign(CampaignArgs),
+    /// Tune the APID learning rates and sliding constants (Nelder-Mead) against a campaign
+    /// cost; write the best set as an autopilot parameter file.
+    Tune(TuneArgs),
 }
 
 /// Flags shared by the two-process commands.
@@ -157,6 +163,34 @@ struct FlyArgs {
     /// Print the report of an orbit or square flight as one JSON object.
     #[arg(long)]
     json: bool,
+    /// Autopilot parameter file to fly with (e.g. the one `sitl tune` writes); a copy is
+    /// loaded, so the file itself is never rewritten.
+    #[arg(long, value_name = "FILE")]
+    params: Option<PathBuf>,
+}
+
+impl FlyArgs {
+    /// The pair's options, with a copy of `--params` in the output folder.
+    fn options(&self, cfg: &Path, default_speed: &str) -> Result<SitlOptions> {
+        let mut o = self.pair.options(cfg, None, default_speed)?;
+        if let Some(p) = &self.params {
+            if !p.is_file() {
+                bail!(UsageError(format!(
+                    "--params {}: no such file",
+                    p.display()
+                )));
+            }
+            std::fs::create_dir_all(&self.out)
+                .with_context(|| format!("cannot create {}", self.out.display()))?;
+            let copy = std::path::absolute(self.out.join("params-used.params"))
+                .unwrap_or(self.out.join("params-used.params"));
+            std::fs::copy(p, &copy)
+                .with_context(|| format!("cannot copy {} to {}", p.display(), copy.display()))?;
+            o.autopilot_args.push("--params".into());
+            o.autopilot_args.push(copy.display().to_string());
+        }
+        Ok(o)
+    }
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -255,7 +289,7 @@ fn up(cfg: &Path, args: &UpArgs) -> Result<()> {
 }
 
 fn fly_scenario(cfg: &Path, args: &FlyArgs, s: sitl::scenario::Scenario) -> Result<()> {
-    let o = args.pair.options(cfg, None, "max")?;
+    let o = args.options(cfg, "max")?;
     let stack = autopilot::flight::stack::StackConfig::load(&cfg.join("autopilot/mambo.toml"))?;
     let out = args.out.join(s.name());
     let r = sitl::fly_mission::fly_mission(s, o, &stack.home, &out, 300.0)?;
@@ -323,7 +357,7 @@ fn fly(cfg: &Path, args: &FlyArgs) -> Result<()> {
     }
     // 20x real time by default: the hover is timed by the ground station, which sees simulated
     // time only at the telemetry's wall-clock rates (at --speed max, every few seconds).
-    let o = args.pair.options(cfg, None, "20")?;
+    let o = args.options(cfg, "20")?;
     let plan = HoverPlan {
         altitude_m: args.altitude,
         hold_s: args.hold,
@@ -394,6 +428,376 @@ fn bench_cmd(cfg: &Path, args: &BenchArgs) -> Result<()> {
             (paced.wall_s / paced.sim_s - 1.0) * 100.0,
             (paced.wall_s - paced.sim_s) * 1e3
         );
+    }
+    Ok(())
+}
+
+#[derive(clap::Args, Debug)]
+struct CampaignArgs {
+    /// Number of flights (flight i is flown by the i-th law of --controllers, cyclically, on
+    /// draw i / (number of laws)).
+    #[arg(long, default_value_t = 1000)]
+    flights: usize,
+    /// Campaign seed: every draw and every flight's random streams derive from it.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// The laws, comma-separated.
+    #[arg(long, default_value = "apid,sta,tanh", value_delimiter = ',')]
+    controllers: Vec<ControllerKind>,
+    /// Mass and inertia error levels as fractions (0.5 = ±50 %), cycled over the draws.
+    #[arg(long, default_value = "0.5,1.0", value_delimiter = ',')]
+    levels: Vec<f64>,
+    /// Motor gain spread: each motor's gain is uniform in [1 - s, 1 + s] (0: off, so that
+    /// the default campaign isolates the mass and inertia error).
+    #[arg(long, default_value_t = 0.0)]
+    motor_spread: f64,
+    /// Winds drawn from: none, dryden, gust (comma-separated).
+    #[arg(long, default_value = "none,dryden,gust", value_delimiter = ',')]
+    winds: Vec<sitl::campaign::draw::WindChoice>,
+    /// Estimate-error levels drawn from (0 = the truth, 1 = about the SITL EKF's hover error).
+    #[arg(long, default_value = "0,1,2", value_delimiter = ',')]
+    noise_levels: Vec<f64>,
+    /// Add the scenario's Section 4.2 perturbation (pulses, attitude noise) to every flight.
+    #[arg(long)]
+    paper_perturbation: bool,
+    /// Scenario file, or a name under <config>/scenarios/.
+    #[arg(long, default_value = "paper-circle")]
+    scenario: String,
+    /// Which plant is the truth.
+    #[arg(long, value_enum, default_value = "mambo")]
+    plant: PlantArg,
+    /// Parameter set: a name under <config>/controllers/ or a path.
+    #[arg(long, default_value = "table4")]
+    params: String,
+    /// Simulated length of each flight, s (default: the scenario's).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Fly only shard k of n (the flights with index % n == k - 1); merge with --merge.
+    #[arg(long)]
+    shard: Option<sitl::campaign::Shard>,
+    /// Merge these shard files (flights-K-of-N.json) into the summary instead of flying.
+    #[arg(long, value_name = "FILE", num_args = 1..)]
+    merge: Vec<PathBuf>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Output folder: flights JSON, summary.json, figures.
+    #[arg(long, default_value = "out/campaign")]
+    out: PathBuf,
+    /// Print the summary as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+    /// Skip the figures.
+    #[arg(long)]
+    no_plots: bool,
+}
+
+#[derive(clap::Args, Debug)]
+struct TuneArgs {
+    /// The starting parameter set: a name under <config>/controllers/ or a path.
+    #[arg(long, default_value = "table4")]
+    params: String,
+    /// Scenario file, or a name under <config>/scenarios/.
+    #[arg(long, default_value = "paper-circle")]
+    scenario: String,
+    /// Which plant is the truth.
+    #[arg(long, value_enum, default_value = "mambo")]
+    plant: PlantArg,
+    /// Seed of the training campaign.
+    #[arg(long, default_value_t = 1)]
+    train_seed: u64,
+    /// Flights of the training campaign (each cost evaluation flies them all).
+    #[arg(long, default_value_t = 12)]
+    train_flights: usize,
+    /// Seed of the held-out campaign the result is judged on.
+    #[arg(long, default_value_t = 1001)]
+    held_out_seed: u64,
+    /// Flights of the held-out campaign.
+    #[arg(long, default_value_t = 48)]
+    held_out_flights: usize,
+    /// Nelder-Mead iterations at most.
+    #[arg(long, default_value_t = 60)]
+    iterations: u64,
+    /// Mass and inertia error levels of the draws (fractions).
+    #[arg(long, default_value = "0.25", value_delimiter = ',')]
+    levels: Vec<f64>,
+    /// Motor gain spread of the draws.
+    #[arg(long, default_value_t = 0.0)]
+    motor_spread: f64,
+    /// Winds of the draws.
+    #[arg(long, default_value = "none,dryden", value_delimiter = ',')]
+    winds: Vec<sitl::campaign::draw::WindChoice>,
+    /// Estimate-error levels of the draws.
+    #[arg(long, default_value = "0,1", value_delimiter = ',')]
+    noise_levels: Vec<f64>,
+    /// Fly without the scenario's Section 4.2 perturbation (it is on by default).
+    #[arg(long)]
+    no_paper_perturbation: bool,
+    /// Simulated length of each flight, s (default: the scenario's).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Output folder: apid-tuned.params (autopilot --params), apid-tuned.toml (sitl --params),
+    /// tune.json.
+    #[arg(long, default_value = "out/tune")]
+    out: PathBuf,
+}
+
+fn tune_cmd(cfg: &Path, args: &TuneArgs) -> Result<()> {
+    use sitl::campaign::{CampaignSpec, draw::DrawRanges};
+    use sitl::tune;
+    let scenario =
+        sitl::scenarios::Scenario::load(&resolve(&cfg.join("scenarios"), &args.scenario))?;
+    let spec = |seed: u64, flights: usize| CampaignSpec {
+        seed,
+        flights,
+        controllers: vec![ControllerKind::Apid],
+        ranges: DrawRanges {
+            mass_inertia_levels: args.levels.clone(),
+            motor_spread: args.motor_spread,
+            winds: args.winds.clone(),
+            noise_levels: args.noise_levels.clone(),
+        },
+        paper_perturbation: !args.no_paper_perturbation,
+        scenario: args.scenario.clone(),
+        plant: match args.plant {
+            PlantArg::Paper => "paper",
+            PlantArg::Mambo => "mambo",
+        }
+        .into(),
+        params: args.params.clone(),
+        duration_s: args.duration.unwrap_or(scenario.duration_s),
+    };
+    let train = load_campaign(cfg, spec(args.train_seed, args.train_flights))?;
+    let held_out = load_campaign(cfg, spec(args.held_out_seed, args.held_out_flights))?;
+    if args.iterations == 0 {
+        bail!(UsageError("--iterations must be at least 1".into()));
+    }
+    let base = train.experiment.controllers;
+    let t = std::time::Instant::now();
+    let r = tune::tune(&train, &base, args.iterations)?;
+    let wall = t.elapsed().as_secs_f64();
+    let held_start = tune::cost(&held_out, &base);
+    let held_best = tune::cost(&held_out, &r.best);
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    // The autopilot's parameter file: its default configuration with the APID law and the
+    // tuned set, read back to check that the autopilot accepts every value.
+    let mut stack =
+        autopilot::flight::stack::StackConfig::load(&cfg.join("autopilot").join("mambo.toml"))?;
+    stack.controller = ControllerKind::Apid;
+    stack.controller_config = r.best;
+    let params_file = args.out.join("apid-tuned.params");
+    autopilot::params::file::save(&params_file, &stack)?;
+    let mut check =
+        autopilot::flight::stack::StackConfig::load(&cfg.join("autopilot").join("mambo.toml"))?;
+    autopilot::params::file::load(&params_file, &mut check)?;
+    if autopilot::params::file::render(&check) != autopilot::params::file::render(&stack) {
+        bail!(
+            "{} does not read back as the tuned set",
+            params_file.display()
+        );
+    }
+    let toml_file = args.out.join("apid-tuned.toml");
+    let text = toml::to_string(&r.best).context("cannot write the parameter set as TOML")?;
+    std::fs::write(
+        &toml_file,
+        format!(
+            "# APID set tuned by `sitl tune` from {} (Nelder-Mead, {} iterations).\n{text}",
+            args.params, r.iterations
+        ),
+    )
+    .with_context(|| format!("cannot write {}", toml_file.display()))?;
+    let report = serde_json::json!({
+        "start": args.params,
+        "coordinates": tune::COORDINATES,
+        "theta_log2": r.theta,
+        "multipliers": r.theta.iter().map(|t| 2f64.powf(*t)).collect::<Vec<_>>(),
+        "train": {"seed": args.train_seed, "flights": args.train_flights,
+                  "start_cost": r.start_cost, "best_cost": r.best_cost},
+        "held_out": {"seed": args.held_out_seed, "flights": args.held_out_flights,
+                     "start_cost": held_start, "best_cost": held_best},
+        "iterations": r.iterations,
+        "evaluations": r.evaluations,
+        "wall_s": wall,
+    });
+    let json_file = args.out.join("tune.json");
+    sitl::campaign::write_json(&json_file, &report)
+        .with_context(|| format!("cannot write {}", json_file.display()))?;
+    println!(
+        "tuned APID from {} in {} iterations ({} cost evaluations, {wall:.1} s wall)",
+        args.params, r.iterations, r.evaluations
+    );
+    println!(
+        "  cost = mean ISE x+y+z of the paper circle per flight (m^2 s; diverged = {})",
+        tune::DIVERGED_COST
+    );
+    println!(
+        "  training campaign (seed {}, {} flights): {:.4} -> {:.4} ({:+.1} %)",
+        args.train_seed,
+        args.train_flights,
+        r.start_cost,
+        r.best_cost,
+        (r.best_cost / r.start_cost - 1.0) * 100.0
+    );
+    println!(
+        "  held-out campaign (seed {}, {} flights): {:.4} -> {:.4} ({:+.1} %)",
+        args.held_out_seed,
+        args.held_out_flights,
+        held_start,
+        held_best,
+        (held_best / held_start - 1.0) * 100.0
+    );
+    let mults: Vec<String> = tune::COORDINATES
+        .iter()
+        .zip(&r.theta)
+        .map(|(n, t)| format!("{n} x{:.3}", 2f64.powf(*t)))
+        .collect();
+    println!("  multipliers: {}", mults.join(", "));
+    for f in [&params_file, &toml_file, &json_file] {
+        println!("  wrote {}", f.display());
+    }
+    Ok(())
+}
+
+/// The campaign `spec` flies, with its scenario, plant and parameter set from `cfg`.
+fn load_campaign(
+    cfg: &Path,
+    spec: sitl::campaign::CampaignSpec,
+) -> Result<sitl::campaign::Campaign> {
+    let plant = match spec.plant.as_str() {
+        "paper" => PlantChoice::Paper,
+        "mambo" => PlantChoice::Mambo,
+        other => bail!(UsageError(format!("unknown plant `{other}`"))),
+    };
+    let exp = Experiment::load(
+        cfg,
+        plant,
+        &resolve(&cfg.join("scenarios"), &spec.scenario),
+        &resolve(&cfg.join("controllers"), &spec.params),
+    )?;
+    let world: simulator::world::WorldFile =
+        config_loader::load_toml(&cfg.join("world").join("mambo.toml"))?;
+    sitl::campaign::Campaign::new(spec, exp, world.wind)
+        .map_err(|e| UsageError(e.to_string()).into())
+}
+
+fn campaign_cmd(cfg: &Path, args: &CampaignArgs) -> Result<()> {
+    use sitl::campaign::{self, CampaignSpec, FlightsFile, Shard, draw::DrawRanges};
+    let mut merged = None;
+    if !args.merge.is_empty() {
+        let mut files = Vec::new();
+        for p in &args.merge {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read {}", p.display()))?;
+            let f: FlightsFile = serde_json::from_str(&text).map_err(|e| {
+                UsageError(format!("{}: not a campaign flights file: {e}", p.display()))
+            })?;
+            files.push(f);
+        }
+        merged = Some(campaign::merge(files).map_err(|e| UsageError(e.to_string()))?);
+    }
+    let spec = match &merged {
+        // The merged files say what was flown (the figures fly its worst flights again).
+        Some(m) => m.campaign.clone(),
+        None => {
+            let scenario_path = resolve(&cfg.join("scenarios"), &args.scenario);
+            let scenario = sitl::scenarios::Scenario::load(&scenario_path)?;
+            CampaignSpec {
+                seed: args.seed,
+                flights: args.flights,
+                controllers: args.controllers.clone(),
+                ranges: DrawRanges {
+                    mass_inertia_levels: args.levels.clone(),
+                    motor_spread: args.motor_spread,
+                    winds: args.winds.clone(),
+                    noise_levels: args.noise_levels.clone(),
+                },
+                paper_perturbation: args.paper_perturbation,
+                // As given (a name under <config>, or a path), so shards flown on other
+                // machines compare equal.
+                scenario: args.scenario.clone(),
+                plant: match args.plant {
+                    PlantArg::Paper => "paper",
+                    PlantArg::Mambo => "mambo",
+                }
+                .into(),
+                params: args.params.clone(),
+                duration_s: args.duration.unwrap_or(scenario.duration_s),
+            }
+        }
+    };
+    let c = load_campaign(cfg, spec)?;
+    if let Some(n) = args.threads {
+        if n == 0 {
+            bail!(UsageError("--threads must be at least 1".into()));
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .context("starting the worker threads")?;
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let whole: FlightsFile = if let Some(m) = merged {
+        m
+    } else {
+        let shard = args.shard.unwrap_or(Shard::ALL);
+        let count = (0..c.spec.flights).filter(|&i| shard.holds(i)).count();
+        let bar = indicatif::ProgressBar::new(count as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{prefix} [{bar:40}] {pos}/{len} flights, {per_sec}, eta {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        bar.set_prefix("campaign");
+        let t = std::time::Instant::now();
+        let file = c.run(shard, || bar.inc(1));
+        bar.finish_and_clear();
+        let wall = t.elapsed().as_secs_f64();
+        eprintln!(
+            "campaign: {count} flights of {:.0} s in {wall:.1} s wall on {} threads: {:.1} flights/s, {:.0}x real time in all",
+            c.spec.duration_s,
+            rayon::current_num_threads(),
+            count as f64 / wall,
+            file.flights.iter().map(|f| f.t_end_s).sum::<f64>() / wall
+        );
+        if shard != Shard::ALL {
+            let p = args
+                .out
+                .join(format!("flights-{}-of-{}.json", shard.k, shard.n));
+            campaign::write_json(&p, &file)
+                .with_context(|| format!("cannot write {}", p.display()))?;
+            println!(
+                "shard {}/{}: {} flights written to {}; merge all shards with --merge",
+                shard.k,
+                shard.n,
+                file.flights.len(),
+                p.display()
+            );
+            return Ok(());
+        }
+        file
+    };
+    let p = args.out.join("flights.json");
+    campaign::write_json(&p, &whole).with_context(|| format!("cannot write {}", p.display()))?;
+    let summary = campaign::summarise(&whole);
+    let sp = args.out.join("summary.json");
+    campaign::write_json(&sp, &summary)
+        .with_context(|| format!("cannot write {}", sp.display()))?;
+    let mut files = vec![p, sp];
+    if !args.no_plots {
+        files.extend(campaign::plots::write_figures(&args.out, &c, &summary)?);
+    }
+    let mut stdout = std::io::stdout().lock();
+    if args.json {
+        serde_json::to_writer(&mut stdout, &summary).context("cannot write JSON")?;
+        writeln!(stdout)?;
+    } else {
+        write!(stdout, "{}", campaign::format_summary(&summary))?;
+        for f in files {
+            writeln!(stdout, "wrote {}", f.display())?;
+        }
     }
     Ok(())
 }
@@ -674,6 +1078,8 @@ fn main() -> ExitCode {
         Command::Up(args) => up(&cfg, args),
         Command::Fly(args) => fly(&cfg, args),
         Command::Bench(args) => bench_cmd(&cfg, args),
+        Command::Campaign(args) => campaign_cmd(&cfg, args),
+        Command::Tune(args) => tune_cmd(&cfg, args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

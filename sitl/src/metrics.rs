@@ -1,10 +1,10 @@
 //! Performance indices of a run: ISE and IAE per axis (the paper's Table 2 and Table 5),
 //! chatter as the total variation of each input, and the RMS position error over a window.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// One value per tracked axis: x, y, z (NED, m) and roll, pitch, yaw (rad).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct AxisValues {
     /// North position.
     pub x: f64,

@@ -46,8 +46,8 @@ const OTHER_COLOURS: [RGBColor; 5] = [
     RGBColor(23, 190, 207),
 ];
 
-type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
-type DrawError = DrawingAreaErrorKind<std::io::Error>;
+pub(crate) type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
+pub(crate) type DrawError = DrawingAreaErrorKind<std::io::Error>;
 
 /// Writes the SVG figures for `runs` into the existing folder `dir` and returns the paths of
 /// the files written, in the order written.
@@ -139,15 +139,21 @@ fn with_colours<'r>(group: &[&'r RunTrace]) -> Vec<(&'r RunTrace, RGBColor)> {
     group
         .iter()
         .map(|&run| {
-            let colour = match run.controller.as_str() {
-                "sta" => RGBColor(31, 119, 180),
-                "tanh" => RGBColor(44, 160, 44),
-                "apid" => RGBColor(214, 39, 40),
-                _ => others.next().copied().unwrap_or(REFERENCE_COLOUR),
-            };
+            let colour = law_colour(&run.controller)
+                .unwrap_or_else(|| others.next().copied().unwrap_or(REFERENCE_COLOUR));
             (run, colour)
         })
         .collect()
+}
+
+/// The fixed colour of the paper's three laws: sta blue, tanh green, apid red.
+pub(crate) fn law_colour(name: &str) -> Option<RGBColor> {
+    match name {
+        "sta" => Some(RGBColor(31, 119, 180)),
+        "tanh" => Some(RGBColor(44, 160, 44)),
+        "apid" => Some(RGBColor(214, 39, 40)),
+        _ => None,
+    }
 }
 
 /// `name` with everything but ASCII letters, digits, `-` and `_` replaced by `_`.
@@ -164,7 +170,7 @@ fn file_safe(name: &str) -> String {
 }
 
 /// Renders a figure into memory with `draw`, then writes it to `path`.
-fn write_svg(
+pub(crate) fn write_svg(
     path: &Path,
     size: (u32, u32),
     draw: impl FnOnce(&Area<'_>) -> Result<(), DrawError>,

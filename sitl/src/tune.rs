@@ -1,0 +1,210 @@
+//! `sitl tune`: search the APID learning rates (βp, βi, βd) and sliding constants (k1, k2) —
+//! which the paper says "can be adjusted manually or with the optimization method" — with
+//! argmin's Nelder–Mead against a campaign-based cost, starting from a parameter set (the
+//! paper's Table 4 by default).
+//!
+//! The search has 8 coordinates, base-2 logarithms of multipliers: one for the three β and
+//! one for (k1, k2) of each channel group {x and y, z, roll and pitch, yaw}. The cost of a set
+//! is the mean, over the flights of a training campaign (APID only), of the paper-circle's
+//! ISE x + y + z (Table 2's index); a flight that diverges costs [`DIVERGED_COST`]. The best
+//! set is then flown on a held-out campaign (another seed), beside the starting set.
+
+use argmin::core::{CostFunction, Error as ArgminError, Executor, State};
+use argmin::solver::neldermead::NelderMead;
+use autopilot::ControllerConfig;
+use autopilot::flight::control::apid::ApidChannelParams;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::campaign::Campaign;
+
+/// The cost of a flight that diverged, m² s (a circle flown from the ground costs about 1).
+pub const DIVERGED_COST: f64 = 1000.0;
+
+/// Coordinates, each the base-2 logarithm of a multiplier, are kept within ±this (a factor
+/// of 16 either way).
+pub const MAX_LOG2: f64 = 4.0;
+
+/// Names of the 8 coordinates.
+pub const COORDINATES: [&str; 8] = [
+    "xy_beta", "xy_k", "z_beta", "z_k", "rp_beta", "rp_k", "yaw_beta", "yaw_k",
+];
+
+/// Why tuning failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TuneError {
+    /// The optimiser failed.
+    #[error("optimiser: {0}")]
+    Optimiser(String),
+}
+
+/// The parameter set `base` with the multipliers 2^θ applied.
+pub fn apply(base: &ControllerConfig, theta: &[f64]) -> ControllerConfig {
+    let mut c = *base;
+    let m = |i: usize| {
+        2f64.powf(
+            theta
+                .get(i)
+                .copied()
+                .unwrap_or(0.0)
+                .clamp(-MAX_LOG2, MAX_LOG2),
+        )
+    };
+    let scale = |ch: &mut ApidChannelParams, beta: f64, k: f64| {
+        ch.beta_p *= beta;
+        ch.beta_i *= beta;
+        ch.beta_d *= beta;
+        ch.k1 *= k;
+        ch.k2 *= k;
+    };
+    let ch = &mut c.apid.channels;
+    scale(&mut ch.x, m(0), m(1));
+    scale(&mut ch.y, m(0), m(1));
+    scale(&mut ch.z, m(2), m(3));
+    scale(&mut ch.roll, m(4), m(5));
+    scale(&mut ch.pitch, m(4), m(5));
+    scale(&mut ch.yaw, m(6), m(7));
+    c
+}
+
+/// The cost of the set `params` over every flight of `campaign` (its flights in parallel).
+pub fn cost(campaign: &Campaign, params: &ControllerConfig) -> f64 {
+    let n = campaign.spec.flights;
+    let total: f64 = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let (r, _) = campaign.fly_with(i, params, false);
+            if r.diverged || !r.ise_pos.is_finite() {
+                DIVERGED_COST
+            } else {
+                r.ise_pos
+            }
+        })
+        .sum();
+    total / n.max(1) as f64
+}
+
+struct Problem<'a> {
+    campaign: &'a Campaign,
+    base: ControllerConfig,
+    evaluations: AtomicU64,
+}
+
+impl CostFunction for Problem<'_> {
+    type Param = Vec<f64>;
+    type Output = f64;
+
+    fn cost(&self, theta: &Self::Param) -> Result<f64, ArgminError> {
+        // Outside the box the set is not evaluated: a wall the simplex turns back from.
+        self.evaluations.fetch_add(1, Ordering::Relaxed);
+        if theta.iter().any(|t| !t.is_finite() || t.abs() > MAX_LOG2) {
+            return Ok(DIVERGED_COST * 10.0);
+        }
+        Ok(cost(self.campaign, &apply(&self.base, theta)))
+    }
+}
+
+/// What a search found.
+#[derive(Debug, Clone, Serialize)]
+pub struct TuneResult {
+    /// The best coordinates (log2 multipliers), in [`COORDINATES`] order.
+    pub theta: Vec<f64>,
+    /// The starting set's cost on the training campaign.
+    pub start_cost: f64,
+    /// The best set's cost on the training campaign.
+    pub best_cost: f64,
+    /// Nelder–Mead iterations run.
+    pub iterations: u64,
+    /// Cost evaluations (each a training campaign).
+    pub evaluations: u64,
+    /// The best set.
+    #[serde(skip)]
+    pub best: ControllerConfig,
+}
+
+/// Search from `base` on the training campaign `train` for at most `max_iters` iterations.
+pub fn tune(
+    train: &Campaign,
+    base: &ControllerConfig,
+    max_iters: u64,
+) -> Result<TuneResult, TuneError> {
+    let start_cost = cost(train, base);
+    let dims = COORDINATES.len();
+    // The start and one vertex a factor of 2 up along each coordinate.
+    let mut simplex = vec![vec![0.0; dims]];
+    for i in 0..dims {
+        let mut v = vec![0.0; dims];
+        v[i] = 1.0;
+        simplex.push(v);
+    }
+    let solver = NelderMead::new(simplex)
+        .with_sd_tolerance(1e-4)
+        .map_err(|e| TuneError::Optimiser(e.to_string()))?;
+    let problem = Problem {
+        campaign: train,
+        base: *base,
+        evaluations: AtomicU64::new(0),
+    };
+
+    let res = Executor::new(problem, solver)
+        .configure(|s| s.max_iters(max_iters))
+        .run()
+        .map_err(|e| TuneError::Optimiser(e.to_string()))?;
+    let state = res.state();
+    let theta = state
+        .get_best_param()
+        .cloned()
+        .unwrap_or_else(|| vec![0.0; dims]);
+    let best_cost = state.get_best_cost();
+    let evaluations = res
+        .problem
+        .problem
+        .as_ref()
+        .map_or(0, |p| p.evaluations.load(Ordering::Relaxed));
+    // Never worse than the start: Nelder–Mead keeps the best vertex, and the start is one.
+    let (theta, best_cost) = if best_cost <= start_cost {
+        (theta, best_cost)
+    } else {
+        (vec![0.0; dims], start_cost)
+    };
+    Ok(TuneResult {
+        best: apply(base, &theta),
+        theta,
+        start_cost,
+        best_cost,
+        iterations: state.get_iter(),
+        evaluations,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn table4() -> ControllerConfig {
+        let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../config/controllers/table4.toml");
+        ControllerConfig::load(&p).unwrap()
+    }
+
+    #[test]
+    fn multipliers_scale_the_learning_rates_and_sliding_constants_of_their_group_only() {
+        let base = table4();
+        let t = apply(&base, &[1.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 2.0]);
+        let (b, c) = (&base.apid.channels, &t.apid.channels);
+        assert_eq!(c.x.beta_p, 2.0 * b.x.beta_p);
+        assert_eq!(c.y.beta_d, 2.0 * b.y.beta_d);
+        assert_eq!(c.x.k1, b.x.k1);
+        assert_eq!(c.z.k2, 0.5 * b.z.k2);
+        assert_eq!(c.z.beta_i, b.z.beta_i);
+        assert_eq!(c.yaw.k1, 4.0 * b.yaw.k1);
+        assert_eq!(c.roll, b.roll);
+        assert_eq!(c.x.eta_r, b.x.eta_r);
+        assert_eq!(t.sta, base.sta);
+        // Clamped to the box.
+        let big = apply(&base, &[100.0]);
+        assert_eq!(big.apid.channels.x.beta_p, 16.0 * b.x.beta_p);
+    }
+}
