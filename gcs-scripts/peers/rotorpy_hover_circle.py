@@ -23,8 +23,10 @@ Only Environment.run is timed (time.perf_counter; also time.process_time as cpu_
 busy machine inflates less), not the import nor the set-up.
 
 Usage: rotorpy_hover_circle.py [--duration 60] [--t-step 0.005] [--ramp 1.0] [--json]
-Exit status: 0 on success, 2 on bad input, 1 if the flight failed (RotorPy's exit status or
-a non-finite state).
+                               [--max-error 0.25] [--airframe config/airframes/mambo.toml]
+Exit status: 0 on success, 2 on bad input, 1 if the flight failed (RotorPy stopped it, the
+state went non-finite, or the tracking error passed --max-error); the report is printed
+either way.
 """
 
 from __future__ import annotations
@@ -251,6 +253,8 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument(
         "--ramp", type=float, default=1.0, help="angular-speed ramp at t = 10 s, s (0 = jump)"
     )
+    p.add_argument("--max-error", type=float, default=0.25,
+                   help="a tracking error above this (m) fails the run (exit 1; default 0.25)")
     p.add_argument("--airframe", type=Path, default=DEFAULT_AIRFRAME, help="airframe TOML")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     return p.parse_args(argv)
@@ -265,6 +269,8 @@ def validate(args: argparse.Namespace) -> None:
         raise InputError(f"--t-step ({args.t_step}) is longer than --duration ({args.duration})")
     if not math.isfinite(args.ramp) or not 0.0 <= args.ramp <= 5.0:
         raise InputError(f"--ramp must be in [0, 5] s, got {args.ramp}")
+    if not args.max_error > 0.0:
+        raise InputError(f"--max-error must be > 0 m, got {args.max_error}")
 
 
 def load_airframe(path: Path) -> dict:
@@ -293,8 +299,8 @@ def load_airframe(path: Path) -> dict:
     return airframe
 
 
-def run(args: argparse.Namespace) -> tuple[dict, bool]:
-    """Fly the scenario; the report dict and whether the flight finished cleanly."""
+def run(args: argparse.Namespace) -> tuple[dict, list[str]]:
+    """Fly the scenario; the report dict and what went wrong (empty: a clean flight)."""
     import numpy as np
     import rotorpy
     from rotorpy.simulate import ExitStatus
@@ -314,7 +320,15 @@ def run(args: argparse.Namespace) -> tuple[dict, bool]:
     rms, peak, n = tracking_errors(result, circle_from, sim_s)
     hover_rms, hover_peak, _ = tracking_errors(result, 0.0, min(HOVER_UNTIL_S, sim_s))
     finite = bool(np.all(np.isfinite(result["state"]["x"])))
-    ok = finite and result["exit"] in (ExitStatus.TIMEOUT, ExitStatus.COMPLETE)
+    worst = max(peak, hover_peak)
+    problems = []
+    if not finite:
+        problems.append("the state went non-finite")
+    if result["exit"] not in (ExitStatus.TIMEOUT, ExitStatus.COMPLETE):
+        problems.append(f"RotorPy stopped it: {result['exit'].value}")
+    if not worst <= args.max_error:
+        problems.append(f"it lost the reference: {worst:.3f} m off (limit --max-error "
+                        f"{args.max_error} m)")
     report = {
         "peer": "rotorpy",
         "rotorpy_version": getattr(rotorpy, "__version__", None) or _dist_version("rotorpy"),
@@ -335,7 +349,7 @@ def run(args: argparse.Namespace) -> tuple[dict, bool]:
         "hover_rms_error_m": hover_rms,
         "exit_status": result["exit"].name if result["exit"] is not None else None,
     }
-    return report, ok
+    return report, problems
 
 
 def _dist_version(name: str) -> str | None:
@@ -357,7 +371,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"rotorpy_hover_circle: rotorpy is not installed ({e}); "
                   "pip install -r gcs-scripts/requirements.txt", file=sys.stderr)
             return 2
-        report, ok = run(args)
+        report, problems = run(args)
     except InputError as e:
         print(f"rotorpy_hover_circle: {e}", file=sys.stderr)
         return 2
@@ -371,9 +385,8 @@ def main(argv: list[str] | None = None) -> int:
             f"t = {report['tracking_from_s']:g} s rms {report['rms_tracking_error_m'] * 100:.2f} cm, "
             f"max {report['max_tracking_error_m'] * 100:.2f} cm; exit {report['exit_status']}"
         )
-    if not ok:
-        print(f"rotorpy_hover_circle: the flight did not finish cleanly "
-              f"(exit {report['exit_status']})", file=sys.stderr)
+    if problems:
+        print("rotorpy_hover_circle: the flight failed: " + "; ".join(problems), file=sys.stderr)
         return 1
     return 0
 

@@ -99,6 +99,7 @@ def test_hover_then_circle_reports_its_timing_and_tracks_within_centimetres():
     (["--t-step", "-0.005"], "--t-step"),
     (["--duration", "0.001", "--t-step", "0.005"], "--t-step"),
     (["--ramp", "9"], "--ramp"),
+    (["--max-error", "0"], "--max-error"),
     (["--airframe", "/nonexistent/mambo.toml"], "cannot read airframe"),
 ])
 def test_bad_input_exits_2_naming_it(args, word, capsys):
@@ -115,3 +116,17 @@ def test_an_airframe_without_a_motor_lag_is_refused(tmp_path, capsys):
     path.write_text(text)
     assert peer.main(["--airframe", str(path)]) == 2
     assert "motor_time_constant_s must be > 0" in capsys.readouterr().err
+
+
+def test_a_vehicle_that_cannot_lift_itself_fails_the_run_with_its_report(tmp_path, capsys):
+    # A fifth of the full-throttle command: 0.26 N of thrust at most for a 0.62 N weight.
+    text = open(peer.DEFAULT_AIRFRAME).read().replace("command_max = 500.0", "command_max = 100.0")
+    path = tmp_path / "weak.toml"
+    path.write_text(text)
+    assert peer.main(["--airframe", str(path), "--duration", "1", "--json"]) == 1
+    out, err = capsys.readouterr()
+    report = json.loads(out)
+    # It falls at up to 5.7 m/s^2 (the rotors spin down from hover speed with tau = 0.02 s):
+    # 2.7 m in 1 s, far past the 0.25 m limit.
+    assert 2.5 < report["hover_max_error_m"] < 2.85
+    assert "lost the reference" in err and "--max-error 0.25" in err
