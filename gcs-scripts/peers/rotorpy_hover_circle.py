@@ -290,7 +290,8 @@ def load_airframe(path: Path) -> dict:
     }
     for table, keys in needed.items():
         for key in keys:
-            value = airframe.get(table, {}).get(key)
+            section = airframe.get(table)
+            value = section.get(key) if isinstance(section, dict) else None
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise InputError(f"airframe {path}: {table}.{key} missing or not a number >= 0")
     if airframe["rotors"]["motor_time_constant_s"] <= 0:
