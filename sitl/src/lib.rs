@@ -16,6 +16,7 @@
 //!   process, for determinism checks and fast runs.
 //! - [`scenario`]: the paper's §4.3 orbit and square as MAVLink missions.
 //! - [`bench`]: the lockstep real-time factor and the pacing error.
+//! - [`multi`]: `sitl up --vehicles N`, N pairs with PX4's multi-vehicle instance offsets.
 
 pub mod bench;
 pub mod flight_log;
@@ -26,6 +27,7 @@ pub mod harness;
 pub mod inprocess;
 pub mod launcher;
 pub mod metrics;
+pub mod multi;
 pub mod paper;
 pub mod paths;
 pub mod report;

@@ -2,7 +2,8 @@
 //!
 //! - `sitl paper`: reproduce the paper's §4.1/4.2 circle experiment (table, CSV, figures, JSON).
 //! - `sitl run`: fly any scenario file with one or all laws and print its indices.
-//! - `sitl up`: start the simulator and the autopilot (two processes, lockstep) until Ctrl-C.
+//! - `sitl up`: start the simulator and the autopilot (two processes, lockstep) until Ctrl-C;
+//!   `--vehicles N` starts N such pairs (`sitl::multi`).
 //! - `sitl fly hover`: start both, and over MAVLink take off to 1 m, hold, land; print the
 //!   altitude error, the estimator error and the real-time factor.
 //! - `sitl bench`: the lockstep real-time factor at `--speed max` and the pacing error at 1x.
@@ -16,7 +17,7 @@ use autopilot::ControllerKind;
 use clap::{Parser, Subcommand, ValueEnum};
 use simulator::environment::perturbation::NoiseSpread;
 use sitl::fly::{self, HoverPlan};
-use sitl::launcher::{self, Sitl, SitlOptions, Speed};
+use sitl::launcher::{self, SitlOptions, Speed};
 use sitl::paper::{Experiment, PlantChoice, format_table, json_report};
 use sitl::paths::config_dir;
 use sitl::report::{csv, plots};
@@ -136,6 +137,11 @@ struct UpArgs {
     /// Stop both after this many simulated seconds.
     #[arg(long)]
     duration: Option<f64>,
+    /// Start this many simulator/autopilot pairs: vehicle j is instance --instance + j
+    /// (system id 1+i, PX4's ports) with seed --seed + j, and `--params F` becomes
+    /// F's `<stem>-<instance>.<ext>` for each when N > 1.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    vehicles: u16,
 }
 
 #[derive(clap::Args, Debug)]
@@ -193,15 +199,13 @@ fn up(cfg: &Path, args: &UpArgs) -> Result<()> {
     let mut o = args.pair.options(cfg, Some(0), "1")?;
     o.show_output = true;
     o.gcs_remote = args.gcs_remote;
-    if let Some(p) = &args.params {
-        o.autopilot_args.push("--params".into());
-        o.autopilot_args.push(
-            std::path::absolute(p)
-                .unwrap_or(p.clone())
-                .display()
-                .to_string(),
-        );
-    }
+    // Checked before anything starts: one instance, seed and parameter file per vehicle.
+    let params = args
+        .params
+        .as_ref()
+        .map(|p| std::path::absolute(p).unwrap_or(p.clone()));
+    let vehicles = sitl::multi::plan(o.instance, args.vehicles, o.seed, params.as_deref())
+        .map_err(|e| UsageError(e.to_string()))?;
     if let Some(k) = &args.signing_key {
         // Refuse a bad key file here, before anything starts (the autopilot checks it again
         // and warns if other users can read it).
@@ -223,34 +227,66 @@ fn up(cfg: &Path, args: &UpArgs) -> Result<()> {
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, stop.clone()).context("installing the Ctrl-C handler")?;
     }
+    let gcs_remote = o
+        .gcs_remote
+        .map_or("127.0.0.1:14550".to_string(), |a| a.to_string());
+    for v in &vehicles {
+        eprintln!("sitl up: {}", sitl::multi::describe(v, &gcs_remote));
+    }
     eprintln!(
-        "sitl up: simulator on tcp:{}, autopilot system {} with its GCS link on udp:{} (sends to {}) and its API link on udp:127.0.0.1:{} (sends to 127.0.0.1:{}){}; Ctrl-C stops both",
-        o.sim_addr(),
-        o.instance + 1,
-        o.gcs_addr(),
-        o.gcs_remote
-            .map_or("127.0.0.1:14550".to_string(), |a| a.to_string()),
-        14580 + o.instance,
-        14540 + o.instance,
+        "sitl up: {} vehicle{}{}; Ctrl-C stops all",
+        vehicles.len(),
+        if vehicles.len() == 1 { "" } else { "s" },
         if args.signing_key.is_some() {
             ", MAVLink 2 signing on"
         } else {
             ""
         },
     );
-    let mut sitl = Sitl::start(o)?;
+    let mut fleet = sitl::multi::Fleet::start(&o, &vehicles)?;
     loop {
-        let (a, s) = sitl.wait_both(std::time::Duration::from_millis(100))?;
-        if a.is_some() || s.is_some() {
-            let (a, s) = sitl.stop()?;
-            eprintln!("sitl up: autopilot {a:?}, simulator {s:?}");
-            return Ok(());
+        if let Some(ended) = fleet.poll()? {
+            let v = &ended.vehicle;
+            eprintln!(
+                "sitl up: vehicle {} (system {}) ended: autopilot {}, simulator {}; stopping all",
+                v.index,
+                v.system_id,
+                status_text(ended.autopilot),
+                status_text(ended.simulator)
+            );
+            report_stopped(&fleet.stop()?);
+            if ended.is_normal() {
+                return Ok(());
+            }
+            bail!(
+                "vehicle {} (system {}, instance {}) stopped by itself",
+                v.index,
+                v.system_id,
+                v.instance
+            );
         }
         if stop.load(std::sync::atomic::Ordering::Relaxed) {
-            let (a, s) = sitl.stop()?;
-            eprintln!("sitl up: stopped (autopilot {a:?}, simulator {s:?})");
+            eprintln!("sitl up: stopping all");
+            report_stopped(&fleet.stop()?);
             return Ok(());
         }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+}
+
+fn status_text(s: Option<std::process::ExitStatus>) -> String {
+    s.map_or("still running".into(), |s| s.to_string())
+}
+
+fn report_stopped(exits: &[sitl::multi::PairExit]) {
+    for e in exits {
+        eprintln!(
+            "sitl up: vehicle {} (system {}) stopped: autopilot {}, simulator {}",
+            e.vehicle.index,
+            e.vehicle.system_id,
+            status_text(e.autopilot),
+            status_text(e.simulator)
+        );
     }
 }
 

@@ -160,3 +160,26 @@ fn overrides_change_the_flight_the_seed_only_the_perturbed_runs() {
         "literal start is 1 m off the circle in y"
     );
 }
+
+#[test]
+fn up_refuses_zero_vehicles_too_many_and_instances_past_253_before_starting_anything() {
+    assert_usage_error(
+        &["up", "--vehicles", "0"],
+        "--vehicles 0: at least one vehicle",
+    );
+    assert_usage_error(&["up", "--vehicles", "41"], "at most 40");
+    assert_usage_error(
+        &["up", "--instance", "250", "--vehicles", "5"],
+        "instances 250..=254",
+    );
+    assert_usage_error(
+        &["up", "--instance", "65535", "--vehicles", "2"],
+        "instances 65535..=65536",
+    );
+    assert_usage_error(
+        &["up", "--vehicles", "2", "--seed", "18446744073709551615"],
+        "seed overflows",
+    );
+    // Not a number: clap's own usage error, also exit 2.
+    assert_usage_error(&["up", "--vehicles", "-1"], "--vehicles");
+}
