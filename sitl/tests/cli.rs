@@ -181,5 +181,5 @@ fn up_refuses_zero_vehicles_too_many_and_instances_past_253_before_starting_anyt
         "seed overflows",
     );
     // Not a number: clap's own usage error, also exit 2.
-    assert_usage_error(&["up", "--vehicles", "-1"], "--vehicles");
+    assert_usage_error(&["up", "--vehicles=two"], "--vehicles");
 }
