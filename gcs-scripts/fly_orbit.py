@@ -50,11 +50,14 @@ def _item(seq, command, north, east, z, p1=0.0, p2=0.0, p3=0.0, p4=NAN):
                        z=z, mission_type=0)
 
 
-def orbit_items(turns: float = 6, radius: float = RADIUS_M, alt: float = ALT_M):
-    """TAKEOFF, LOITER_TURNS (p1 turns, p3 +radius = clockwise), LAND."""
+def orbit_items(turns: float = 6, radius: float = RADIUS_M, alt: float = ALT_M,
+                centre: tuple[float, float] = (CENTRE_NORTH_M, 0.0)):
+    """TAKEOFF, LOITER_TURNS (p1 turns, p3 +radius = clockwise, -radius = anticlockwise)
+    about `centre` (north, east metres from home), LAND at home."""
+    north, east = centre
     return [
         _item(0, NAV_TAKEOFF, 0.0, 0.0, alt),
-        _item(1, NAV_LOITER_TURNS, CENTRE_NORTH_M, 0.0, alt, p1=float(turns), p3=radius, p4=0.0),
+        _item(1, NAV_LOITER_TURNS, north, east, alt, p1=float(turns), p3=radius, p4=0.0),
         _item(2, NAV_LAND, 0.0, 0.0, 0.0),
     ]
 

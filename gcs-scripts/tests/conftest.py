@@ -50,27 +50,35 @@ def free_udp_port() -> int:
     return port
 
 
-def pick_instance() -> int:
+def _instance_free(i: int) -> bool:
+    return (_free(socket.SOCK_STREAM, 4560 + i) and _free(socket.SOCK_DGRAM, 18570 + i)
+            and _free(socket.SOCK_DGRAM, 14580 + i) and _free(socket.SOCK_DGRAM, 14540 + i))
+
+
+def pick_instance(count: int = 1) -> int:
+    """The first of `count` consecutive instances whose ports are all free now."""
     if _next_instance[0] is None:
         worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
         _next_instance[0] = 40 + 10 * int(worker.lstrip("gw") or 0)
     for _ in range(200):
         i = _next_instance[0]
-        _next_instance[0] += 1
-        if (_free(socket.SOCK_STREAM, 4560 + i) and _free(socket.SOCK_DGRAM, 18570 + i)
-                and _free(socket.SOCK_DGRAM, 14580 + i) and _free(socket.SOCK_DGRAM, 14540 + i)):
+        _next_instance[0] += count
+        if all(_instance_free(i + j) for j in range(count)):
             return i
-    raise RuntimeError("no free sitl instance")
+    raise RuntimeError(f"no {count} free consecutive sitl instances")
 
 
 class Sitl:
     """A running `sitl up` and (optionally) a pymavlink link to its GCS port."""
 
-    def __init__(self, tmp_path, speed: str = "max", extra_args=(), env=None):
+    def __init__(self, tmp_path, speed: str = "max", extra_args=(), env=None, vehicles: int = 1):
         self.bin = sitl_bin()
         if not os.path.exists(self.bin):
             pytest.fail(f"build the release binaries first: {self.bin} is missing")
-        self.instance = pick_instance()
+        # With vehicles > 1: `sitl up --vehicles N`, instances self.instance .. + N - 1.
+        self.instance = pick_instance(vehicles)
+        if vehicles > 1:
+            extra_args = ("--vehicles", str(vehicles), *extra_args)
         self.gcs_port = free_udp_port()
         self.api_port = 14540 + self.instance
         self.gcs_url = f"udpin:127.0.0.1:{self.gcs_port}"
@@ -86,7 +94,8 @@ class Sitl:
         self.mav = None
 
     def log(self) -> str:
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         with open(self.log_path, encoding="utf-8", errors="replace") as fh:
             return fh.read()
 

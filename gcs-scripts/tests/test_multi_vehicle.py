@@ -1,0 +1,186 @@
+"""Three vehicles from ONE `sitl up --vehicles 3`, flown at the same time by three MAVSDK 4.1.0
+clients (one Mavsdk/System per vehicle, each on its own API port 14540 + i).
+
+Each vehicle flies its own orbit: radius 0.5 m at 1 m, about a centre 0.5 m from home in its
+own direction (0, 120 and 240 degrees from north), so every circle passes through home, where
+the vehicle takes off and lands, and the centres are 0.87 m apart. Vehicle 1 turns
+anticlockwise, the others clockwise. The three flights run concurrently (asyncio.gather over
+MAVSDK's asyncio wrapper); every wait is bounded in wall time.
+
+--speed 5, as test_mavsdk.py: telemetry rates are wall-clock, and in_air() comes at 1 Hz.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+
+import pytest
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+import fly_orbit
+import mavsdk_link
+from conftest import Sitl
+from geo import global_to_ned
+
+VEHICLES = 3
+SPEED = "5"
+RADIUS_M = 0.5
+TURNS = 2
+CENTRE_OFFSET_M = 0.5
+# Bound on the RMS of (distance to the vehicle's own centre - radius) while on the orbit,
+# from MAVSDK's position (the autopilot's estimate); `sitl fly orbit` measures 22-50 mm
+# from the simulator's truth.
+RMS_BOUND_M = 0.1
+FLIGHT_WALL_CAP_S = 60.0
+
+
+def centre(j: int) -> tuple[float, float]:
+    """Vehicle j's orbit centre (north, east), 0.5 m from home at 120 j degrees."""
+    a = math.radians(120.0 * j)
+    return CENTRE_OFFSET_M * math.cos(a), CENTRE_OFFSET_M * math.sin(a)
+
+
+def radius_rms(track, c) -> float:
+    """RMS of (distance to c - RADIUS_M) over (north, east) samples."""
+    return math.sqrt(sum((math.hypot(n - c[0], e - c[1]) - RADIUS_M) ** 2 for n, e in track)
+                     / len(track))
+
+
+async def _bounded(what: str, aw, timeout: float):
+    try:
+        return await asyncio.wait_for(aw, timeout)
+    except asyncio.TimeoutError:
+        raise mavsdk_link.FlightError(f"timed out after {timeout} s: {what}") from None
+
+
+async def _until(what: str, predicate, timeout: float, period: float = 0.05):
+    t0 = time.monotonic()
+    while not await predicate():
+        if time.monotonic() - t0 > timeout:
+            raise mavsdk_link.FlightError(f"timed out after {timeout} s waiting for {what}")
+        await asyncio.sleep(period)
+
+
+async def fly_vehicle(j: int, instance: int) -> dict:
+    """Connect to vehicle j's API link, fly its orbit, return what was measured."""
+    url = f"udpin://127.0.0.1:{14540 + instance}"
+    mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    tasks = []
+    try:
+        await mavsdk.add_any_connection(url)
+        system = await _bounded(f"an autopilot on {url}", mavsdk.first_autopilot(15.0), 20.0)
+        assert system is not None, f"no autopilot on {url}"
+        out = {"system_id": await system.get_system_id(), "track": [], "seen_in_air": False,
+               "in_air": None, "armed": None, "current": 0}
+        action, mission, tel = ActionAsync(system), MissionRawAsync(system), TelemetryAsync(system)
+        clockwise = j != 1
+        items = fly_orbit.orbit_items(turns=TURNS, radius=RADIUS_M if clockwise else -RADIUS_M,
+                                      centre=centre(j))
+        await _bounded("the mission upload", mission.upload_mission(items), 15.0)
+
+        async def positions():
+            async for p in tel.subscribe_position():
+                if math.isfinite(p.latitude_deg):
+                    out["track"].append((out["current"], p.latitude_deg, p.longitude_deg,
+                                         p.relative_altitude_m))
+
+        async def progress():
+            async for p in mission.subscribe_mission_progress():
+                out["current"] = p.current
+
+        async def in_air():
+            async for flying in tel.subscribe_in_air():
+                out["in_air"] = flying
+                out["seen_in_air"] |= flying
+
+        async def armed():
+            async for a in tel.subscribe_armed():
+                out["armed"] = a
+
+        tasks = [asyncio.create_task(c()) for c in (positions, progress, in_air, armed)]
+        await _until("a position estimate", lambda: _has(out["track"]), 20.0)
+        t0 = time.monotonic()
+        await _bounded("arm", action.arm(), 10.0)
+        await _bounded("start_mission", mission.start_mission(), 10.0)
+
+        async def landed_and_disarmed():
+            return (out["seen_in_air"] and out["in_air"] is False and out["armed"] is False
+                    and await mission.is_mission_finished())
+
+        await _until("mission finished, landed and disarmed", landed_and_disarmed,
+                     FLIGHT_WALL_CAP_S)
+        out["flight_wall_s"] = time.monotonic() - t0
+        out["finished"] = await mission.is_mission_finished()
+        out["final"] = await tel.position()
+        return out
+    finally:
+        for t in tasks:
+            t.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+        mavsdk.destroy()
+
+
+async def _has(xs) -> bool:
+    return len(xs) > 0
+
+
+async def fly_all(base: int):
+    return await asyncio.gather(*(fly_vehicle(j, base + j) for j in range(VEHICLES)))
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _quiet():
+    mavsdk_link.quiet_mavsdk_logs()
+
+
+def test_three_vehicles_of_one_sitl_up_fly_their_own_orbits_at_once(tmp_path):
+    t_start = time.monotonic()
+    s = Sitl(tmp_path, SPEED, vehicles=VEHICLES)
+    try:
+        results = asyncio.run(asyncio.wait_for(fly_all(s.instance), FLIGHT_WALL_CAP_S + 40.0))
+    except Exception as e:
+        pytest.fail(f"{type(e).__name__}: {e}\n{' '.join(s.cmd)}\n{s.log()}")
+    finally:
+        rc = s.stop()
+    wall = time.monotonic() - t_start
+    log = s.log()
+    assert rc == 0, f"sitl up exited {rc} after SIGINT:\n{log}"
+    for j in range(VEHICLES):
+        assert f"vehicle {j}: system {s.instance + j + 1}," in log, log
+
+    centres = [centre(j) for j in range(VEHICLES)]
+    for j, r in enumerate(results):
+        assert r["system_id"] == s.instance + 1 + j
+        assert r["finished"] is True, f"vehicle {j}: mission not finished"
+        assert r["seen_in_air"] and r["in_air"] is False and r["armed"] is False, r
+        assert 0.8 < max(alt for *_, alt in r["track"]) < 1.3
+        n, e = global_to_ned(r["final"].latitude_deg, r["final"].longitude_deg)
+        assert math.hypot(n, e) < 0.3, f"vehicle {j} landed {n:.2f} N {e:.2f} E of home"
+        on_orbit = [global_to_ned(lat, lon) for cur, lat, lon, _ in r["track"] if cur == 1]
+        assert len(on_orbit) >= 50, f"vehicle {j}: {len(on_orbit)} samples on the orbit"
+        own = radius_rms(on_orbit, centres[j])
+        others = [radius_rms(on_orbit, c) for k, c in enumerate(centres) if k != j]
+        mean_n = sum(p[0] for p in on_orbit) / len(on_orbit)
+        mean_e = sum(p[1] for p in on_orbit) / len(on_orbit)
+        off = math.hypot(mean_n - centres[j][0], mean_e - centres[j][1])
+        print(f"vehicle {j} (system {r['system_id']}): {len(on_orbit)} samples on the orbit, "
+              f"radius error RMS {own * 1e3:.1f} mm about its centre, "
+              f"{min(others) * 1e3:.0f} mm about the nearest other one; track mean "
+              f"{off * 1e3:.0f} mm from its centre; flight {r['flight_wall_s']:.1f} s wall")
+        assert own < RMS_BOUND_M, f"vehicle {j}: radius error RMS {own:.3f} m"
+        assert min(others) > 0.25, f"vehicle {j} also fits another's circle: {others}"
+        assert off < 0.15, f"vehicle {j}'s track is centred {off:.2f} m from its centre"
+        # Direction: the bearing from the centre turns +(cw) or -(anticlockwise) by > 1.5 turns.
+        c = centres[j]
+        bearings = [math.atan2(e - c[1], n - c[0]) for n, e in on_orbit]
+        turned = sum((b - a + math.pi) % (2 * math.pi) - math.pi
+                     for a, b in zip(bearings, bearings[1:]))
+        sign = -1.0 if j == 1 else 1.0
+        assert sign * math.degrees(turned) > 1.5 * 360, f"vehicle {j} turned {turned:.1f} rad"
+    print(f"3 vehicles, one sitl up at --speed {SPEED}: {wall:.1f} s wall in all")
+    assert wall < 60.0, f"took {wall:.1f} s of wall time"
