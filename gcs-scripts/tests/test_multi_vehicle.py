@@ -5,7 +5,8 @@ Each vehicle flies its own orbit: radius 0.5 m at 1 m, about a centre 0.5 m from
 own direction (0, 120 and 240 degrees from north), so every circle passes through home, where
 the vehicle takes off and lands, and the centres are 0.87 m apart. Vehicle 1 turns
 anticlockwise, the others clockwise. The three flights run concurrently (asyncio.gather over
-MAVSDK's asyncio wrapper); every wait is bounded in wall time.
+MAVSDK's asyncio wrapper); every wait is bounded in wall time. A second test kills one
+vehicle's simulator and checks that `sitl up` names it and stops the other pair.
 
 --speed 5, as test_mavsdk.py: telemetry rates are wall-clock, and in_air() comes at 1 Hz.
 """
@@ -14,6 +15,9 @@ from __future__ import annotations
 
 import asyncio
 import math
+import os
+import signal
+import sys
 import time
 
 import pytest
@@ -184,3 +188,55 @@ def test_three_vehicles_of_one_sitl_up_fly_their_own_orbits_at_once(tmp_path):
         assert sign * math.degrees(turned) > 1.5 * 360, f"vehicle {j} turned {turned:.1f} rad"
     print(f"3 vehicles, one sitl up at --speed {SPEED}: {wall:.1f} s wall in all")
     assert wall < 60.0, f"took {wall:.1f} s of wall time"
+
+
+def _children(pid: int) -> dict[int, list[str]]:
+    """{pid: argv} of the processes whose parent is `pid` (Linux /proc)."""
+    out = {}
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as fh:
+                ppid = int(fh.read().rsplit(")", 1)[1].split()[1])
+            if ppid == pid:
+                with open(f"/proc/{d}/cmdline", "rb") as fh:
+                    out[int(d)] = [a.decode() for a in fh.read().split(b"\0") if a]
+        except (OSError, ValueError, IndexError):
+            continue
+    return out
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_when_one_vehicles_simulator_dies_sitl_up_names_it_and_stops_the_others(tmp_path):
+    s = Sitl(tmp_path, "1", vehicles=2)
+    try:
+        deadline = time.monotonic() + 10.0
+        kids = {}
+        while len(kids) < 4 and time.monotonic() < deadline:
+            kids = _children(s.proc.pid)
+            time.sleep(0.05)
+        assert len(kids) == 4, f"expected 2 simulators and 2 autopilots, saw {kids}"
+        victim = [p for p, argv in kids.items()
+                  if "serve" in argv and argv[argv.index("--instance") + 1] == str(s.instance + 1)]
+        assert len(victim) == 1, kids
+        time.sleep(1.0)  # both pairs stepping
+        os.kill(victim[0], signal.SIGKILL)
+        rc = s.proc.wait(15.0)
+    finally:
+        s.stop()
+    log = s.log()
+    assert rc == 1, f"sitl up exited {rc}:\n{log}"
+    assert f"vehicle 1 (system {s.instance + 2}) ended" in log, log
+    assert "stopping all" in log
+    assert f"vehicle 0 (system {s.instance + 1}) stopped" in log, log
+    for pid in kids:
+        assert not os.path.exists(f"/proc/{pid}") or _zombie_or_gone(pid), f"{pid} outlived sitl up"
+
+
+def _zombie_or_gone(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] == "Z"
+    except OSError:
+        return True
