@@ -16,6 +16,7 @@ from __future__ import annotations
 import asyncio
 import math
 import os
+import re
 import signal
 import sys
 import time
@@ -240,3 +241,16 @@ def _zombie_or_gone(pid: int) -> bool:
             return fh.read().rsplit(")", 1)[1].split()[0] == "Z"
     except OSError:
         return True
+
+
+def test_duration_reached_by_one_vehicle_ends_all_and_exits_0(tmp_path):
+    s = Sitl(tmp_path, "max", extra_args=("--duration", "2"), vehicles=2)
+    try:
+        rc = s.proc.wait(30.0)
+    finally:
+        s.stop()
+    log = s.log()
+    assert rc == 0, f"sitl up exited {rc}:\n{log}"
+    assert re.search(r"vehicle [01] \(system \d+\) ended: autopilot exit status: 0", log), log
+    for j in range(2):
+        assert f"vehicle {j} (system {s.instance + 1 + j}) stopped" in log, log

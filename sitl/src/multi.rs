@@ -175,6 +175,9 @@ pub fn vehicle_options(common: &SitlOptions, v: &Vehicle) -> SitlOptions {
     o
 }
 
+/// How long [`Fleet::poll`] waits for the second process of a pair once the first exited.
+pub const PAIR_EXIT_GRACE: Duration = Duration::from_millis(500);
+
 /// How a pair ended, as seen by [`Fleet::poll`].
 #[derive(Debug, Clone)]
 pub struct PairExit {
@@ -214,11 +217,15 @@ impl Fleet {
         Ok(Self { pairs })
     }
 
-    /// The first pair (in vehicle order) in which a process has exited, if any.
+    /// The first pair (in vehicle order) in which a process has exited, if any. The other
+    /// process of that pair is given [`PAIR_EXIT_GRACE`] to exit too (each side ends at once
+    /// when the other closes the link), so that the statuses say who ended first: after
+    /// `--duration` the autopilot exits 0 and its simulator 3 a moment later.
     pub fn poll(&mut self) -> Result<Option<PairExit>, LaunchError> {
         for (v, s) in &mut self.pairs {
             let (a, sim) = s.wait_both(Duration::ZERO)?;
             if a.is_some() || sim.is_some() {
+                let (a, sim) = s.wait_both(PAIR_EXIT_GRACE)?;
                 return Ok(Some(PairExit {
                     vehicle: v.clone(),
                     autopilot: a,
@@ -320,6 +327,24 @@ mod tests {
         );
         let msg = plan(250, 5, 1, None).unwrap_err().to_string();
         assert!(msg.contains("250..=254"), "{msg}");
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_pair_ended_normally_only_if_its_autopilot_exited_0() {
+        use std::os::unix::process::ExitStatusExt;
+        let code = |c: i32| Some(ExitStatus::from_raw(c << 8));
+        let vehicle = plan(0, 1, 1, None).unwrap().remove(0);
+        let exit = |autopilot, simulator| PairExit {
+            vehicle: vehicle.clone(),
+            autopilot,
+            simulator,
+        };
+        // --duration reached: the autopilot exits 0, its simulator 3 once the link closes.
+        assert!(exit(code(0), code(3)).is_normal());
+        // The simulator died and the autopilot noticed (3), or had not exited yet.
+        assert!(!exit(code(3), Some(ExitStatus::from_raw(9))).is_normal());
+        assert!(!exit(None, code(3)).is_normal());
     }
 
     #[test]
