@@ -508,6 +508,10 @@ struct CampaignArgs {
     /// Simulated length of each flight, s (default: the scenario's).
     #[arg(long)]
     duration: Option<f64>,
+    /// A flight that did not diverge failed when its RMS position error after the scenario's
+    /// transient window exceeds this, m.
+    #[arg(long, default_value_t = 0.25)]
+    fail_rms: f64,
     /// Fly only shard k of n (the flights with index % n == k - 1); merge with --merge.
     #[arg(long)]
     shard: Option<sitl::campaign::Shard>,
@@ -602,6 +606,7 @@ fn tune_cmd(cfg: &Path, args: &TuneArgs) -> Result<()> {
         .into(),
         params: args.params.clone(),
         duration_s: args.duration.unwrap_or(scenario.duration_s),
+        fail_rms_m: 0.25,
     };
     let train = load_campaign(cfg, spec(args.train_seed, args.train_flights))?;
     let held_out = load_campaign(cfg, spec(args.held_out_seed, args.held_out_flights))?;
@@ -759,6 +764,7 @@ fn campaign_cmd(cfg: &Path, args: &CampaignArgs) -> Result<()> {
                 .into(),
                 params: args.params.clone(),
                 duration_s: args.duration.unwrap_or(scenario.duration_s),
+                fail_rms_m: args.fail_rms,
             }
         }
     };

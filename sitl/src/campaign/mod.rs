@@ -60,6 +60,9 @@ pub struct CampaignSpec {
     pub params: String,
     /// Simulated length of each flight, s.
     pub duration_s: f64,
+    /// A flight that did not diverge still failed when its RMS position error after the
+    /// scenario's window start exceeds this, m (e.g. it never left the ground).
+    pub fail_rms_m: f64,
 }
 
 impl CampaignSpec {
@@ -100,6 +103,9 @@ impl CampaignSpec {
                 .any(|k| !(k.is_finite() && (0.0..=10.0).contains(k)))
         {
             return bad("--noise-levels: each must be within [0, 10]".into());
+        }
+        if !(self.fail_rms_m.is_finite() && self.fail_rms_m > 0.0) {
+            return bad(format!("--fail-rms {}: must be positive", self.fail_rms_m));
         }
         if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= 3600.0) {
             return bad(format!(
@@ -418,6 +424,11 @@ pub struct LawSummary {
     pub diverged: usize,
     /// diverged / flights.
     pub diverged_fraction: f64,
+    /// Flights that diverged, or whose RMS position error after the window start exceeded
+    /// the campaign's `fail_rms_m` (or that ended before the window).
+    pub failed: usize,
+    /// failed / flights.
+    pub failed_fraction: f64,
     /// ISE of x + y + z over the flights that did not diverge, m² s.
     pub ise_pos: Option<Distribution>,
     /// IAE of x + y + z over the flights that did not diverge, m s.
@@ -435,7 +446,8 @@ pub struct LevelSummary {
     pub mass_inertia_level: f64,
     /// Per law, in the campaign's order.
     pub laws: Vec<LawSummary>,
-    /// The most robust law here: fewest divergences, then the lowest median IAE.
+    /// The most robust law here: fewest failures (divergences included), then fewest
+    /// divergences, then the lowest median IAE.
     pub most_robust: Option<ControllerKind>,
 }
 
@@ -450,24 +462,37 @@ pub struct Summary {
     pub answer: Vec<String>,
 }
 
-fn law_summary(controller: ControllerKind, flights: &[&FlightRecord]) -> LawSummary {
+fn law_summary(
+    controller: ControllerKind,
+    flights: &[&FlightRecord],
+    fail_rms_m: f64,
+) -> LawSummary {
     let mine: Vec<&&FlightRecord> = flights
         .iter()
         .filter(|f| f.controller == controller)
         .collect();
     let ok: Vec<&&FlightRecord> = mine.iter().copied().filter(|f| !f.diverged).collect();
     let diverged = mine.len() - ok.len();
+    let failed = mine
+        .iter()
+        .filter(|f| f.diverged || f.rms_position_error_m.is_none_or(|e| e > fail_rms_m))
+        .count();
+    let fraction = |k: usize| {
+        if mine.is_empty() {
+            0.0
+        } else {
+            k as f64 / mine.len() as f64
+        }
+    };
     let ise: Vec<f64> = ok.iter().map(|f| f.ise_pos).collect();
     let iae: Vec<f64> = ok.iter().map(|f| f.iae_pos).collect();
     LawSummary {
         controller,
         flights: mine.len(),
         diverged,
-        diverged_fraction: if mine.is_empty() {
-            0.0
-        } else {
-            diverged as f64 / mine.len() as f64
-        },
+        diverged_fraction: fraction(diverged),
+        failed,
+        failed_fraction: fraction(failed),
         ise_pos: Distribution::of(&ise),
         iae_pos: Distribution::of(&iae),
         worst_flight: ok
@@ -498,26 +523,27 @@ pub fn summarise(file: &FlightsFile) -> Summary {
         let laws: Vec<LawSummary> = spec
             .controllers
             .iter()
-            .map(|&c| law_summary(c, &here))
+            .map(|&c| law_summary(c, &here, spec.fail_rms_m))
             .collect();
         let most_robust = laws
             .iter()
             .filter(|l| l.flights > 0)
             .min_by(|a, b| {
-                a.diverged_fraction.total_cmp(&b.diverged_fraction).then(
-                    a.iae_pos
-                        .map_or(f64::INFINITY, |d| d.median)
-                        .total_cmp(&b.iae_pos.map_or(f64::INFINITY, |d| d.median)),
-                )
+                let median = |l: &LawSummary| l.iae_pos.map_or(f64::INFINITY, |d| d.median);
+                a.failed_fraction
+                    .total_cmp(&b.failed_fraction)
+                    .then(a.diverged_fraction.total_cmp(&b.diverged_fraction))
+                    .then(median(a).total_cmp(&median(b)))
             })
             .map(|l| l.controller);
         if let Some(best) = most_robust.and_then(|c| laws.iter().find(|l| l.controller == c)) {
             answer.push(format!(
-                "±{:.0} % mass/inertia error: {} is the most robust ({} of {} flights diverged, median IAE {:.4} m s)",
+                "±{:.0} % mass/inertia error: {} is the most robust ({} of {} flights failed, {} of them diverged; median IAE {:.4} m s)",
                 p * 100.0,
                 best.controller.name().to_uppercase(),
-                best.diverged,
+                best.failed,
                 best.flights,
+                best.diverged,
                 best.iae_pos.map_or(f64::NAN, |d| d.median)
             ));
         }
@@ -547,6 +573,11 @@ pub fn format_summary(s: &Summary) -> String {
     let winds: Vec<&str> = c.ranges.winds.iter().map(|w| w.name()).collect();
     let _ = writeln!(
         out,
+        "  failed = diverged, or RMS position error after the transient above {:.2} m; IAE and ISE (x + y + z) over the flights that did not diverge",
+        c.fail_rms_m
+    );
+    let _ = writeln!(
+        out,
         "  draws: motor gains ±{:.0} %, winds {}, estimate-error levels {:?}{}",
         c.ranges.motor_spread * 100.0,
         winds.join("/"),
@@ -560,11 +591,12 @@ pub fn format_summary(s: &Summary) -> String {
     for l in &s.levels {
         let _ = writeln!(
             out,
-            "mass/inertia ±{:.0} %: {:<6}{:>8}{:>10}{:>12}{:>12}{:>12}{:>12}{:>12}",
+            "mass/inertia ±{:.0} %: {:<6}{:>8}{:>10}{:>10}{:>12}{:>12}{:>12}{:>12}{:>12}",
             l.mass_inertia_level * 100.0,
             "law",
             "flights",
             "diverged",
+            "failed",
             "IAE p25",
             "IAE median",
             "IAE p95",
@@ -577,11 +609,12 @@ pub fn format_summary(s: &Summary) -> String {
             };
             let _ = writeln!(
                 out,
-                "{:>22}{:<6}{:>8}{:>9.1}%{:>12}{:>12}{:>12}{:>12}{:>12}",
+                "{:>22}{:<6}{:>8}{:>9.1}%{:>9.1}%{:>12}{:>12}{:>12}{:>12}{:>12}",
                 "",
                 law.controller.name(),
                 law.flights,
                 law.diverged_fraction * 100.0,
+                law.failed_fraction * 100.0,
                 d(law.iae_pos, |d| d.p25),
                 d(law.iae_pos, |d| d.median),
                 d(law.iae_pos, |d| d.p95),

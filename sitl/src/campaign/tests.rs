@@ -32,6 +32,7 @@ fn spec(flights: usize, duration_s: f64) -> CampaignSpec {
         plant: "mambo".into(),
         params: "table4.toml".into(),
         duration_s,
+        fail_rms_m: 0.25,
     }
 }
 
@@ -136,6 +137,7 @@ fn the_summary_counts_divergences_per_law_and_level() {
         .unwrap();
     assert_eq!((sta.flights, sta.diverged), (1, 1));
     assert_eq!(sta.diverged_fraction, 1.0);
+    assert_eq!((sta.failed, sta.failed_fraction), (1, 1.0));
     assert!(sta.iae_pos.is_none());
     assert_ne!(l0.most_robust, Some(ControllerKind::Sta));
     assert_eq!(s.answer.len(), 2);
