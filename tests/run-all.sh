@@ -23,5 +23,5 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r gcs-scripts/requirements.txt
 # Each test starts its own `sitl up` (instances 40+, --speed max; flights at --speed 5) and
-# stops it with SIGINT; the whole Python suite takes about 45 s.
+# stops it with SIGINT; the whole Python suite takes about 90 s (the RotorPy peer and the 3-vehicle flight included).
 SITL_BIN="$PWD/target/release/sitl" .venv/bin/python -m pytest gcs-scripts/tests -q -p no:cacheprovider

@@ -16,6 +16,8 @@
 //!   process, for determinism checks and fast runs.
 //! - [`scenario`]: the paper's §4.3 orbit and square as MAVLink missions.
 //! - [`bench`]: the lockstep real-time factor and the pacing error.
+//! - [`campaign`]: robustness campaigns (parallel in-process flights over perturbation draws).
+//! - [`tune`]: tuning the APID learning rates and sliding constants against a campaign.
 //! - [`multi`]: `sitl up --vehicles N`, N pairs with PX4's multi-vehicle instance offsets.
 
 pub mod bench;
