@@ -47,6 +47,16 @@ enum PlantArg {
     Mambo,
 }
 
+impl PlantArg {
+    /// "paper" or "mambo", as campaign files record it.
+    fn name(self) -> &'static str {
+        match self {
+            PlantArg::Paper => "paper",
+            PlantArg::Mambo => "mambo",
+        }
+    }
+}
+
 impl From<PlantArg> for PlantChoice {
     fn from(p: PlantArg) -> Self {
         match p {
@@ -599,11 +609,7 @@ fn tune_cmd(cfg: &Path, args: &TuneArgs) -> Result<()> {
         },
         paper_perturbation: !args.no_paper_perturbation,
         scenario: args.scenario.clone(),
-        plant: match args.plant {
-            PlantArg::Paper => "paper",
-            PlantArg::Mambo => "mambo",
-        }
-        .into(),
+        plant: args.plant.name().into(),
         params: args.params.clone(),
         duration_s: args.duration.unwrap_or(scenario.duration_s),
         fail_rms_m: 0.25,
@@ -757,11 +763,7 @@ fn campaign_cmd(cfg: &Path, args: &CampaignArgs) -> Result<()> {
                 // As given (a name under <config>, or a path), so shards flown on other
                 // machines compare equal.
                 scenario: args.scenario.clone(),
-                plant: match args.plant {
-                    PlantArg::Paper => "paper",
-                    PlantArg::Mambo => "mambo",
-                }
-                .into(),
+                plant: args.plant.name().into(),
                 params: args.params.clone(),
                 duration_s: args.duration.unwrap_or(scenario.duration_s),
                 fail_rms_m: args.fail_rms,
