@@ -19,10 +19,14 @@
 //!   the autopilot's peak memory; [`bench_micro`]: control, physics and world steps;
 //!   [`bench_report`]: the `sitl bench` table and JSON, and the RotorPy peer run.
 //! - [`hover_circle`]: the hover-and-circle flight compared with RotorPy.
+//! - [`campaign`]: robustness campaigns (parallel in-process flights over perturbation draws).
+//! - [`tune`]: tuning the APID learning rates and sliding constants against a campaign.
+//! - [`multi`]: `sitl up --vehicles N`, N pairs with PX4's multi-vehicle instance offsets.
 
 pub mod bench;
 pub mod bench_micro;
 pub mod bench_report;
+pub mod campaign;
 pub mod flight_log;
 pub mod fly;
 pub mod fly_mission;
@@ -32,9 +36,11 @@ pub mod hover_circle;
 pub mod inprocess;
 pub mod launcher;
 pub mod metrics;
+pub mod multi;
 pub mod paper;
 pub mod paths;
 pub mod report;
 pub mod scenario;
 pub mod scenarios;
 pub mod trace;
+pub mod tune;
