@@ -137,3 +137,38 @@ pub fn timed(
         altitude_rms_m,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn the_hover_and_circle_flight_takes_off_then_flies_the_circle_within_8_cm() {
+        let cfg = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config");
+        let world = WorldConfig::load(&cfg.join("world/mambo.toml"), 1).unwrap();
+        let stack = StackConfig::load(&cfg.join("autopilot/mambo.toml")).unwrap();
+        let records = fly(world, stack, 30.0).unwrap();
+        assert_eq!(records.len(), 6001);
+        // At the hover point (within 10 cm) just before the circle starts.
+        let at = |t_s: f64| {
+            let r = records
+                .iter()
+                .find(|r| r.time_us as f64 * 1e-6 >= t_s)
+                .unwrap();
+            r.pos_ned_m
+        };
+        let p = at(CIRCLE_AT_S - 0.1);
+        assert!(
+            p[0].hypot(p[1]) < 0.1 && (p[2] + ALTITUDE_M).abs() < 0.1,
+            "{p:?}"
+        );
+        let (radius_rms, alt_rms) = circle_errors(&records, SETTLED_AT_S);
+        assert!(radius_rms < 0.08, "radius error RMS {radius_rms} m");
+        assert!(alt_rms < 0.05, "altitude error RMS {alt_rms} m");
+        // Half a period after the circle starts it is across the circle from the start
+        // (0.5 m per side of the centre, give or take the lag).
+        let q = at(CIRCLE_AT_S + 0.5 * PERIOD_S + 1.0);
+        assert!(q[0] > 0.6, "{q:?}");
+    }
+}
