@@ -6,7 +6,8 @@
 //!   `--vehicles N` starts N such pairs (`sitl::multi`).
 //! - `sitl fly hover`: start both, and over MAVLink take off to 1 m, hold, land; print the
 //!   altitude error, the estimator error and the real-time factor.
-//! - `sitl bench`: the lockstep real-time factor at `--speed max` and the pacing error at 1x.
+//! - `sitl bench`: one table (or JSON) of the control, physics and world steps, the in-process
+//!   and lockstep real-time factors, a mission upload, peak memory, pacing and RotorPy.
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -76,7 +77,8 @@ enum Command {
     Up(UpArgs),
     /// Start both processes and fly a flight over MAVLink.
     Fly(FlyArgs),
-    /// Measure the two-process lockstep real-time factor and the pacing error.
+    /// Benchmarks: control/physics/world steps, in-process and lockstep flights, mission
+    /// upload, peak memory, pacing, and RotorPy on the same scenario (one table or JSON).
     Bench(BenchArgs),
     /// A robustness campaign: N in-process flights in parallel over drawn mass/inertia errors,
     /// motor gains, winds and estimate errors; ISE/IAE distributions per law, plots, JSON.
