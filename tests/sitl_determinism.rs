@@ -12,8 +12,16 @@ use sitl::launcher::wait_timeout;
 
 /// A scripted flight (no ground station): arm at 1 s, take off to 1 m, hold 3 s, land.
 fn scripted_run(test: &str, seed: u64) -> PathBuf {
+    scripted_run_over(test, seed, false)
+}
+
+/// [`scripted_run`], over a Unix-domain socket instead of TCP when `unix`.
+fn scripted_run_over(test: &str, seed: u64, unix: bool) -> PathBuf {
     let dir = out_dir(test);
     let mut o = options(seed, &dir);
+    if unix {
+        o.sim_unix = Some(dir.join("sim.sock"));
+    }
     o.autopilot_args = [
         "--auto-takeoff",
         "1.0",
@@ -58,6 +66,20 @@ fn two_sitl_runs_with_the_same_seed_give_bit_identical_truth_and_another_seed_do
         .into_iter()
         .fold(f64::INFINITY, f64::min);
     assert!((-1.1..-0.9).contains(&top), "highest point {top} m (NED z)");
+}
+
+#[cfg(unix)]
+#[test]
+fn the_unix_socket_link_flies_the_same_flight_as_tcp_bit_for_bit() {
+    let tcp = read(&scripted_run("det-tcp", 13));
+    let dir = out_dir("det-unix");
+    let unix = read(&scripted_run_over("det-unix", 13, true));
+    assert!(tcp.lines().count() > 2000);
+    assert_eq!(tcp, unix, "the transport changed the flight");
+    assert!(
+        !dir.join("sim.sock").exists(),
+        "the simulator removes its socket file"
+    );
 }
 
 #[test]

@@ -29,6 +29,7 @@ use autopilot::link::gcs::{self, LinkSpec, ServiceConfig};
 use autopilot::link::lockstep::{self, LinkEnd, LockstepOptions};
 use autopilot::params::file as param_file;
 use clap::{Parser, Subcommand};
+use sim_link_io::Endpoint;
 use tokio_util::sync::CancellationToken;
 
 #[derive(Parser, Debug)]
@@ -60,7 +61,8 @@ enum Command {
 /// Flags of `autopilot run`.
 #[derive(clap::Args, Debug)]
 struct RunArgs {
-    /// Simulator address, `tcp:HOST:PORT` (default tcp:127.0.0.1:4560 + instance).
+    /// Simulator address: `tcp:HOST:PORT` (PX4; default tcp:127.0.0.1:4560 + instance), or
+    /// `unix:PATH` for a simulator started with `--unix PATH`.
     #[arg(long)]
     sim: Option<String>,
     /// Instance number: adds i to the simulator port and the GCS bind port (PX4 convention).
@@ -147,19 +149,28 @@ struct UsageError(String);
 #[error("{0}")]
 struct SimulatorLost(String);
 
-fn parse_sim(arg: Option<&str>, instance: u16) -> Result<SocketAddr, UsageError> {
+fn parse_sim(arg: Option<&str>, instance: u16) -> Result<Endpoint, UsageError> {
     let port = 4560u16
         .checked_add(instance)
         .ok_or_else(|| UsageError("--instance too large".into()))?;
     let Some(a) = arg else {
-        return Ok(SocketAddr::from(([127, 0, 0, 1], port)));
+        return Ok(Endpoint::Tcp(SocketAddr::from(([127, 0, 0, 1], port))));
     };
+    if let Some(path) = a.strip_prefix("unix:") {
+        if path.is_empty() {
+            return Err(UsageError(format!(
+                "--sim `{a}`: unix: needs a socket path"
+            )));
+        }
+        return Ok(Endpoint::Unix(PathBuf::from(path)));
+    }
     let rest = a.strip_prefix("tcp:").ok_or_else(|| {
         UsageError(format!(
-            "--sim `{a}`: expected tcp:HOST:PORT (PX4's simulator API is TCP)"
+            "--sim `{a}`: expected tcp:HOST:PORT (PX4's simulator API) or unix:PATH"
         ))
     })?;
     rest.parse()
+        .map(Endpoint::Tcp)
         .map_err(|_| UsageError(format!("--sim `{a}`: HOST:PORT is not a socket address")))
 }
 
@@ -257,7 +268,7 @@ fn run(args: &RunArgs) -> Result<()> {
         params_file: args.params.clone(),
     };
     let lockstep = LockstepOptions {
-        sim,
+        sim: sim.clone(),
         connect_timeout: connect,
         stall_timeout: stall,
         log: args.log.clone(),

@@ -113,6 +113,10 @@ struct ServeArgs {
     /// more than a whole step on a small machine; the budget bounds the CPU spent.
     #[arg(long, default_value_t = 100)]
     spin_us: u64,
+    /// Listen on this Unix-domain socket instead of TCP (the autopilot then runs with
+    /// `--sim unix:PATH`): the same MAVLink bytes, about half the round trip on one machine.
+    #[arg(long, value_name = "PATH")]
+    unix: Option<PathBuf>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -241,6 +245,7 @@ fn run_serve(args: &ServeArgs) -> ExitCode {
         connect_timeout: Duration::from_secs_f64(args.connect_timeout),
         log: args.log.clone(),
         spin_wait: Duration::from_micros(args.spin_us),
+        unix: args.unix.clone(),
     };
     tracing::info!(world = %path.display(), seed = args.seed, speed = %args.speed, "simulator");
     #[cfg(unix)]

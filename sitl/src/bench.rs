@@ -71,6 +71,19 @@ pub fn timed_run(
     seed: u64,
     logs: bool,
 ) -> Result<TimedRun, BenchError> {
+    timed_run_over(config_dir, out_dir, speed, duration_s, seed, logs, false)
+}
+
+/// [`timed_run`], with the pair linked over a Unix-domain socket in `out_dir` when `unix`.
+pub fn timed_run_over(
+    config_dir: &Path,
+    out_dir: &Path,
+    speed: Speed,
+    duration_s: f64,
+    seed: u64,
+    logs: bool,
+    unix: bool,
+) -> Result<TimedRun, BenchError> {
     std::fs::create_dir_all(out_dir).map_err(|e| BenchError::Run(format!("{e}")))?;
     let stderr: PathBuf = out_dir.join("autopilot-stderr.txt");
     let mut o = SitlOptions::new(config_dir);
@@ -78,6 +91,10 @@ pub fn timed_run(
     o.speed = speed;
     o.seed = seed;
     o.autopilot_stderr = Some(stderr.clone());
+    if unix {
+        o.sim_unix =
+            Some(std::path::absolute(out_dir.join("sim.sock")).unwrap_or(out_dir.join("sim.sock")));
+    }
     if logs {
         o.autopilot_log = Some(out_dir.join("autopilot.csv"));
         o.sim_log = Some(out_dir.join("simulator.csv"));

@@ -166,8 +166,10 @@ pub struct BenchReport {
     pub world_step_us: f64,
     /// The in-process hover-and-circle flight.
     pub inprocess: Outcome<HoverCircleRun>,
-    /// The two-process flight at --speed max.
+    /// The two-process flight at --speed max (PX4's TCP link).
     pub lockstep: Outcome<TimedRun>,
+    /// The same over a Unix-domain socket.
+    pub lockstep_unix: Outcome<TimedRun>,
     /// The mission upload over loopback.
     pub upload: Outcome<UploadRun>,
     /// The paced flight at --speed 1.
@@ -181,7 +183,8 @@ impl BenchReport {
     pub fn autopilot_peak_kib(&self) -> Option<u64> {
         let a = self.lockstep.done().and_then(|r| r.autopilot_peak_kib);
         let b = self.upload.done().and_then(|r| r.autopilot_peak_kib);
-        a.max(b)
+        let c = self.lockstep_unix.done().and_then(|r| r.autopilot_peak_kib);
+        a.max(b).max(c)
     }
 
     /// RotorPy's wall time per simulated second over ours (> 1: we are faster).
@@ -195,6 +198,7 @@ impl BenchReport {
     pub fn any_failed(&self) -> bool {
         self.inprocess.failed()
             || self.lockstep.failed()
+            || self.lockstep_unix.failed()
             || self.upload.failed()
             || self.pacing.failed()
             || self.rotorpy.failed()
@@ -223,6 +227,13 @@ impl BenchReport {
                 "altitude_rms_m": r.altitude_rms_m,
             })),
             "lockstep_max": self.lockstep.json(|r| json!({
+                "steps": r.steps,
+                "sim_s": r.sim_s,
+                "wall_s": r.wall_s,
+                "step_us": r.step_us(),
+                "real_time_factor": r.real_time_factor(),
+            })),
+            "lockstep_max_unix": self.lockstep_unix.json(|r| json!({
                 "steps": r.steps,
                 "sim_s": r.sim_s,
                 "wall_s": r.wall_s,
@@ -282,6 +293,18 @@ impl BenchReport {
         rows.push((
             "lockstep two-process, --speed max".into(),
             self.lockstep.text(|r| {
+                format!(
+                    "{:.1} s simulated in {:.3} s wall: {:.0}x real time, {:.2} us/step",
+                    r.sim_s,
+                    r.wall_s,
+                    r.real_time_factor(),
+                    r.step_us()
+                )
+            }),
+        ));
+        rows.push((
+            "lockstep, Unix socket, --speed max".into(),
+            self.lockstep_unix.text(|r| {
                 format!(
                     "{:.1} s simulated in {:.3} s wall: {:.0}x real time, {:.2} us/step",
                     r.sim_s,
@@ -383,6 +406,12 @@ mod tests {
                 wall_s: 0.2,
                 autopilot_peak_kib: Some(8192),
             }),
+            lockstep_unix: Outcome::Done(TimedRun {
+                steps: 12000,
+                sim_s: 60.0,
+                wall_s: 0.15,
+                autopilot_peak_kib: Some(8000),
+            }),
             upload: Outcome::Done(UploadRun {
                 items: 500,
                 wall_s: 0.4,
@@ -410,6 +439,7 @@ mod tests {
         near(&v["inprocess_hover_circle"]["step_us"], 10.0);
         near(&v["inprocess_hover_circle"]["real_time_factor"], 500.0);
         near(&v["lockstep_max"]["real_time_factor"], 300.0);
+        near(&v["lockstep_max_unix"]["real_time_factor"], 400.0);
         assert_eq!(v["mission_upload"]["items"], 500);
         // The larger of the two runs' peaks.
         assert_eq!(v["autopilot_peak_kib"], 10240);
@@ -422,9 +452,10 @@ mod tests {
     #[test]
     fn the_table_has_one_line_per_row_and_says_what_was_skipped() {
         let t = report().table();
-        // Header, rule, 3 laws, physics, world, in-process, lockstep, upload, memory,
-        // pacing, RotorPy, ratio.
-        assert_eq!(t.lines().count(), 14, "{t}");
+        // Header, rule, 3 laws, physics, world, in-process, lockstep (TCP, Unix), upload,
+        // memory, pacing, RotorPy, ratio.
+        assert_eq!(t.lines().count(), 15, "{t}");
+        assert!(t.contains("400x real time"));
         assert!(t.contains("control step, tanh"));
         assert!(t.contains("300x real time"));
         assert!(t.contains("500 items in 0.400 s"));

@@ -140,6 +140,10 @@ pub struct SitlOptions {
     pub autopilot_stderr: Option<PathBuf>,
     /// Write the simulator's stderr to this file.
     pub simulator_stderr: Option<PathBuf>,
+    /// Link the pair over this Unix-domain socket instead of TCP 4560 + instance
+    /// (`simulator serve --unix`, `autopilot run --sim unix:`): the same bytes, a cheaper
+    /// round trip.
+    pub sim_unix: Option<PathBuf>,
 }
 
 impl SitlOptions {
@@ -159,6 +163,7 @@ impl SitlOptions {
             show_output: false,
             autopilot_stderr: None,
             simulator_stderr: None,
+            sim_unix: None,
         }
     }
 
@@ -234,6 +239,9 @@ impl Sitl {
         if let Some(l) = &o.sim_log {
             sim_args.extend(["--log".into(), l.display().to_string()]);
         }
+        if let Some(p) = &o.sim_unix {
+            sim_args.extend(["--unix".into(), p.display().to_string()]);
+        }
         sim_args.extend(o.simulator_args.iter().cloned());
         let mut ap_args: Vec<String> = vec![
             "run".into(),
@@ -245,6 +253,9 @@ impl Sitl {
             "--instance".into(),
             o.instance.to_string(),
         ];
+        if let Some(p) = &o.sim_unix {
+            ap_args.extend(["--sim".into(), format!("unix:{}", p.display())]);
+        }
         if let Some(c) = &o.controller {
             ap_args.extend(["--controller".into(), c.clone()]);
         }

@@ -516,6 +516,25 @@ fn bench_cmd(cfg: &Path, args: &BenchArgs) -> Result<()> {
             Err(e) => Outcome::Failed(e.to_string()),
         }
     };
+    let lockstep_unix = if args.no_lockstep {
+        Outcome::Skipped("--no-lockstep".into())
+    } else if !cfg!(unix) {
+        Outcome::Skipped("Unix-domain sockets need a Unix system".into())
+    } else {
+        progress("two-process flight at --speed max over a Unix socket");
+        match bench::timed_run_over(
+            &cfg,
+            &args.out.join("max-unix"),
+            Speed::Max,
+            args.duration,
+            args.seed,
+            args.logs,
+            true,
+        ) {
+            Ok(r) => Outcome::Done(r),
+            Err(e) => Outcome::Failed(e.to_string()),
+        }
+    };
     let upload = if args.upload_items == 0 {
         Outcome::Skipped("--upload-items 0".into())
     } else {
@@ -572,6 +591,7 @@ fn bench_cmd(cfg: &Path, args: &BenchArgs) -> Result<()> {
         world_step_us,
         inprocess,
         lockstep,
+        lockstep_unix,
         upload,
         pacing,
         rotorpy,

@@ -6,7 +6,6 @@
 //! [`LinkEnd::SimulatorStalled`]; the binary logs it and exits with code 3.
 
 use std::io::Write;
-use std::net::{SocketAddr, TcpStream};
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -15,6 +14,7 @@ use anyhow::Context;
 use mavlink::MavlinkReader;
 use mavlink::dialects::common::{HEARTBEAT_DATA, MavAutopilot, MavMessage, MavState, MavType};
 use mavlink::error::MessageReadError;
+use sim_link_io::{Endpoint, Stream};
 use tokio_util::sync::CancellationToken;
 
 use super::flight_log::FlightLog;
@@ -27,8 +27,8 @@ use crate::flight::stack::{FlightStack, StackOutput};
 /// Settings of the simulator link.
 #[derive(Debug, Clone)]
 pub struct LockstepOptions {
-    /// The simulator's TCP address.
-    pub sim: SocketAddr,
+    /// The simulator: PX4's TCP address, or a Unix-domain socket (`--sim unix:PATH`).
+    pub sim: Endpoint,
     /// Give up connecting after this long (wall time).
     pub connect_timeout: Duration,
     /// Declare the simulator stalled after this long without a message (wall time).
@@ -73,18 +73,15 @@ pub struct LinkReport {
 fn connect(
     options: &LockstepOptions,
     shutdown: &CancellationToken,
-) -> anyhow::Result<Option<TcpStream>> {
+) -> anyhow::Result<Option<Stream>> {
     let deadline = Instant::now() + options.connect_timeout;
     // Bounded by the deadline; PX4 retries the same way until the simulator is up.
     loop {
         if shutdown.is_cancelled() {
             return Ok(None);
         }
-        match TcpStream::connect_timeout(&options.sim, Duration::from_millis(200)) {
-            Ok(s) => {
-                s.set_nodelay(true)?;
-                return Ok(Some(s));
-            }
+        match Stream::connect(&options.sim, Duration::from_millis(200)) {
+            Ok(s) => return Ok(Some(s)),
             Err(e) if Instant::now() >= deadline => {
                 return Err(e).with_context(|| {
                     format!(
@@ -96,29 +93,6 @@ fn connect(
             }
             Err(_) => std::thread::sleep(Duration::from_millis(50)),
         }
-    }
-}
-
-/// Poll the socket without sleeping for up to `budget`, so that the simulator's next frame
-/// is read by a thread that is already running (waking a sleeping thread costs more than a
-/// whole step on a small VM). Falls back to the blocking read afterwards.
-fn spin_until_readable(stream: &TcpStream, budget: Duration) {
-    #[cfg(unix)]
-    {
-        use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
-        use std::os::fd::AsFd;
-        let until = Instant::now() + budget;
-        while Instant::now() < until {
-            let mut fds = [PollFd::new(stream.as_fd(), PollFlags::POLLIN)];
-            match poll(&mut fds, PollTimeout::ZERO) {
-                Ok(0) => std::hint::spin_loop(),
-                _ => return,
-            }
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = (stream, budget);
     }
 }
 
@@ -268,7 +242,7 @@ pub fn run(
             break LinkEnd::SimulatorClosed;
         }
         if options.spin_wait > Duration::ZERO {
-            spin_until_readable(&write_half, options.spin_wait);
+            write_half.spin_until_readable(options.spin_wait);
         }
         if let (Some(l), Some(laws)) = (log.as_mut(), laws) {
             l.row(&output, assembler.truth(), &laws)?;

@@ -15,7 +15,7 @@
 //! or stops answering ([`ServeEnd::PeerStalled`]). Every wait is bounded.
 
 use std::io::{ErrorKind, Read, Write};
-use std::net::{IpAddr, SocketAddr, TcpListener, TcpStream};
+use std::net::{IpAddr, SocketAddr};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -29,6 +29,7 @@ use super::pacer::{Pacer, Speed};
 use super::{actuator_commands, encode_frames, sensor_messages};
 use crate::world::{SensorOutput, World};
 use row_file::RowFile;
+use sim_link_io::{Endpoint, Listener, Stream};
 
 /// `HIL_STATE_QUATERNION`'s message id.
 const HIL_STATE_QUATERNION_ID: f32 = 115.0;
@@ -52,6 +53,19 @@ pub struct ServeOptions {
     pub log: Option<PathBuf>,
     /// After sending a step's sensors, poll for the answer without sleeping this long.
     pub spin_wait: Duration,
+    /// Listen on this Unix-domain socket instead of TCP `bind`:`port` (same bytes, a cheaper
+    /// round trip on one machine).
+    pub unix: Option<PathBuf>,
+}
+
+impl ServeOptions {
+    /// Where the server listens.
+    pub fn endpoint(&self) -> Endpoint {
+        match &self.unix {
+            Some(p) => Endpoint::Unix(p.clone()),
+            None => Endpoint::Tcp(SocketAddr::new(self.bind, self.port)),
+        }
+    }
 }
 
 /// How a run ended.
@@ -112,7 +126,7 @@ pub enum BridgeError {
     #[error("cannot listen on {addr}: {source}")]
     Bind {
         /// The address asked for.
-        addr: SocketAddr,
+        addr: Endpoint,
         /// What the operating system said.
         source: std::io::Error,
     },
@@ -120,7 +134,7 @@ pub enum BridgeError {
     #[error("no autopilot connected to {addr} within {timeout_s} s")]
     NoConnection {
         /// The listening address.
-        addr: SocketAddr,
+        addr: Endpoint,
         /// The connect timeout, s.
         timeout_s: f64,
     },
@@ -220,14 +234,14 @@ impl TruthLog {
 }
 
 /// Open the listening socket of `options`.
-pub fn bind(options: &ServeOptions) -> Result<TcpListener, BridgeError> {
-    let addr = SocketAddr::new(options.bind, options.port);
-    TcpListener::bind(addr).map_err(|source| BridgeError::Bind { addr, source })
+pub fn bind(options: &ServeOptions) -> Result<Listener, BridgeError> {
+    let addr = options.endpoint();
+    Listener::bind(&addr).map_err(|source| BridgeError::Bind { addr, source })
 }
 
 /// Accept one connection within `timeout` (polling a non-blocking listener).
-fn accept(listener: &TcpListener, timeout: Duration) -> Result<TcpStream, BridgeError> {
-    let addr = listener.local_addr().map_err(BridgeError::Io)?;
+fn accept(listener: &Listener, timeout: Duration) -> Result<Stream, BridgeError> {
+    let addr = listener.endpoint().map_err(BridgeError::Io)?;
     listener.set_nonblocking(true).map_err(BridgeError::Io)?;
     let deadline = Instant::now() + timeout;
     loop {
@@ -235,7 +249,6 @@ fn accept(listener: &TcpListener, timeout: Duration) -> Result<TcpStream, Bridge
             Ok((stream, peer)) => {
                 tracing::info!(%peer, "autopilot connected");
                 stream.set_nonblocking(false).map_err(BridgeError::Io)?;
-                stream.set_nodelay(true).map_err(BridgeError::Io)?;
                 stream
                     .set_read_timeout(Some(READ_POLL))
                     .map_err(BridgeError::Io)?;
@@ -247,7 +260,7 @@ fn accept(listener: &TcpListener, timeout: Duration) -> Result<TcpStream, Bridge
                 }
                 if Instant::now() >= deadline {
                     return Err(BridgeError::NoConnection {
-                        addr,
+                        addr: addr.clone(),
                         timeout_s: timeout.as_secs_f64(),
                     });
                 }
@@ -281,28 +294,6 @@ fn is_disconnect(kind: ErrorKind) -> bool {
             | ErrorKind::BrokenPipe
             | ErrorKind::NotConnected
     )
-}
-
-/// Poll `stream` without sleeping for up to `budget`, so that the autopilot's answer is read
-/// by a thread that is already running (waking a sleeping thread costs more than a step).
-fn spin_until_readable(stream: &TcpStream, budget: Duration) {
-    #[cfg(unix)]
-    {
-        use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
-        use std::os::fd::AsFd;
-        let until = Instant::now() + budget;
-        while Instant::now() < until {
-            let mut fds = [PollFd::new(stream.as_fd(), PollFlags::POLLIN)];
-            match poll(&mut fds, PollTimeout::ZERO) {
-                Ok(0) => std::hint::spin_loop(),
-                _ => return,
-            }
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = (stream, budget);
-    }
 }
 
 /// How long one blocking read waits before the deadline is checked again.
@@ -421,7 +412,7 @@ pub fn step_frames(out: &SensorOutput, send_truth: bool, sequence: &mut u8, buf:
 }
 
 /// Write `buf` in one call; `Ok(false)` if the autopilot has gone.
-fn send(stream: &mut TcpStream, buf: &[u8]) -> Result<bool, BridgeError> {
+fn send(stream: &mut Stream, buf: &[u8]) -> Result<bool, BridgeError> {
     match stream.write_all(buf) {
         Ok(()) => Ok(true),
         Err(e) if is_disconnect(e.kind()) => Ok(false),
@@ -431,7 +422,7 @@ fn send(stream: &mut TcpStream, buf: &[u8]) -> Result<bool, BridgeError> {
 
 /// Serve one autopilot on `listener` with `world` until the run ends (module doc).
 pub fn serve_on(
-    listener: &TcpListener,
+    listener: &Listener,
     mut world: World,
     options: &ServeOptions,
 ) -> Result<ServeReport, BridgeError> {
@@ -494,7 +485,7 @@ pub fn serve_on(
 
     let end = loop {
         if options.spin_wait > Duration::ZERO {
-            spin_until_readable(reader.get_ref(), options.spin_wait);
+            reader.get_ref().spin_until_readable(options.spin_wait);
         }
         let deadline = Instant::now() + options.stall_timeout;
         let cmd = loop {
@@ -548,7 +539,7 @@ pub fn serve_on(
 /// Bind, then [`serve_on`].
 pub fn serve(world: World, options: &ServeOptions) -> Result<ServeReport, BridgeError> {
     let listener = bind(options)?;
-    tracing::info!(addr = %SocketAddr::new(options.bind, options.port), "waiting for the autopilot");
+    tracing::info!(addr = %options.endpoint(), "waiting for the autopilot");
     serve_on(&listener, world, options)
 }
 
