@@ -72,7 +72,7 @@ pub fn apply(base: &ControllerConfig, theta: &[f64]) -> ControllerConfig {
 /// The cost of the set `params` over every flight of `campaign` (its flights in parallel).
 pub fn cost(campaign: &Campaign, params: &ControllerConfig) -> f64 {
     let n = campaign.spec.flights;
-    let total: f64 = (0..n)
+    let costs: Vec<f64> = (0..n)
         .into_par_iter()
         .map(|i| {
             let (r, _) = campaign.fly_with(i, params, false);
@@ -82,8 +82,10 @@ pub fn cost(campaign: &Campaign, params: &ControllerConfig) -> f64 {
                 r.ise_pos
             }
         })
-        .sum();
-    total / n.max(1) as f64
+        .collect();
+    // Summed in flight order, so that the cost (and the search) is the same bit for bit on
+    // any number of threads: rayon's own sum leaves the order of the additions open.
+    costs.iter().sum::<f64>() / n.max(1) as f64
 }
 
 struct Problem<'a> {
@@ -187,6 +189,53 @@ mod tests {
         let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
             .join("../config/controllers/table4.toml");
         ControllerConfig::load(&p).unwrap()
+    }
+
+    #[test]
+    fn the_cost_is_the_same_bit_for_bit_on_any_number_of_threads() {
+        use crate::campaign::draw::{DrawRanges, WindChoice};
+        use crate::campaign::{Campaign, CampaignSpec};
+        use crate::paper::{Experiment, PlantChoice};
+        let cfg = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config");
+        let exp = Experiment::load(
+            &cfg,
+            PlantChoice::Mambo,
+            &cfg.join("scenarios/paper-circle.toml"),
+            &cfg.join("controllers/table4.toml"),
+        )
+        .unwrap();
+        let world: simulator::world::WorldFile =
+            config_loader::load_toml(&cfg.join("world/mambo.toml")).unwrap();
+        let spec = CampaignSpec {
+            seed: 3,
+            flights: 7,
+            controllers: vec![autopilot::ControllerKind::Apid],
+            ranges: DrawRanges {
+                mass_inertia_levels: vec![0.25],
+                motor_spread: 0.0,
+                winds: vec![WindChoice::None, WindChoice::Dryden],
+                noise_levels: vec![0.0, 1.0],
+            },
+            paper_perturbation: true,
+            scenario: "paper-circle".into(),
+            plant: "mambo".into(),
+            params: "table4".into(),
+            duration_s: 2.0,
+            fail_rms_m: 0.25,
+        };
+        let c = Campaign::new(spec, exp, world.wind).unwrap();
+        let base = table4();
+        let on = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| cost(&c, &base))
+        };
+        let one = on(1);
+        assert!(one.is_finite() && one > 0.0);
+        assert_eq!(one.to_bits(), on(3).to_bits());
+        assert_eq!(one.to_bits(), on(2).to_bits());
     }
 
     #[test]
