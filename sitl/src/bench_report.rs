@@ -206,6 +206,15 @@ impl BenchReport {
 
     /// One JSON object.
     pub fn to_json(&self) -> Value {
+        let lockstep_json = |r: &TimedRun| {
+            json!({
+                "steps": r.steps,
+                "sim_s": r.sim_s,
+                "wall_s": r.wall_s,
+                "step_us": r.step_us(),
+                "real_time_factor": r.real_time_factor(),
+            })
+        };
         let control: serde_json::Map<String, Value> = self
             .control_us
             .iter()
@@ -226,20 +235,8 @@ impl BenchReport {
                 "radius_rms_m": r.radius_rms_m,
                 "altitude_rms_m": r.altitude_rms_m,
             })),
-            "lockstep_max": self.lockstep.json(|r| json!({
-                "steps": r.steps,
-                "sim_s": r.sim_s,
-                "wall_s": r.wall_s,
-                "step_us": r.step_us(),
-                "real_time_factor": r.real_time_factor(),
-            })),
-            "lockstep_max_unix": self.lockstep_unix.json(|r| json!({
-                "steps": r.steps,
-                "sim_s": r.sim_s,
-                "wall_s": r.wall_s,
-                "step_us": r.step_us(),
-                "real_time_factor": r.real_time_factor(),
-            })),
+            "lockstep_max": self.lockstep.json(lockstep_json),
+            "lockstep_max_unix": self.lockstep_unix.json(lockstep_json),
             "mission_upload": self.upload.json(|r| json!({
                 "items": r.items,
                 "wall_s": r.wall_s,
@@ -290,29 +287,22 @@ impl BenchReport {
                 )
             }),
         ));
+        let lockstep_text = |r: &TimedRun| {
+            format!(
+                "{:.1} s simulated in {:.3} s wall: {:.0}x real time, {:.2} us/step",
+                r.sim_s,
+                r.wall_s,
+                r.real_time_factor(),
+                r.step_us()
+            )
+        };
         rows.push((
             "lockstep two-process, --speed max".into(),
-            self.lockstep.text(|r| {
-                format!(
-                    "{:.1} s simulated in {:.3} s wall: {:.0}x real time, {:.2} us/step",
-                    r.sim_s,
-                    r.wall_s,
-                    r.real_time_factor(),
-                    r.step_us()
-                )
-            }),
+            self.lockstep.text(lockstep_text),
         ));
         rows.push((
             "lockstep, Unix socket, --speed max".into(),
-            self.lockstep_unix.text(|r| {
-                format!(
-                    "{:.1} s simulated in {:.3} s wall: {:.0}x real time, {:.2} us/step",
-                    r.sim_s,
-                    r.wall_s,
-                    r.real_time_factor(),
-                    r.step_us()
-                )
-            }),
+            self.lockstep_unix.text(lockstep_text),
         ));
         rows.push((
             "mission upload over loopback".into(),

@@ -193,19 +193,8 @@ mod tests {
 
     #[test]
     fn the_cost_is_the_same_bit_for_bit_on_any_number_of_threads() {
+        use crate::campaign::CampaignSpec;
         use crate::campaign::draw::{DrawRanges, WindChoice};
-        use crate::campaign::{Campaign, CampaignSpec};
-        use crate::paper::{Experiment, PlantChoice};
-        let cfg = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config");
-        let exp = Experiment::load(
-            &cfg,
-            PlantChoice::Mambo,
-            &cfg.join("scenarios/paper-circle.toml"),
-            &cfg.join("controllers/table4.toml"),
-        )
-        .unwrap();
-        let world: simulator::world::WorldFile =
-            config_loader::load_toml(&cfg.join("world/mambo.toml")).unwrap();
         let spec = CampaignSpec {
             seed: 3,
             flights: 7,
@@ -223,7 +212,7 @@ mod tests {
             duration_s: 2.0,
             fail_rms_m: 0.25,
         };
-        let c = Campaign::new(spec, exp, world.wind).unwrap();
+        let c = crate::campaign::tests::campaign(spec);
         let base = table4();
         let on = |threads: usize| {
             rayon::ThreadPoolBuilder::new()

@@ -36,7 +36,8 @@ fn spec(flights: usize, duration_s: f64) -> CampaignSpec {
     }
 }
 
-fn campaign(s: CampaignSpec) -> Campaign {
+/// The campaign `s` on the shipped paper circle, Mambo plant and Table 4 set.
+pub(crate) fn campaign(s: CampaignSpec) -> Campaign {
     let cfg = config();
     let exp = Experiment::load(
         &cfg,
