@@ -62,20 +62,9 @@ pub fn parse_closing_line(text: &str) -> Option<TimedRun> {
 }
 
 /// Fly the scripted flight for `duration_s` simulated seconds at `speed`; with `logs`, both
-/// processes write their CSV logs into `out_dir`.
+/// processes write their CSV logs into `out_dir`; with `unix`, the pair is linked over a
+/// Unix-domain socket in `out_dir` instead of TCP.
 pub fn timed_run(
-    config_dir: &Path,
-    out_dir: &Path,
-    speed: Speed,
-    duration_s: f64,
-    seed: u64,
-    logs: bool,
-) -> Result<TimedRun, BenchError> {
-    timed_run_over(config_dir, out_dir, speed, duration_s, seed, logs, false)
-}
-
-/// [`timed_run`], with the pair linked over a Unix-domain socket in `out_dir` when `unix`.
-pub fn timed_run_over(
     config_dir: &Path,
     out_dir: &Path,
     speed: Speed,

@@ -500,21 +500,23 @@ fn bench_cmd(cfg: &Path, args: &BenchArgs) -> Result<()> {
         Ok(r) => Outcome::Done(r),
         Err(e) => Outcome::Failed(e.to_string()),
     };
+    let timed = |dir: &str, speed: Speed, duration_s: f64, unix: bool| match bench::timed_run(
+        &cfg,
+        &args.out.join(dir),
+        speed,
+        duration_s,
+        args.seed,
+        args.logs,
+        unix,
+    ) {
+        Ok(r) => Outcome::Done(r),
+        Err(e) => Outcome::Failed(e.to_string()),
+    };
     let lockstep = if args.no_lockstep {
         Outcome::Skipped("--no-lockstep".into())
     } else {
         progress("two-process flight at --speed max");
-        match bench::timed_run(
-            &cfg,
-            &args.out.join("max"),
-            Speed::Max,
-            args.duration,
-            args.seed,
-            args.logs,
-        ) {
-            Ok(r) => Outcome::Done(r),
-            Err(e) => Outcome::Failed(e.to_string()),
-        }
+        timed("max", Speed::Max, args.duration, false)
     };
     let lockstep_unix = if args.no_lockstep {
         Outcome::Skipped("--no-lockstep".into())
@@ -522,18 +524,7 @@ fn bench_cmd(cfg: &Path, args: &BenchArgs) -> Result<()> {
         Outcome::Skipped("Unix-domain sockets need a Unix system".into())
     } else {
         progress("two-process flight at --speed max over a Unix socket");
-        match bench::timed_run_over(
-            &cfg,
-            &args.out.join("max-unix"),
-            Speed::Max,
-            args.duration,
-            args.seed,
-            args.logs,
-            true,
-        ) {
-            Ok(r) => Outcome::Done(r),
-            Err(e) => Outcome::Failed(e.to_string()),
-        }
+        timed("max-unix", Speed::Max, args.duration, true)
     };
     let upload = if args.upload_items == 0 {
         Outcome::Skipped("--upload-items 0".into())
@@ -551,17 +542,7 @@ fn bench_cmd(cfg: &Path, args: &BenchArgs) -> Result<()> {
     };
     let pacing = if args.pace_duration > 0.0 {
         progress("paced flight at --speed 1");
-        match bench::timed_run(
-            &cfg,
-            &args.out.join("paced"),
-            Speed::Factor(1.0),
-            args.pace_duration,
-            args.seed,
-            args.logs,
-        ) {
-            Ok(r) => Outcome::Done(r),
-            Err(e) => Outcome::Failed(e.to_string()),
-        }
+        timed("paced", Speed::Factor(1.0), args.pace_duration, false)
     } else {
         Outcome::Skipped("--pace-duration 0".into())
     };

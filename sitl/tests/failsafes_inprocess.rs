@@ -4,8 +4,6 @@
 //! does nothing when configured off.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::PathBuf;
-
 use autopilot::flight::commander::{Command, Phase, Refusal};
 use autopilot::flight::injection::{Mode as FailureMode, Sensor};
 use autopilot::flight::navigation::{BatteryAction, EstimatorAction, FenceAction, LinkLossAction};
@@ -13,15 +11,11 @@ use autopilot::flight::navigator::{Mode, NavCommand, NavEvent};
 use autopilot::flight::stack::{FlightStack, StackConfig};
 use autopilot::link::gcs::telemetry::{Snapshot, system_status};
 use mavlink::dialects::common::MavState;
-use simulator::world::WorldConfig;
 use sitl::inprocess::{LockstepRecord, fly_with};
 
-fn config() -> (WorldConfig, StackConfig) {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config");
-    let world = WorldConfig::load(&root.join("world/mambo.toml"), 3).expect("world config");
-    let stack = StackConfig::load(&root.join("autopilot/mambo.toml")).expect("autopilot config");
-    (world, stack)
-}
+mod common;
+
+use common::sitl_config as config;
 
 /// What a flight gave: every step, the operator's messages with their simulated time, and
 /// HEARTBEAT's system_status at each message.

@@ -3,19 +3,12 @@
 //! noise: the orbit keeps its 0.5 m radius, the square reaches every corner, both land and
 //! disarm.
 
-use std::path::PathBuf;
-
-use autopilot::flight::stack::StackConfig;
-use simulator::world::WorldConfig;
 use sitl::inprocess::LockstepRecord;
 use sitl::scenario::{self, Scenario};
 
-fn config() -> (WorldConfig, StackConfig) {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config");
-    let world = WorldConfig::load(&root.join("world/mambo.toml"), 3).expect("world config");
-    let stack = StackConfig::load(&root.join("autopilot/mambo.toml")).expect("autopilot config");
-    (world, stack)
-}
+mod common;
+
+use common::sitl_config as config;
 
 fn horizontal(r: &LockstepRecord) -> [f64; 2] {
     [r.pos_ned_m[0], r.pos_ned_m[1]]

@@ -84,6 +84,16 @@ pub struct Draw {
     pub flight_seed: u64,
 }
 
+impl Draw {
+    /// Scale a nominal mass (kg) and inertias Ixx, Iyy, Izz (kg·m²) to this draw's truth.
+    pub fn scale_body(&self, mass_kg: &mut f64, inertia_kg_m2: [&mut f64; 3]) {
+        *mass_kg *= self.mass_scale;
+        for (i, s) in inertia_kg_m2.into_iter().zip(self.inertia_scale) {
+            *i *= s;
+        }
+    }
+}
+
 /// Draw `index` of the campaign seeded `seed`.
 pub fn draw(seed: u64, index: usize, r: &DrawRanges) -> Draw {
     // One stream per draw, far from the streams a flight itself uses.

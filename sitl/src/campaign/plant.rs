@@ -116,10 +116,14 @@ impl PerturbedPaper {
     /// The nominal airframe `a` perturbed by `draw`, starting at rest at `pos`, `yaw`.
     pub fn new(a: PaperAirframe, draw: &Draw, pos: [f64; 3], yaw_rad: f64) -> Self {
         let mut a = a;
-        a.mass_kg *= draw.mass_scale;
-        a.inertia_xx_kg_m2 *= draw.inertia_scale[0];
-        a.inertia_yy_kg_m2 *= draw.inertia_scale[1];
-        a.inertia_zz_kg_m2 *= draw.inertia_scale[2];
+        draw.scale_body(
+            &mut a.mass_kg,
+            [
+                &mut a.inertia_xx_kg_m2,
+                &mut a.inertia_yy_kg_m2,
+                &mut a.inertia_zz_kg_m2,
+            ],
+        );
         let plant = PaperPlant::new(
             a,
             PaperState {
@@ -180,10 +184,15 @@ impl PerturbedMambo {
         yaw_rad: f64,
     ) -> Self {
         let mut a = a;
-        a.body.mass_kg *= draw.mass_scale;
-        a.body.inertia_xx_kg_m2 *= draw.inertia_scale[0];
-        a.body.inertia_yy_kg_m2 *= draw.inertia_scale[1];
-        a.body.inertia_zz_kg_m2 *= draw.inertia_scale[2];
+        let b = &mut a.body;
+        draw.scale_body(
+            &mut b.mass_kg,
+            [
+                &mut b.inertia_xx_kg_m2,
+                &mut b.inertia_yy_kg_m2,
+                &mut b.inertia_zz_kg_m2,
+            ],
+        );
         let scale = BodyScale {
             mass_kg: a.body.mass_kg,
             inertia_kg_m2: [
@@ -215,7 +224,8 @@ impl LoopPlant for PerturbedMambo {
 
     fn apply(&mut self, u: [f64; 4]) -> [f64; 4] {
         let m = self.mixer.mix(u);
-        // A motor of gain g turns the command c into what a nominal motor does at g·c.
+        // A motor of gain g turns the command c into what a nominal motor does at g·c. The U
+        // returned (for the chatter index) is what the nominal motors would apply.
         for i in 0..4 {
             self.motor_cmd[i] = (m.motor_cmd[i] * self.motor_gain[i]).clamp(0.0, 1.0);
         }
