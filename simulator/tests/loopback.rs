@@ -77,7 +77,12 @@ impl Sim {
             if t0.elapsed() > limit {
                 let _ = child.kill();
                 let _ = child.wait();
-                panic!("simulator still running after {limit:?}");
+                // What it said before it was killed, to diagnose a hang.
+                let mut err = String::new();
+                if let Some(mut e) = child.stderr.take() {
+                    let _ = e.read_to_string(&mut err);
+                }
+                panic!("simulator still running after {limit:?}; its stderr: {err}");
             }
             std::thread::sleep(Duration::from_millis(10));
         }
@@ -317,6 +322,7 @@ fn logged_run(seed: &str, name: &str) -> String {
             break;
         }
     }
+    eprintln!("{name}: {frames} frames, then the link ended");
     let (status, err, _) = sim.wait_exit(Duration::from_secs(5));
     assert_eq!(status.code(), Some(0), "stderr: {err}");
     assert!(err.contains("finished"), "stderr: {err}");
