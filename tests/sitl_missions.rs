@@ -9,7 +9,7 @@ use e2e::{config_dir, options, out_dir};
 use sitl::fly_mission::fly_mission;
 use sitl::scenario::{SQUARE_ACCEPTANCE_M, Scenario};
 
-fn home() -> autopilot::flight::navigation::HomeConfig {
+fn home() -> autopilot::flight::guidance::HomeConfig {
     StackConfig::load(&config_dir().join("autopilot/mambo.toml"))
         .unwrap()
         .home

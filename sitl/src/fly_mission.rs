@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use autopilot::flight::navigation::HomeConfig;
+use autopilot::flight::guidance::HomeConfig;
 use mavlink::dialects::common::{MavCmd, MavMissionResult};
 use serde::Serialize;
 

@@ -89,7 +89,8 @@ pub fn fly(
         if armed && !circling && t_s >= CIRCLE_AT_S {
             circling = st
                 .navigate(NavCommand::Orbit(OrbitRequest {
-                    center_ned_m: Some(CENTER_NED_M),
+                    center_ne_m: Some([CENTER_NED_M[0], CENTER_NED_M[1]]),
+                    down_m: Some(CENTER_NED_M[2]),
                     radius_m: RADIUS_M,
                     clockwise: true,
                     speed_m_s: Some(2.0 * PI * RADIUS_M / PERIOD_S),

@@ -6,8 +6,8 @@
 //! The same items are uploaded over MAVLink by `sitl fly orbit|square` and, converted to the
 //! navigator's local items, flown in process by the tests.
 
+use autopilot::flight::guidance::HomeConfig;
 use autopilot::flight::guidance::geo::{GeoPoint, LocalFrame};
-use autopilot::flight::navigation::HomeConfig;
 use autopilot::mission::Item;
 use mavlink::dialects::common::{MavCmd, MavFrame};
 

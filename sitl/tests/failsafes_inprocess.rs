@@ -5,8 +5,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use autopilot::flight::commander::{Command, Phase, Refusal};
+use autopilot::flight::failsafe::{BatteryAction, EstimatorAction, FenceAction, LinkLossAction};
 use autopilot::flight::injection::{Mode as FailureMode, Sensor};
-use autopilot::flight::navigation::{BatteryAction, EstimatorAction, FenceAction, LinkLossAction};
 use autopilot::flight::navigator::{Mode, NavCommand, NavEvent};
 use autopilot::flight::stack::{FlightStack, StackConfig};
 use autopilot::link::gcs::telemetry::{Snapshot, system_status};
@@ -198,7 +198,8 @@ fn leaving_the_geofence_lands_the_vehicle_just_past_its_edge_and_no_fence_lets_i
     hover(fenced(FenceAction::Land), 8.1, |t, st| {
         if (8.0..8.006).contains(&t) {
             refused = Some(st.navigate(NavCommand::Reposition {
-                pos_ned_m: [2.0, 0.0, -1.0],
+                north_east_m: [2.0, 0.0],
+                down_m: Some(-1.0),
             }));
         }
     });
@@ -210,7 +211,8 @@ fn leaving_the_geofence_lands_the_vehicle_just_past_its_edge_and_no_fence_lets_i
             if t >= 8.0 && !done {
                 done = true;
                 st.navigate(NavCommand::Reposition {
-                    pos_ned_m: [2.0, 0.0, -1.0],
+                    north_east_m: [2.0, 0.0],
+                    down_m: Some(-1.0),
                 })
                 .expect("reposition");
                 st.set_config(fenced(action));

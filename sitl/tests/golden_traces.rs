@@ -160,7 +160,8 @@ fn the_sitl_commands_flight_flies_the_committed_trace() {
             1 if phase == Phase::Hold => {
                 let here = st.estimate().state.pos_ned_m;
                 st.navigate(NavCommand::Orbit(OrbitRequest {
-                    center_ned_m: Some([here[0] + 0.4, here[1], f64::NAN]),
+                    center_ne_m: Some([here[0] + 0.4, here[1]]),
+                    down_m: None,
                     radius_m: 0.4,
                     clockwise: false,
                     speed_m_s: Some(0.4),
@@ -171,7 +172,8 @@ fn the_sitl_commands_flight_flies_the_committed_trace() {
             }
             2 if st.mode() == Mode::Hold => {
                 st.navigate(NavCommand::Reposition {
-                    pos_ned_m: [1.0, -0.5, -1.2],
+                    north_east_m: [1.0, -0.5],
+                    down_m: Some(-1.2),
                 })
                 .expect("reposition");
                 since_s = t_s;

@@ -179,6 +179,37 @@ impl Phase {
             Phase::Takeoff | Phase::Hold | Phase::Track | Phase::Landing
         )
     }
+
+    /// True when [`Commander::track`] takes a reference in this phase (in flight, after
+    /// the take-off has completed).
+    pub fn accepts_track(self) -> bool {
+        matches!(self, Phase::Hold | Phase::Track | Phase::Landing)
+    }
+}
+
+/// What the navigator reads of the commander: a copy taken before the navigator runs, so
+/// the navigator never holds the commander itself.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommanderView {
+    /// The commander's phase.
+    pub phase: Phase,
+    /// The reference it flies (meaningful while flying).
+    pub reference: PositionReference,
+}
+
+impl CommanderView {
+    /// The view after [`Commander::track`]`(reference)`: the same rule, so a navigator that
+    /// tracks and then reads the view sees what the commander will do.
+    pub fn after_track(self, reference: PositionReference) -> Self {
+        if self.phase.accepts_track() {
+            Self {
+                phase: Phase::Track,
+                reference,
+            }
+        } else {
+            self
+        }
+    }
 }
 
 /// What the flight stack should do this step.
@@ -244,6 +275,14 @@ impl Commander {
     /// The reference flown (meaningful while flying).
     pub fn reference(&self) -> &PositionReference {
         &self.reference
+    }
+
+    /// The phase and reference, for the navigator.
+    pub fn view(&self) -> CommanderView {
+        CommanderView {
+            phase: self.phase,
+            reference: self.reference,
+        }
     }
 
     /// True once after a take-off began: the caller resets its control law.
@@ -343,17 +382,14 @@ impl Commander {
     /// Fly `reference` from the next step on (the navigator calls this every step while it
     /// guides). Only in flight, after the take-off has completed.
     pub fn track(&mut self, reference: PositionReference) -> Result<(), Refusal> {
-        match self.phase {
-            Phase::Hold | Phase::Track | Phase::Landing => {
-                if self.phase != Phase::Track {
-                    self.enter(Phase::Track);
-                }
-                self.reference = reference;
-                Ok(())
-            }
-            Phase::Takeoff => Err(Refusal::NotFlying),
-            Phase::Disarmed | Phase::Idle | Phase::Landed => Err(Refusal::NotFlying),
+        if !self.phase.accepts_track() {
+            return Err(Refusal::NotFlying);
         }
+        if self.phase != Phase::Track {
+            self.enter(Phase::Track);
+        }
+        self.reference = reference;
+        Ok(())
     }
 
     /// Replace the settings (a parameter changed); the phase and reference are kept.

@@ -9,9 +9,10 @@
 //! the stack carries the action out. The most severe action of a flight wins: a later,
 //! milder failsafe is reported but does not undo a Land with a Hold.
 
-use super::navigation::{
-    BatteryAction, EstimatorAction, FailsafeConfig, FenceAction, LinkLossAction,
-};
+mod config;
+
+pub use config::{BatteryAction, EstimatorAction, FailsafeConfig, FenceAction, LinkLossAction};
+
 use super::navigator::Severity;
 
 /// What a failsafe does, mildest first (the order is the severity).

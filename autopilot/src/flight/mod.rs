@@ -9,7 +9,6 @@ pub mod estimation;
 pub mod failsafe;
 pub mod guidance;
 pub mod injection;
-pub mod navigation;
 pub mod navigator;
 pub mod nominal;
 pub mod sensors;

@@ -16,10 +16,12 @@ use super::commander::{Command, Commander, CommanderConfig, MotorPolicy, Phase, 
 use super::control::mixer::Mixer;
 use super::control::{Controller, ControllerConfig, ControllerKind};
 use super::estimation::{Estimate, Estimator, EstimatorConfig};
-use super::failsafe::{self, Action, Monitor, Observation};
+use super::failsafe::{self, Action, FailsafeConfig, Monitor, Observation};
+use super::guidance::{GuidanceConfig, HomeConfig};
 use super::injection::{Injection, Mode as FailureMode, Sensor};
-use super::navigation::{FailsafeConfig, GuidanceConfig, HomeConfig};
-use super::navigator::{MissionItem, MissionState, Mode, NavCommand, NavEvent, Navigator};
+use super::navigator::{
+    MissionItem, MissionState, Mode, NavCommand, NavEvent, NavOutput, Navigator,
+};
 use super::nominal::NominalModel;
 use super::sensors::SensorFrame;
 use super::types::{PositionReference, VehicleState};
@@ -229,40 +231,69 @@ impl FlightStack {
     /// that would leave the geofence is refused.
     pub fn navigate(&mut self, cmd: NavCommand) -> Result<(), Refusal> {
         let target = match &cmd {
-            NavCommand::Reposition { pos_ned_m } => Some((*pos_ned_m, 0.0)),
-            NavCommand::Orbit(r) => r.center_ned_m.map(|c| (c, r.radius_m)),
+            NavCommand::Reposition {
+                north_east_m,
+                down_m,
+            } => Some((*north_east_m, *down_m, 0.0)),
+            NavCommand::Orbit(r) => r.center_ne_m.map(|c| (c, r.down_m, r.radius_m)),
             _ => None,
         };
-        if let Some((p, radius_m)) = target {
-            if !self.inside_fence(p, radius_m) {
-                return Err(Refusal::OutsideFence);
-            }
+        if let Some((ne, down, radius_m)) = target
+            && !self.inside_fence(ne, down, radius_m)
+        {
+            return Err(Refusal::OutsideFence);
         }
         let est = self.estimator.estimate();
-        let state: VehicleState = est.state;
-        self.navigator
-            .command(cmd, &mut self.commander, &state, est.is_valid())
+        let out = self
+            .navigator
+            .command(cmd, self.commander.view(), &est.state)?;
+        self.hand_to_commander(out, &est.state, est.is_valid())
     }
 
-    /// True when `pos_ned_m` (NED, m; a NaN coordinate is "unchanged" and not checked),
-    /// widened by `radius_m`, lies inside the geofence around home.
-    pub fn inside_fence(&self, pos_ned_m: [f64; 3], radius_m: f64) -> bool {
+    /// Give the navigator's output to the commander: the track, then the request, whose
+    /// result goes back to the navigator. Returns the result for the command that made it.
+    fn hand_to_commander(
+        &mut self,
+        out: NavOutput,
+        state: &VehicleState,
+        estimate_valid: bool,
+    ) -> Result<(), Refusal> {
+        if let Some(r) = out.track {
+            // Refused only before the take-off has completed, when there is nothing to track.
+            let _ = self.commander.track(r);
+        }
+        match out.request {
+            Some(request) => {
+                let result = self
+                    .commander
+                    .command(request.command, state, estimate_valid);
+                self.navigator.outcome(request, result)
+            }
+            None => Ok(()),
+        }
+    }
+
+    /// True when the point north and east `north_east_m` (m) at NED z `down_m` (m; None is
+    /// not checked vertically), widened by `radius_m`, lies inside the geofence around home.
+    pub fn inside_fence(&self, north_east_m: [f64; 2], down_m: Option<f64>, radius_m: f64) -> bool {
         let f = &self.config.failsafe;
         let home = self.navigator.home_ned_m();
-        let d = (pos_ned_m[0] - home[0]).hypot(pos_ned_m[1] - home[1]) + radius_m;
-        let h = home[2] - pos_ned_m[2];
+        let d = (north_east_m[0] - home[0]).hypot(north_east_m[1] - home[1]) + radius_m;
         let horizontal_ok =
             f.fence_max_horizontal_m <= 0.0 || d.is_nan() || d <= f.fence_max_horizontal_m;
-        let vertical_ok =
-            f.fence_max_vertical_m <= 0.0 || h.is_nan() || h <= f.fence_max_vertical_m;
+        let vertical_ok = f.fence_max_vertical_m <= 0.0
+            || down_m.is_none_or(|z| {
+                let h = home[2] - z;
+                h.is_nan() || h <= f.fence_max_vertical_m
+            });
         horizontal_ok && vertical_ok
     }
 
     /// Replace the mission (local items).
     pub fn set_mission(&mut self, items: Vec<MissionItem>) {
-        let state = self.estimator.estimate().state;
-        self.navigator
-            .set_mission(items, &mut self.commander, &state);
+        let est = self.estimator.estimate();
+        let out = self.navigator.set_mission(items, self.commander.view());
+        let _ = self.hand_to_commander(out, &est.state, est.is_valid());
     }
 
     /// The navigator's mode.
@@ -354,8 +385,10 @@ impl FlightStack {
         let sensors = &self.injection.apply(sensors);
         let estimate = self.estimator.update(sensors, dt, landed);
         self.check_failsafes(now_s, sensors.imu.is_plausible(), &estimate);
-        self.navigator
-            .update(now_s, &estimate.state, &mut self.commander);
+        let nav = self
+            .navigator
+            .update(now_s, &estimate.state, self.commander.view());
+        let _ = self.hand_to_commander(nav, &estimate.state, estimate.is_valid());
         let policy = self.commander.update(now_s, &estimate.state);
         if self.commander.take_flight_started() {
             self.controller = Controller::new(

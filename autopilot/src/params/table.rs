@@ -24,7 +24,7 @@ use std::sync::LazyLock;
 
 use crate::flight::control::apid::{ApidChannelParams, PidGains};
 use crate::flight::control::{Axis, ControllerKind};
-use crate::flight::navigation::{BatteryAction, EstimatorAction, FenceAction, LinkLossAction};
+use crate::flight::failsafe::{BatteryAction, EstimatorAction, FenceAction, LinkLossAction};
 use crate::flight::stack::StackConfig;
 
 /// Longest parameter name, characters (MAVLink's 16-byte `param_id`).

@@ -11,7 +11,7 @@ use super::table::{MAX_NAME_LEN, ParamError, ParamTable, ParamType, ParamValue};
 use super::wire::{ParamService, decode, encode};
 use crate::flight::control::apid::{InitialGainPreset, PidGains};
 use crate::flight::control::{Axis, Controller, ControllerKind};
-use crate::flight::navigation::LinkLossAction;
+use crate::flight::failsafe::LinkLossAction;
 use crate::flight::stack::StackConfig;
 
 fn config() -> StackConfig {

@@ -7,7 +7,7 @@
 //! down from the origin's altitude: `z = origin.alt_amsl_m − alt_amsl_m`.
 
 use super::wrap_pi;
-use crate::flight::navigation::HomeConfig;
+use crate::flight::guidance::HomeConfig;
 
 /// Radius of the spherical Earth used by the projection, m.
 pub const EARTH_RADIUS_M: f64 = 6_371_000.0;

@@ -12,6 +12,7 @@
 //! All positions are NED (x north, y east, z down) in metres; angles are radians, measured
 //! from north towards east (so a course of +π/2 is due east).
 
+pub mod config;
 pub mod geo;
 pub mod orbit;
 pub mod waypoint;
@@ -19,8 +20,9 @@ pub mod waypoint;
 #[cfg(test)]
 mod tests;
 
+pub use config::{GuidanceConfig, HomeConfig};
 pub use geo::{GeoPoint, LocalFrame};
-pub use orbit::{OrbitFollower, OrbitOutput, TurnDirection};
+pub use orbit::{OrbitFollower, OrbitOutput, OrbitTrim, TurnDirection};
 pub use waypoint::{WaypointFollower, WaypointOutput};
 
 /// Horizontal (north, east) difference `a − b`, m.

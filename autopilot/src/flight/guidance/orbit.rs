@@ -14,7 +14,7 @@
 use std::f64::consts::TAU;
 
 use super::{sub2, sub2h, wrap_pi};
-use crate::flight::navigation::GuidanceConfig;
+use crate::flight::guidance::GuidanceConfig;
 
 /// Below this horizontal distance from the centre, m, the vehicle counts as on the centre
 /// (step 2; the spec's generated code uses ~1e-300, any sub-micrometre value behaves alike).
@@ -62,6 +62,66 @@ pub struct OrbitOutput {
     pub cross_track_m: f64,
     /// Turns flown since the orbit started (NumTurns), positive in the direction flown.
     pub turns: f64,
+}
+
+/// The trim of a flown orbit ([E], our addition to §6.2; gains in `[guidance]`).
+///
+/// The follower's lookahead point chases the vehicle round the circle, so the vehicle flies
+/// a steady circle that is off by the chord geometry (inwards, √(R² − L²)) and by the error
+/// its position loop needs for the centripetal acceleration (outwards). An integral of the
+/// radius error trims the lookahead point's radius until the flown radius is R. The same
+/// error along the radial direction, integrated, is where the flown circle's centre lies
+/// off the commanded one (a steady force, e.g. a small attitude-estimate bias): the circle
+/// is shifted back by it. Both integrals are bounded by ±R/2.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct OrbitTrim {
+    /// Radius correction, m.
+    radius_m: f64,
+    /// Centre correction, north and east, m.
+    center_ne_m: [f64; 2],
+}
+
+impl OrbitTrim {
+    /// Forget the corrections (a new orbit).
+    pub fn reset(&mut self) {
+        *self = Self::default();
+    }
+
+    /// Integrate this step's radius error: the vehicle at `pos_ned` (m) on the orbit of
+    /// `radius_m` (m) about `center_ned` (m); gains in 1/s, `dt_s` in s. Only while the
+    /// vehicle is within R/2 of the circle.
+    pub fn update(
+        &mut self,
+        pos_ned: [f64; 3],
+        center_ned: [f64; 3],
+        radius_m: f64,
+        radius_gain_1_s: f64,
+        center_gain_1_s: f64,
+        dt_s: f64,
+    ) {
+        let dn = pos_ned[0] - center_ned[0];
+        let de = pos_ned[1] - center_ned[1];
+        let d = dn.hypot(de);
+        let limit = 0.5 * radius_m;
+        if (d - radius_m).abs() < 0.5 * radius_m && d > 1e-6 {
+            let k = radius_gain_1_s * (d - radius_m) * dt_s;
+            self.radius_m = (self.radius_m + k).clamp(-limit, limit);
+            let kc = center_gain_1_s * (d - radius_m) * dt_s;
+            self.center_ne_m[0] = (self.center_ne_m[0] + kc * dn / d).clamp(-limit, limit);
+            self.center_ne_m[1] = (self.center_ne_m[1] + kc * de / d).clamp(-limit, limit);
+        }
+    }
+
+    /// The follower's lookahead point (NED, m) moved radially by the radius trim and back
+    /// by the centre trim (the follower keeps R, so its turn count is not reset).
+    pub fn apply(&self, lookahead_ned: [f64; 3], center_ned: [f64; 3], radius_m: f64) -> [f64; 3] {
+        let scale = (radius_m - self.radius_m) / radius_m;
+        [
+            center_ned[0] + (lookahead_ned[0] - center_ned[0]) * scale - self.center_ne_m[0],
+            center_ned[1] + (lookahead_ned[1] - center_ned[1]) * scale - self.center_ne_m[1],
+            lookahead_ned[2],
+        ]
+    }
 }
 
 /// The orbit follower's state between steps (§6.2).

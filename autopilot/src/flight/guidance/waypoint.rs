@@ -10,7 +10,7 @@
 //! All in NED, in 3-D: distances and the lookahead point include z.
 
 use super::{dot3, norm3, sub3};
-use crate::flight::navigation::GuidanceConfig;
+use crate::flight::guidance::GuidanceConfig;
 
 /// Consecutive waypoints closer than this, m, are one waypoint (step 1). Waypoints that come
 /// from MAVLink's 1e-7° integers are at least a centimetre apart when they differ.

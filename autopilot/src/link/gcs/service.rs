@@ -518,8 +518,10 @@ impl Service {
         out.push(o);
     }
 
-    /// The NED point of a command's x, y, z (COMMAND_INT frames; COMMAND_LONG: AMSL).
-    fn command_point(&self, cmd: &Cmd, stack: &FlightStack) -> Option<[f64; 3]> {
+    /// The local point of a command's x, y, z (COMMAND_INT frames; COMMAND_LONG: AMSL).
+    /// MAVLink's "NaN = unchanged" is decoded here: an unset x, y is where the vehicle is,
+    /// an unset z is `None` (keep the altitude).
+    fn command_point(&self, cmd: &Cmd, stack: &FlightStack) -> Option<CommandPoint> {
         let home = stack.home_ned_m();
         let here = stack.estimate().state.pos_ned_m;
         let frame = cmd.frame.unwrap_or(MavFrame::MAV_FRAME_GLOBAL);
@@ -539,7 +541,7 @@ impl Service {
             return None;
         }
         let z = f64::from(cmd.z);
-        let mut p = if cmd.xy_unset {
+        let p = if cmd.xy_unset {
             here
         } else if local {
             [cmd.x, cmd.y, z]
@@ -556,18 +558,23 @@ impl Service {
                 alt_amsl_m: alt,
             })
         };
-        if !z.is_finite() {
-            p[2] = f64::NAN;
+        let down_m = if !z.is_finite() {
+            None
         } else if cmd.xy_unset {
-            p[2] = if local {
+            Some(if local {
                 z
             } else if relative {
                 home[2] - z
             } else {
                 self.frame.origin().alt_amsl_m - z
-            };
-        }
-        Some(p)
+            })
+        } else {
+            Some(p[2])
+        };
+        Some(CommandPoint {
+            north_east_m: [p[0], p[1]],
+            down_m,
+        })
     }
 
     fn execute(
@@ -652,7 +659,8 @@ impl Service {
                 nav(
                     stack,
                     NavCommand::Orbit(OrbitRequest {
-                        center_ned_m: Some(center),
+                        center_ne_m: Some(center.north_east_m),
+                        down_m: center.down_m,
                         radius_m: radius.abs(),
                         clockwise: radius > 0.0,
                         speed_m_s: speed,
@@ -670,7 +678,13 @@ impl Service {
                 let Some(target) = self.command_point(&cmd, stack) else {
                     return MavResult::MAV_RESULT_DENIED;
                 };
-                nav(stack, NavCommand::Reposition { pos_ned_m: target })
+                nav(
+                    stack,
+                    NavCommand::Reposition {
+                        north_east_m: target.north_east_m,
+                        down_m: target.down_m,
+                    },
+                )
             }
             MavCmd::MAV_CMD_DO_CHANGE_SPEED => {
                 if p[1] == -1.0 {
@@ -880,6 +894,15 @@ pub fn refusal_result(r: Result<(), Refusal>) -> MavResult {
             | Refusal::OutsideFence,
         ) => MavResult::MAV_RESULT_DENIED,
     }
+}
+
+/// A command's point in the local frame, decoded from MAVLink's x, y, z.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct CommandPoint {
+    /// North and east of the local origin, m.
+    north_east_m: [f64; 2],
+    /// NED z (down), m; None = unset (NaN on the wire): keep the altitude.
+    down_m: Option<f64>,
 }
 
 #[cfg(test)]

@@ -1,0 +1,126 @@
+//! Guidance settings (`[guidance]` of the autopilot config) and where the local origin is
+//! on the Earth (`[home]`).
+
+use config_loader::{ConfigError, Validator};
+use serde::{Deserialize, Serialize};
+
+/// Guidance settings (`[guidance]` of the autopilot config); `spec/control.md` §6.2–6.3.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GuidanceConfig {
+    /// Orbit follower lookahead distance, m (the paper's 0.195 m).
+    pub orbit_lookahead_m: f64,
+    /// Orbit follower MinOrbitRadius, m (must be ≤ 0.5 m or the paper's orbit grows).
+    pub min_orbit_radius_m: f64,
+    /// Gain of the integral of the orbit's radius error that trims the radius given to the
+    /// follower, 1/s (0 = the follower alone, as in the paper).
+    pub orbit_radius_trim_gain_1_s: f64,
+    /// Gain of the integral of the radial error along the radial direction that moves the
+    /// orbit's centre back where it was asked, 1/s (0 = off).
+    pub orbit_center_trim_gain_1_s: f64,
+    /// Waypoint follower lookahead distance, m (the paper's 0.2 m).
+    pub waypoint_lookahead_m: f64,
+    /// MinLookaheadDistance of both followers, m.
+    pub min_lookahead_m: f64,
+    /// Waypoint follower transition radius, m.
+    pub transition_radius_m: f64,
+    /// Acceptance radius of a waypoint that gives none (param2 = 0), m.
+    pub acceptance_radius_m: f64,
+    /// Horizontal cruise speed of missions, orbits and returns, m/s (DO_CHANGE_SPEED changes it).
+    pub cruise_speed_m_s: f64,
+    /// Highest horizontal speed accepted from DO_CHANGE_SPEED or DO_ORBIT, m/s.
+    pub max_speed_m_s: f64,
+    /// Vertical speed when a leg changes altitude, m/s.
+    pub vertical_speed_m_s: f64,
+    /// Return-to-launch: climb to this altitude above home first, m (PX4 RTL_RETURN_ALT).
+    pub rtl_return_alt_m: f64,
+}
+
+impl Default for GuidanceConfig {
+    fn default() -> Self {
+        Self {
+            orbit_lookahead_m: 0.195,
+            min_orbit_radius_m: 0.1,
+            orbit_radius_trim_gain_1_s: 0.3,
+            orbit_center_trim_gain_1_s: 0.3,
+            waypoint_lookahead_m: 0.2,
+            min_lookahead_m: 0.1,
+            transition_radius_m: 0.2,
+            acceptance_radius_m: 0.2,
+            cruise_speed_m_s: 0.5,
+            max_speed_m_s: 2.0,
+            vertical_speed_m_s: 0.5,
+            rtl_return_alt_m: 1.5,
+        }
+    }
+}
+
+impl GuidanceConfig {
+    /// Range checks; `path` names the origin in errors.
+    pub fn validate(&self, path: &std::path::Path) -> Result<(), ConfigError> {
+        let v = Validator::new(path);
+        v.positive("guidance.orbit_lookahead_m", self.orbit_lookahead_m)?;
+        v.positive("guidance.min_orbit_radius_m", self.min_orbit_radius_m)?;
+        v.within(
+            "guidance.orbit_center_trim_gain_1_s",
+            self.orbit_center_trim_gain_1_s,
+            0.0,
+            10.0,
+        )?;
+        v.within(
+            "guidance.orbit_radius_trim_gain_1_s",
+            self.orbit_radius_trim_gain_1_s,
+            0.0,
+            10.0,
+        )?;
+        v.positive("guidance.waypoint_lookahead_m", self.waypoint_lookahead_m)?;
+        v.positive("guidance.min_lookahead_m", self.min_lookahead_m)?;
+        v.positive("guidance.transition_radius_m", self.transition_radius_m)?;
+        v.positive("guidance.acceptance_radius_m", self.acceptance_radius_m)?;
+        v.positive("guidance.cruise_speed_m_s", self.cruise_speed_m_s)?;
+        v.positive("guidance.max_speed_m_s", self.max_speed_m_s)?;
+        v.positive("guidance.vertical_speed_m_s", self.vertical_speed_m_s)?;
+        v.positive("guidance.rtl_return_alt_m", self.rtl_return_alt_m)?;
+        if self.cruise_speed_m_s > self.max_speed_m_s {
+            return Err(v.fail(
+                "guidance.cruise_speed_m_s",
+                "must not exceed guidance.max_speed_m_s",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Where the local NED origin is on the Earth (`[home]`). The default is PX4 SITL's home
+/// (Zürich, 47.397742 N 8.545594 E, 488 m AMSL), so scripts written for PX4 SITL work.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HomeConfig {
+    /// Latitude, degrees north.
+    pub lat_deg: f64,
+    /// Longitude, degrees east.
+    pub lon_deg: f64,
+    /// Altitude of the ground at home, m above mean sea level.
+    pub alt_amsl_m: f64,
+}
+
+impl Default for HomeConfig {
+    fn default() -> Self {
+        Self {
+            lat_deg: 47.397742,
+            lon_deg: 8.545594,
+            alt_amsl_m: 488.0,
+        }
+    }
+}
+
+impl HomeConfig {
+    /// Range checks; `path` names the origin in errors.
+    pub fn validate(&self, path: &std::path::Path) -> Result<(), ConfigError> {
+        let v = Validator::new(path);
+        v.within("home.lat_deg", self.lat_deg, -89.0, 89.0)?;
+        v.within("home.lon_deg", self.lon_deg, -180.0, 180.0)?;
+        v.finite("home.alt_amsl_m", self.alt_amsl_m)?;
+        Ok(())
+    }
+}

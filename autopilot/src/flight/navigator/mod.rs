@@ -1,0 +1,952 @@
+//! The navigator: flight modes above the commander. It turns a mode (Hold, Takeoff, Land,
+//! Mission, Return, Orbit) and a mission of local items into the commander's commands and,
+//! while it guides, into the position reference of every step. Pure and clock-free: it is
+//! stepped with the frame's simulated time, like the rest of the flight stack.
+//!
+//! The navigator never holds the commander. It reads a [`CommanderView`] (phase and
+//! reference) and returns a [`NavOutput`]: the reference to track this step and at most one
+//! commander command ([`Request`]). The flight stack hands both to the commander and gives
+//! the command's result back through [`Navigator::outcome`], which finishes the transition
+//! the request began (or reports the refusal).
+//!
+//! - `mod.rs` (this file): modes, commands, the stages that guide (legs, climbs, waits,
+//!   orbits, landings) and their end conditions.
+//! - [`mission`]: the mission sequencer, ArduPilot `AP_Mission`'s shape: `start_item` sets
+//!   up the current item's stage, `verify_item` decides when a finished stage completes it,
+//!   then the next item starts.
+//!
+//! Guidance (`spec/control.md` §6): legs between points are flown with the UAV Waypoint
+//! Follower, orbits with the UAV Orbit Follower. Their lookahead point is the position
+//! reference, as in the paper's §4.3 flights; the reference moves towards it at no more
+//! than the cruise speed horizontally and the vertical speed vertically (the speed limit),
+//! with ψ_ref held at the take-off heading (§6.1: ψ_ref = 0 [E]).
+//!
+//! ```text
+//!   Mission:  item k → (takeoff | leg | orbit | delay | land | return) → ITEM_REACHED(k) → k+1
+//!             after the last item: COMPLETE (holding at the last point, or landed)
+//!   Return:   climb to RTL_RETURN_ALT above home → leg to above home → land
+//!   Orbit:    DO_ORBIT around a centre for n turns (or for ever) → Hold
+//! ```
+
+mod mission;
+#[cfg(test)]
+mod tests;
+
+use super::commander::{Command, CommanderView, Phase, Refusal};
+use super::guidance::{GuidanceConfig, OrbitFollower, OrbitTrim, TurnDirection, WaypointFollower};
+use super::types::{PositionReference, VehicleState};
+
+/// A flight mode, as a ground station selects it (PX4's auto sub-modes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Hold position (PX4 AUTO.LOITER).
+    Hold,
+    /// Take off to MIS_TAKEOFF_ALT, then Hold.
+    Takeoff,
+    /// Land where the vehicle is.
+    Land,
+    /// Fly the uploaded mission.
+    Mission,
+    /// Return to launch and land.
+    Return,
+    /// Orbit a point (DO_ORBIT; PX4 shows it as POSCTL.ORBIT).
+    Orbit,
+}
+
+/// One mission item in the local frame (converted from MAVLink by the link).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum NavItem {
+    /// Take off to `altitude_m` above home (NAV_TAKEOFF).
+    Takeoff {
+        /// Height above home, m.
+        altitude_m: f64,
+    },
+    /// Fly to a point, then wait (NAV_WAYPOINT).
+    Waypoint {
+        /// Target, NED, m.
+        pos_ned_m: [f64; 3],
+        /// Time to wait there, s.
+        hold_s: f64,
+        /// Reached within this horizontal distance, m (None = the configured default).
+        acceptance_m: Option<f64>,
+    },
+    /// Orbit a centre for a number of turns (NAV_LOITER_TURNS).
+    LoiterTurns {
+        /// Centre, NED, m (z = the orbit's altitude).
+        center_ned_m: [f64; 3],
+        /// Radius, m.
+        radius_m: f64,
+        /// Clockwise seen from above.
+        clockwise: bool,
+        /// Turns to fly.
+        turns: f64,
+    },
+    /// Land, at a point first if given (NAV_LAND).
+    Land {
+        /// Where to land, NED (x, y), m; None = where the vehicle is.
+        pos_ne_m: Option<[f64; 2]>,
+    },
+    /// Return to launch and land (NAV_RETURN_TO_LAUNCH).
+    ReturnToLaunch,
+    /// Wait where the vehicle is (NAV_DELAY).
+    Delay {
+        /// How long, s.
+        seconds: f64,
+    },
+    /// Change the cruise speed (DO_CHANGE_SPEED).
+    ChangeSpeed {
+        /// New horizontal speed, m/s; None = unchanged.
+        speed_m_s: Option<f64>,
+    },
+}
+
+/// A mission item with its MAVLink sequence number.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MissionItem {
+    /// Sequence number in the uploaded mission.
+    pub seq: u16,
+    /// What to do.
+    pub item: NavItem,
+}
+
+/// Where the mission is (MAVLink's MISSION_STATE).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MissionState {
+    /// No mission uploaded.
+    NoMission,
+    /// A mission, not started.
+    NotStarted,
+    /// Being flown.
+    Active,
+    /// Started, then left for another mode.
+    Paused,
+    /// All items done.
+    Complete,
+}
+
+/// How serious a message is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Severity {
+    /// For information.
+    Info,
+    /// Something was refused or went wrong.
+    Warning,
+    /// A failsafe acted.
+    Critical,
+    /// The vehicle cannot fly on (motors stopped).
+    Emergency,
+}
+
+/// What the navigator tells the ground stations.
+#[derive(Debug, Clone, PartialEq)]
+pub enum NavEvent {
+    /// A mission item was reached (MISSION_ITEM_REACHED).
+    ItemReached(u16),
+    /// The current mission item changed (MISSION_CURRENT).
+    CurrentChanged(u16),
+    /// The mode changed (HEARTBEAT).
+    ModeChanged(Mode),
+    /// A message for the operator (STATUSTEXT).
+    Text(Severity, String),
+}
+
+/// A DO_ORBIT request.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OrbitRequest {
+    /// Centre, north and east of the local origin, m; None = where the vehicle is.
+    pub center_ne_m: Option<[f64; 2]>,
+    /// The orbit's altitude as NED z (down), m; None = the current altitude.
+    pub down_m: Option<f64>,
+    /// Radius, m (> 0).
+    pub radius_m: f64,
+    /// Clockwise seen from above.
+    pub clockwise: bool,
+    /// Speed along the circle, m/s; None = the cruise speed.
+    pub speed_m_s: Option<f64>,
+    /// Turns to fly; None = for ever.
+    pub turns: Option<f64>,
+}
+
+/// What a ground station asks of the navigator.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum NavCommand {
+    /// A commander command (arm, disarm, take-off, land, hold).
+    Basic(Command),
+    /// Select a mode (DO_SET_MODE).
+    SetMode(Mode),
+    /// Start the mission at `first` (MISSION_START), or at the current item.
+    StartMission {
+        /// First item's sequence number.
+        first: Option<u16>,
+    },
+    /// Make `seq` the current mission item (MISSION_SET_CURRENT, DO_SET_MISSION_CURRENT).
+    SetCurrent(u16),
+    /// Orbit (DO_ORBIT).
+    Orbit(OrbitRequest),
+    /// Fly to a point and hold there (DO_REPOSITION).
+    Reposition {
+        /// Target, north and east of the local origin, m.
+        north_east_m: [f64; 2],
+        /// Target altitude as NED z (down), m; None = the current altitude.
+        down_m: Option<f64>,
+    },
+    /// Change the cruise speed (DO_CHANGE_SPEED); None = the default.
+    ChangeSpeed(Option<f64>),
+}
+
+/// What the navigator asks of the commander in one step or one command.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct NavOutput {
+    /// Fly this reference from this step on (the commander tracks it while it flies after
+    /// its take-off; see [`Phase::accepts_track`]).
+    pub track: Option<PositionReference>,
+    /// A commander command to carry out after the track; its result goes back to
+    /// [`Navigator::outcome`].
+    pub request: Option<Request>,
+}
+
+/// A commander command the navigator needs, and why (what to do with its result).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Request {
+    /// The command for the commander.
+    pub command: Command,
+    purpose: Purpose,
+}
+
+/// Why the navigator asked for a command: what [`Navigator::outcome`] does with the result.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Purpose {
+    /// A ground station's arm, disarm, take-off or land; `home_ned_m` is where the vehicle
+    /// was (home, if it arms). The result is the ground station's.
+    Basic { home_ned_m: [f64; 3] },
+    /// Hold where the vehicle is (a mode change or a replaced mission); the result does not
+    /// matter.
+    HoldHere,
+    /// Takeoff mode selected on the ground; the result is the ground station's.
+    TakeoffMode,
+    /// Land mode selected in flight; the result is the ground station's.
+    LandMode,
+    /// Takeoff mode armed without a take-off yet: start it.
+    TakeoffOnArming,
+    /// A mission started on the ground without a take-off item first takes off.
+    MissionTakeoff,
+    /// A take-off item started on the ground.
+    TakeoffItem,
+    /// Land here (a land item, or the end of a leg that lands).
+    LandNow,
+}
+
+/// The commander's view and the output being built, passed through one call.
+struct Cx {
+    view: CommanderView,
+    out: NavOutput,
+}
+
+impl Cx {
+    fn new(view: CommanderView) -> Self {
+        Self {
+            view,
+            out: NavOutput::default(),
+        }
+    }
+
+    /// Track `reference`; later reads of the view see it as the commander will.
+    fn track(&mut self, reference: PositionReference) {
+        self.view = self.view.after_track(reference);
+        self.out.track = Some(reference);
+    }
+
+    fn request(&mut self, command: Command, purpose: Purpose) {
+        debug_assert!(self.out.request.is_none(), "one request per call");
+        self.out.request = Some(Request { command, purpose });
+    }
+}
+
+/// What the navigator is doing right now.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Stage {
+    /// Nothing to guide: the commander flies on its own (hold, take-off, landing, ground).
+    Idle,
+    /// Waiting for the commander's take-off to complete.
+    TakeoffWait,
+    /// Climbing or descending at the current point to `target` (a take-off item in flight,
+    /// or the first part of a return).
+    Climb { target: [f64; 3], returning: bool },
+    /// A leg from `start` to `target`.
+    Leg {
+        start: [f64; 3],
+        target: [f64; 3],
+        acceptance_m: f64,
+        then: AfterLeg,
+    },
+    /// Holding at `point` until `until_s`.
+    Wait { point: [f64; 3], until_s: f64 },
+    /// Orbiting.
+    Orbit {
+        center: [f64; 3],
+        radius_m: f64,
+        clockwise: bool,
+        turns: Option<f64>,
+    },
+    /// The commander lands; wait for touchdown.
+    Landing,
+    /// Holding at a point, nothing more to do.
+    HoldAt { point: [f64; 3] },
+}
+
+/// What follows a leg.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum AfterLeg {
+    /// Wait `hold_s` at the target, then the item is reached.
+    Item { hold_s: f64 },
+    /// Land (a NAV_LAND with a position, or the end of a return).
+    Land,
+    /// Hold there (DO_REPOSITION).
+    Hold,
+}
+
+/// A stage that ended, for the mission sequencer to verify against the current item.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum StageEnd {
+    /// The commander's take-off completed (it holds).
+    TakenOff,
+    /// A climb, a leg with its wait, or a delay ended.
+    Arrived,
+    /// An orbit flew its turns.
+    Orbited,
+    /// The commander's landing touched down.
+    Landed,
+}
+
+/// The navigator.
+#[derive(Debug, Clone)]
+pub struct Navigator {
+    config: GuidanceConfig,
+    mode: Mode,
+    mission: Vec<MissionItem>,
+    current: usize,
+    state: MissionState,
+    stage: Stage,
+    /// The reference given to the commander last step (the speed-limited carrot).
+    carrot: Option<[f64; 3]>,
+    cruise_m_s: f64,
+    orbit: OrbitFollower,
+    orbit_trim: OrbitTrim,
+    waypoint: WaypointFollower,
+    home_ned_m: [f64; 3],
+    now_s: f64,
+    events: Vec<NavEvent>,
+}
+
+/// At most this many events wait to be taken (older ones are dropped first).
+const MAX_EVENTS: usize = 256;
+
+impl Navigator {
+    /// A navigator in Hold with no mission, home at the origin.
+    pub fn new(config: GuidanceConfig) -> Self {
+        Self {
+            config,
+            mode: Mode::Hold,
+            mission: Vec::new(),
+            current: 0,
+            state: MissionState::NoMission,
+            stage: Stage::Idle,
+            carrot: None,
+            cruise_m_s: config.cruise_speed_m_s,
+            orbit: OrbitFollower::new(config.min_orbit_radius_m, config.min_lookahead_m),
+            orbit_trim: OrbitTrim::default(),
+            waypoint: WaypointFollower::new(config.transition_radius_m, config.min_lookahead_m),
+            home_ned_m: [0.0; 3],
+            now_s: 0.0,
+            events: Vec::new(),
+        }
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &GuidanceConfig {
+        &self.config
+    }
+
+    /// Replace the settings (a parameter changed).
+    pub fn set_config(&mut self, config: GuidanceConfig) {
+        let default_speed = self.cruise_m_s == self.config.cruise_speed_m_s;
+        self.config = config;
+        if default_speed {
+            self.cruise_m_s = config.cruise_speed_m_s;
+        }
+        self.cruise_m_s = self.cruise_m_s.min(config.max_speed_m_s);
+    }
+
+    /// The selected mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// Where the mission is.
+    pub fn mission_state(&self) -> MissionState {
+        self.state
+    }
+
+    /// Sequence number of the current mission item (0 without a mission).
+    pub fn current_seq(&self) -> u16 {
+        self.mission.get(self.current).map_or(0, |i| i.seq)
+    }
+
+    /// Number of mission items.
+    pub fn mission_len(&self) -> usize {
+        self.mission.len()
+    }
+
+    /// Home, NED, m (set when the vehicle arms).
+    pub fn home_ned_m(&self) -> [f64; 3] {
+        self.home_ned_m
+    }
+
+    /// The current cruise speed, m/s.
+    pub fn cruise_speed_m_s(&self) -> f64 {
+        self.cruise_m_s
+    }
+
+    /// Take the events since the last call.
+    pub fn take_events(&mut self) -> Vec<NavEvent> {
+        std::mem::take(&mut self.events)
+    }
+
+    fn emit(&mut self, e: NavEvent) {
+        if self.events.len() >= MAX_EVENTS {
+            self.events.remove(0);
+        }
+        self.events.push(e);
+    }
+
+    fn text(&mut self, severity: Severity, text: impl Into<String>) {
+        self.emit(NavEvent::Text(severity, text.into()));
+    }
+
+    fn set_mode(&mut self, mode: Mode) {
+        if self.mode != mode {
+            if self.mode == Mode::Mission && self.state == MissionState::Active {
+                self.state = MissionState::Paused;
+            }
+            self.mode = mode;
+            self.emit(NavEvent::ModeChanged(mode));
+        }
+    }
+
+    /// Replace the mission (an upload completed, or a clear). A mission being flown stops:
+    /// the vehicle holds where it is.
+    pub fn set_mission(&mut self, items: Vec<MissionItem>, view: CommanderView) -> NavOutput {
+        let mut cx = Cx::new(view);
+        let was_flying_it = self.mode == Mode::Mission && self.state == MissionState::Active;
+        self.mission = items;
+        self.current = 0;
+        self.state = if self.mission.is_empty() {
+            MissionState::NoMission
+        } else {
+            MissionState::NotStarted
+        };
+        self.emit(NavEvent::CurrentChanged(self.current_seq()));
+        if was_flying_it {
+            self.text(Severity::Warning, "mission replaced in flight: holding");
+            self.hold_here(&mut cx);
+            self.set_mode(Mode::Hold);
+        }
+        cx.out
+    }
+
+    /// Handle a command against the latest estimate. A refusal here is the navigator's own
+    /// (no mission, a bad parameter, not flying); a refusal of the request it returns comes
+    /// from [`Navigator::outcome`].
+    pub fn command(
+        &mut self,
+        cmd: NavCommand,
+        view: CommanderView,
+        state: &VehicleState,
+    ) -> Result<NavOutput, Refusal> {
+        let mut cx = Cx::new(view);
+        match cmd {
+            NavCommand::Basic(Command::Hold) => self.select(Mode::Hold, &mut cx, state)?,
+            NavCommand::Basic(c) => cx.request(
+                c,
+                Purpose::Basic {
+                    home_ned_m: state.pos_ned_m,
+                },
+            ),
+            NavCommand::SetMode(mode) => self.select(mode, &mut cx, state)?,
+            NavCommand::StartMission { first } => {
+                if let Some(seq) = first {
+                    self.set_current(seq, &mut cx, state)?;
+                }
+                self.select(Mode::Mission, &mut cx, state)?;
+            }
+            NavCommand::SetCurrent(seq) => self.set_current(seq, &mut cx, state)?,
+            NavCommand::Orbit(req) => self.start_orbit(req, &mut cx, state)?,
+            NavCommand::Reposition {
+                north_east_m,
+                down_m,
+            } => {
+                let phase = cx.view.phase;
+                if !phase.is_flying() || phase == Phase::Landing {
+                    return Err(Refusal::NotFlying);
+                }
+                let down_m = down_m.unwrap_or(self.carrot.unwrap_or(state.pos_ned_m)[2]);
+                let target = [north_east_m[0], north_east_m[1], down_m];
+                if target.iter().any(|v| !v.is_finite()) {
+                    return Err(Refusal::BadParameter);
+                }
+                self.set_mode(Mode::Hold);
+                self.begin_leg(
+                    state,
+                    target,
+                    self.config.acceptance_radius_m,
+                    AfterLeg::Hold,
+                );
+            }
+            NavCommand::ChangeSpeed(speed) => self.change_speed(speed)?,
+        }
+        Ok(cx.out)
+    }
+
+    /// The commander's result for `request` (returned by this navigator's last call):
+    /// finish the transition it began, or report the refusal. Returns the result a ground
+    /// station gets for the command that made the request.
+    pub fn outcome(
+        &mut self,
+        request: Request,
+        result: Result<(), Refusal>,
+    ) -> Result<(), Refusal> {
+        match request.purpose {
+            Purpose::Basic { home_ned_m } => {
+                result?;
+                match request.command {
+                    Command::Arm => {
+                        self.home_ned_m = home_ned_m;
+                        self.stage = Stage::Idle;
+                        self.carrot = None;
+                    }
+                    Command::Disarm { .. } => self.stage = Stage::Idle,
+                    Command::Takeoff { .. } => {
+                        self.stage = Stage::TakeoffWait;
+                        self.set_mode(Mode::Takeoff);
+                    }
+                    Command::Land => {
+                        self.stage = Stage::Landing;
+                        self.set_mode(Mode::Land);
+                    }
+                    Command::Hold => {}
+                }
+                Ok(())
+            }
+            Purpose::HoldHere => Ok(()),
+            Purpose::TakeoffMode => {
+                result?;
+                self.stage = Stage::TakeoffWait;
+                self.set_mode(Mode::Takeoff);
+                Ok(())
+            }
+            Purpose::LandMode => {
+                result?;
+                self.stage = Stage::Landing;
+                self.set_mode(Mode::Land);
+                Ok(())
+            }
+            Purpose::TakeoffOnArming => {
+                if result.is_ok() {
+                    self.stage = Stage::TakeoffWait;
+                }
+                Ok(())
+            }
+            Purpose::MissionTakeoff | Purpose::TakeoffItem => {
+                match result {
+                    Ok(()) => self.stage = Stage::TakeoffWait,
+                    Err(e) => {
+                        let what = if request.purpose == Purpose::MissionTakeoff {
+                            "mission take-off"
+                        } else {
+                            "take-off"
+                        };
+                        self.text(Severity::Warning, format!("{what} refused: {e}"));
+                    }
+                }
+                Ok(())
+            }
+            Purpose::LandNow => {
+                match result {
+                    Ok(()) | Err(Refusal::AlreadyThere) => self.stage = Stage::Landing,
+                    Err(e) => self.text(Severity::Warning, format!("landing refused: {e}")),
+                }
+                Ok(())
+            }
+        }
+    }
+
+    fn change_speed(&mut self, speed: Option<f64>) -> Result<(), Refusal> {
+        match speed {
+            None => self.cruise_m_s = self.config.cruise_speed_m_s,
+            Some(v) if v.is_finite() && v > 0.0 && v <= self.config.max_speed_m_s => {
+                self.cruise_m_s = v;
+            }
+            Some(_) => return Err(Refusal::BadParameter),
+        }
+        Ok(())
+    }
+
+    /// Select a mode; what it does depends on where the vehicle is.
+    fn select(&mut self, mode: Mode, cx: &mut Cx, state: &VehicleState) -> Result<(), Refusal> {
+        let phase = cx.view.phase;
+        match mode {
+            Mode::Hold => {
+                if phase.is_flying() {
+                    self.hold_here(cx);
+                }
+                self.stage = Stage::Idle;
+                self.set_mode(Mode::Hold);
+                Ok(())
+            }
+            Mode::Takeoff => {
+                if matches!(phase, Phase::Idle | Phase::Landed) {
+                    cx.request(Command::Takeoff { altitude_m: None }, Purpose::TakeoffMode);
+                } else {
+                    self.set_mode(Mode::Takeoff);
+                }
+                Ok(())
+            }
+            Mode::Land => {
+                if phase == Phase::Landing {
+                    self.set_mode(Mode::Land);
+                    return Ok(());
+                }
+                if !phase.is_flying() {
+                    return Err(Refusal::NotFlying);
+                }
+                cx.request(Command::Land, Purpose::LandMode);
+                Ok(())
+            }
+            Mode::Mission => {
+                if self.mission.is_empty() {
+                    self.text(Severity::Warning, "no mission uploaded");
+                    return Err(Refusal::NoMission);
+                }
+                if self.mode == Mode::Mission && self.state == MissionState::Active {
+                    return Ok(());
+                }
+                if self.state == MissionState::Complete {
+                    self.current = 0;
+                    self.emit(NavEvent::CurrentChanged(self.current_seq()));
+                }
+                self.set_mode(Mode::Mission);
+                self.state = MissionState::Active;
+                self.stage = Stage::Idle;
+                if phase.is_armed() {
+                    self.start_item(cx, state);
+                }
+                Ok(())
+            }
+            Mode::Return => {
+                if !phase.is_flying() {
+                    return Err(Refusal::NotFlying);
+                }
+                self.set_mode(Mode::Return);
+                self.begin_return(cx);
+                Ok(())
+            }
+            Mode::Orbit => self.start_orbit(
+                OrbitRequest {
+                    center_ne_m: None,
+                    down_m: None,
+                    radius_m: 1.0,
+                    clockwise: true,
+                    speed_m_s: None,
+                    turns: None,
+                },
+                cx,
+                state,
+            ),
+        }
+    }
+
+    fn start_orbit(
+        &mut self,
+        req: OrbitRequest,
+        cx: &mut Cx,
+        state: &VehicleState,
+    ) -> Result<(), Refusal> {
+        let phase = cx.view.phase;
+        if !phase.is_flying() || phase == Phase::Landing {
+            return Err(Refusal::NotFlying);
+        }
+        if !(req.radius_m.is_finite() && req.radius_m > 0.0) {
+            return Err(Refusal::BadParameter);
+        }
+        if let Some(t) = req.turns
+            && !(t.is_finite() && t > 0.0)
+        {
+            return Err(Refusal::BadParameter);
+        }
+        if let Some(v) = req.speed_m_s {
+            self.change_speed(Some(v))?;
+        }
+        let here = self.carrot.unwrap_or(state.pos_ned_m);
+        let [north, east] = req.center_ne_m.unwrap_or([here[0], here[1]]);
+        let center = [north, east, req.down_m.unwrap_or(here[2])];
+        if center.iter().any(|v| !v.is_finite()) {
+            return Err(Refusal::BadParameter);
+        }
+        self.orbit.reset_turns();
+        self.orbit_trim.reset();
+        self.stage = Stage::Orbit {
+            center,
+            radius_m: req.radius_m,
+            clockwise: req.clockwise,
+            turns: req.turns,
+        };
+        self.begin_guiding(cx, state);
+        self.set_mode(Mode::Orbit);
+        Ok(())
+    }
+
+    /// Hold where the vehicle is.
+    fn hold_here(&mut self, cx: &mut Cx) {
+        cx.request(Command::Hold, Purpose::HoldHere);
+        self.carrot = None;
+        self.stage = Stage::Idle;
+    }
+
+    fn begin_guiding(&mut self, cx: &Cx, state: &VehicleState) {
+        if self.carrot.is_none() {
+            self.carrot = Some(if cx.view.phase.is_flying() {
+                cx.view.reference.pos_ned_m
+            } else {
+                state.pos_ned_m
+            });
+        }
+    }
+
+    fn begin_leg(
+        &mut self,
+        state: &VehicleState,
+        target: [f64; 3],
+        acceptance_m: f64,
+        then: AfterLeg,
+    ) {
+        let start = self.carrot.unwrap_or(state.pos_ned_m);
+        self.waypoint.reset();
+        self.carrot = Some(start);
+        self.stage = Stage::Leg {
+            start,
+            target,
+            acceptance_m,
+            then,
+        };
+    }
+
+    fn begin_return(&mut self, cx: &Cx) {
+        let here = self.carrot.unwrap_or(cx.view.reference.pos_ned_m);
+        let return_z = (self.home_ned_m[2] - self.config.rtl_return_alt_m).min(here[2]);
+        self.carrot = Some(here);
+        self.stage = Stage::Climb {
+            target: [here[0], here[1], return_z],
+            returning: true,
+        };
+    }
+
+    fn land_now(&mut self, cx: &mut Cx) {
+        cx.request(Command::Land, Purpose::LandNow);
+        self.carrot = None;
+    }
+
+    /// Advance to simulated time `now_s` with the latest estimate; the stack hands the
+    /// output to the commander before the commander's `update` of the same step.
+    pub fn update(&mut self, now_s: f64, state: &VehicleState, view: CommanderView) -> NavOutput {
+        let mut cx = Cx::new(view);
+        self.step(now_s, state, &mut cx);
+        cx.out
+    }
+
+    fn step(&mut self, now_s: f64, state: &VehicleState, cx: &mut Cx) {
+        let dt = (now_s - self.now_s).clamp(0.0, 0.1);
+        self.now_s = now_s;
+        let phase = cx.view.phase;
+
+        // The vehicle disarmed (landed, or killed): nothing to guide.
+        if !phase.is_armed() {
+            self.stage = Stage::Idle;
+            self.carrot = None;
+            return;
+        }
+        // A mission selected before arming starts when the vehicle is armed.
+        if phase == Phase::Idle
+            && self.mode == Mode::Mission
+            && self.state == MissionState::Active
+            && self.stage == Stage::Idle
+        {
+            self.start_item(cx, state);
+            return;
+        }
+        if phase == Phase::Idle && self.mode == Mode::Takeoff && self.stage == Stage::Idle {
+            cx.request(
+                Command::Takeoff { altitude_m: None },
+                Purpose::TakeoffOnArming,
+            );
+            return;
+        }
+
+        match self.stage {
+            Stage::Idle => {}
+            Stage::TakeoffWait => {
+                if phase == Phase::Hold {
+                    self.carrot = Some(cx.view.reference.pos_ned_m);
+                    self.stage = Stage::Idle;
+                    if self.mode == Mode::Takeoff {
+                        self.set_mode(Mode::Hold);
+                    } else {
+                        self.verify_item(StageEnd::TakenOff, cx, state);
+                    }
+                } else if !matches!(phase, Phase::Takeoff) {
+                    self.stage = Stage::Idle;
+                }
+            }
+            Stage::Climb { target, returning } => {
+                let r = self.step_carrot(target, dt);
+                self.track(cx, r);
+                if (state.pos_ned_m[2] - target[2]).abs() < 0.05
+                    && self.carrot.is_some_and(|c| c == target)
+                {
+                    if returning {
+                        let home = [self.home_ned_m[0], self.home_ned_m[1], target[2]];
+                        self.begin_leg(
+                            state,
+                            home,
+                            self.config.acceptance_radius_m,
+                            AfterLeg::Land,
+                        );
+                    } else {
+                        self.stage = Stage::HoldAt { point: target };
+                        self.verify_item(StageEnd::Arrived, cx, state);
+                    }
+                }
+            }
+            Stage::Leg {
+                start,
+                target,
+                acceptance_m,
+                then,
+            } => {
+                let course = state.vel_ned_m_s[1].atan2(state.vel_ned_m_s[0]);
+                let out = self.waypoint.update(
+                    state.pos_ned_m,
+                    course,
+                    &[start, target],
+                    self.config.waypoint_lookahead_m,
+                );
+                let r = self.step_carrot(out.lookahead_ned, dt);
+                self.track(cx, r);
+                let dx = state.pos_ned_m[0] - target[0];
+                let dy = state.pos_ned_m[1] - target[1];
+                let dz = state.pos_ned_m[2] - target[2];
+                let reached = dx.hypot(dy) <= acceptance_m && dz.abs() <= acceptance_m.max(0.1);
+                if reached {
+                    self.carrot = Some(target);
+                    match then {
+                        AfterLeg::Item { hold_s } => {
+                            self.stage = Stage::Wait {
+                                point: target,
+                                until_s: now_s + hold_s,
+                            };
+                        }
+                        AfterLeg::Land => self.land_now(cx),
+                        AfterLeg::Hold => self.stage = Stage::HoldAt { point: target },
+                    }
+                }
+            }
+            Stage::Wait { point, until_s } => {
+                let r = self.step_carrot(point, dt);
+                self.track(cx, r);
+                if now_s >= until_s {
+                    self.stage = Stage::HoldAt { point };
+                    self.verify_item(StageEnd::Arrived, cx, state);
+                }
+            }
+            Stage::Orbit {
+                center,
+                radius_m,
+                clockwise,
+                turns,
+            } => {
+                let course = state.vel_ned_m_s[1].atan2(state.vel_ned_m_s[0]);
+                let dir = if clockwise {
+                    TurnDirection::Clockwise
+                } else {
+                    TurnDirection::CounterClockwise
+                };
+                self.orbit_trim.update(
+                    state.pos_ned_m,
+                    center,
+                    radius_m,
+                    self.config.orbit_radius_trim_gain_1_s,
+                    self.config.orbit_center_trim_gain_1_s,
+                    dt,
+                );
+                let out = self.orbit.update(
+                    state.pos_ned_m,
+                    course,
+                    center,
+                    radius_m,
+                    dir,
+                    self.config.orbit_lookahead_m,
+                );
+                let lp = self.orbit_trim.apply(out.lookahead_ned, center, radius_m);
+                let r = self.step_carrot(lp, dt);
+                self.track(cx, r);
+                if let Some(goal) = turns
+                    && self.orbit.turns() >= goal
+                {
+                    let point = self.carrot.unwrap_or(state.pos_ned_m);
+                    self.stage = Stage::HoldAt { point };
+                    if self.mode == Mode::Orbit {
+                        self.set_mode(Mode::Hold);
+                    } else {
+                        self.verify_item(StageEnd::Orbited, cx, state);
+                    }
+                }
+            }
+            Stage::Landing => {
+                if matches!(phase, Phase::Landed) {
+                    self.stage = Stage::Idle;
+                    self.verify_item(StageEnd::Landed, cx, state);
+                } else if phase != Phase::Landing {
+                    self.stage = Stage::Idle;
+                }
+            }
+            Stage::HoldAt { point } => {
+                let r = self.step_carrot(point, dt);
+                self.track(cx, r);
+            }
+        }
+    }
+
+    /// Move the carrot towards `goal` at no more than the speed limits; returns it.
+    fn step_carrot(&mut self, goal: [f64; 3], dt: f64) -> [f64; 3] {
+        let c = self.carrot.unwrap_or(goal);
+        let dx = goal[0] - c[0];
+        let dy = goal[1] - c[1];
+        let dz = goal[2] - c[2];
+        let dh = dx.hypot(dy);
+        let max_h = self.cruise_m_s * dt;
+        let k = if dh > max_h { max_h / dh } else { 1.0 };
+        let max_v = self.config.vertical_speed_m_s * dt;
+        let next = [c[0] + dx * k, c[1] + dy * k, c[2] + dz.clamp(-max_v, max_v)];
+        self.carrot = Some(next);
+        next
+    }
+
+    /// Track the point `pos` with the heading the commander holds.
+    fn track(&mut self, cx: &mut Cx, pos: [f64; 3]) {
+        let yaw_rad = cx.view.reference.yaw_rad;
+        cx.track(PositionReference {
+            pos_ned_m: pos,
+            yaw_rad,
+            ..PositionReference::default()
+        });
+    }
+}
