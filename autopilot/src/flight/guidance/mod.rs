@@ -30,21 +30,6 @@ fn sub2(a: [f64; 3], b: [f64; 3]) -> [f64; 2] {
     [a[0] - b[0], a[1] - b[1]]
 }
 
-/// 3-D difference `a − b`, m.
-fn sub3(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-/// 3-D dot product.
-fn dot3(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-/// 3-D Euclidean norm.
-fn norm3(a: [f64; 3]) -> f64 {
-    dot3(a, a).sqrt()
-}
-
 /// Horizontal difference `a − b` of two (north, east) points, m.
 fn sub2h(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
     [a[0] - b[0], a[1] - b[1]]

@@ -9,8 +9,8 @@
 //!
 //! All in NED, in 3-D: distances and the lookahead point include z.
 
-use super::{dot3, norm3, sub3};
 use crate::flight::guidance::GuidanceConfig;
+use nalgebra::Vector3;
 
 /// Consecutive waypoints closer than this, m, are one waypoint (step 1). Waypoints that come
 /// from MAVLink's 1e-7° integers are at least a centimetre apart when they differ.
@@ -131,7 +131,7 @@ impl WaypointFollower {
         let mut finished = false;
         if self.n == 1 {
             let wp = self.path[self.path.len() - 1];
-            let to_wp = norm3(sub3(pos_ned, wp));
+            let to_wp = (v(pos_ned) - v(wp)).norm();
             finished = to_wp < REACHED_SINGLE_M;
             if self.path.len() < 2 {
                 // The vehicle was on the waypoint when it was given: there is no leg.
@@ -159,8 +159,8 @@ impl WaypointFollower {
 
         // Step 4: within the transition radius of E, or beyond the plane through E square to
         // the leg: the next leg (one per step), checked as in step 3.
-        let p_e = sub3(pos_ned, e);
-        if norm3(p_e) <= self.transition_radius_m || dot3(sub3(e, s), p_e) >= 0.0 {
+        let p_e = v(pos_ned) - v(e);
+        if p_e.norm() <= self.transition_radius_m || (v(e) - v(s)).dot(&p_e) >= 0.0 {
             self.leg += 1;
             if self.leg + 1 >= count {
                 last = true;
@@ -171,21 +171,17 @@ impl WaypointFollower {
         }
 
         // Step 5: distance to the leg (to its line on the last leg).
-        let se = sub3(e, s);
-        let ps = sub3(pos_ned, s);
-        let se2 = dot3(se, se);
-        let lambda = dot3(ps, se) / se2;
-        let to_line = norm3([
-            ps[0] - lambda * se[0],
-            ps[1] - lambda * se[1],
-            ps[2] - lambda * se[2],
-        ]);
+        let se = v(e) - v(s);
+        let ps = v(pos_ned) - v(s);
+        let se2 = se.dot(&se);
+        let lambda = ps.dot(&se) / se2;
+        let to_line = (ps - se * lambda).norm();
         let dist = if last {
             to_line
         } else if lambda < 0.0 {
-            norm3(ps)
+            ps.norm()
         } else if lambda > 1.0 {
-            norm3(sub3(pos_ned, e))
+            (v(pos_ned) - v(e)).norm()
         } else {
             to_line
         };
@@ -196,8 +192,8 @@ impl WaypointFollower {
         }
 
         // Step 7: LP = S + t·(E − S), t the larger root of |S + t(E − S) − p|² = L².
-        let b = dot3(se, ps);
-        let c = dot3(ps, ps) - lookahead * lookahead;
+        let b = se.dot(&ps);
+        let c = ps.dot(&ps) - lookahead * lookahead;
         let t = (b + (b * b - se2 * c).max(0.0).sqrt()) / se2;
         let lp = [s[0] + t * se[0], s[1] + t * se[1], s[2] + t * se[2]];
 
@@ -224,14 +220,14 @@ impl WaypointFollower {
             let same = self
                 .path
                 .last()
-                .is_some_and(|prev| norm3(sub3(*wp, *prev)) <= DUPLICATE_M);
+                .is_some_and(|prev| (v(*wp) - v(*prev)).norm() <= DUPLICATE_M);
             if !same {
                 self.path.push(*wp);
                 self.given_index.push(k);
             }
         }
         self.n = self.path.len();
-        if self.n == 1 && norm3(sub3(pos_ned, self.path[0])) > DUPLICATE_M {
+        if self.n == 1 && (v(pos_ned) - v(self.path[0])).norm() > DUPLICATE_M {
             self.path.insert(0, pos_ned);
             self.given_index.insert(0, 0);
         }
@@ -248,4 +244,9 @@ fn horizontal_course(from: [f64; 3], to: [f64; 3], fallback_rad: f64) -> f64 {
     } else {
         de.atan2(dn)
     }
+}
+
+/// A NED point or difference as a nalgebra vector, m.
+fn v(a: [f64; 3]) -> Vector3<f64> {
+    Vector3::from(a)
 }
