@@ -419,43 +419,30 @@ fn check(nominal: &Path, params: &Path) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
-    let cli = match Cli::try_parse() {
-        Ok(c) => c,
-        Err(e) => {
-            let _ = e.print();
-            return if e.use_stderr() {
-                ExitCode::from(2)
-            } else {
-                ExitCode::SUCCESS
-            };
-        }
+    let preamble = cli_main::Preamble {
+        error_prefix: "autopilot: error: ",
+        ansi_only_on_terminal: false,
     };
-    let result = match &cli.command {
-        Command::Check { nominal, params } => {
-            check(nominal, params).map_err(|e| UsageError(format!("{e:#}")).into())
-        }
-        Command::Run(args) => run(args),
-    };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("autopilot: error: {e:#}");
-            if e.downcast_ref::<UsageError>().is_some() {
-                ExitCode::from(2)
-            } else if e.downcast_ref::<SimulatorLost>().is_some() {
-                ExitCode::from(3)
-            } else {
-                ExitCode::from(1)
+    preamble.run(
+        |cli: Cli| {
+            match &cli.command {
+                Command::Check { nominal, params } => {
+                    check(nominal, params).map_err(|e| UsageError(format!("{e:#}")))?
+                }
+                Command::Run(args) => run(args)?,
             }
-        }
-    }
+            Ok(ExitCode::SUCCESS)
+        },
+        |e| {
+            if e.downcast_ref::<UsageError>().is_some() {
+                2
+            } else if e.downcast_ref::<SimulatorLost>().is_some() {
+                3
+            } else {
+                1
+            }
+        },
+    )
 }
 
 #[cfg(test)]

@@ -18,7 +18,7 @@ use mavlink::dialects::common::{
     MavState, MavType, PARAM_REQUEST_LIST_DATA, SYS_STATUS_DATA,
 };
 use mavlink::{MavHeader, MavlinkVersion, Message as _};
-use simulator::bridge::{encode_frames, sensor_messages};
+use simulator::bridge::{frame_encoder, sensor_messages};
 use simulator::world::World;
 
 type Seeds = Vec<(&'static str, Vec<u8>)>;
@@ -391,13 +391,13 @@ fn sensor_stream(steps: usize) -> Vec<u8> {
         Ok(w) => w,
         Err(e) => panic!("world: {e}"),
     };
-    let mut seq = 0u8;
+    let mut encoder = frame_encoder();
     let mut buf = Vec::new();
     let first = world.initial_output();
-    encode_frames(&sensor_messages(&first), &mut seq, &mut buf);
+    encoder.encode_all_into(&sensor_messages(&first), &mut buf);
     for _ in 0..steps {
         let out = world.step([0.0; 4]);
-        encode_frames(&sensor_messages(&out), &mut seq, &mut buf);
+        encoder.encode_all_into(&sensor_messages(&out), &mut buf);
     }
     buf
 }

@@ -20,14 +20,14 @@ use std::time::{Duration, Instant};
 
 use autopilot::flight::commander::{AutoFlight, AutoPilotScript};
 use autopilot::flight::stack::FlightStack;
-use autopilot::link::gcs::Encoder;
-use autopilot::link::lockstep::{SimRead, read_next, step_on_frame};
+use autopilot::link::gcs::{COMPONENT_ID, Encoder, SYSTEM_ID};
+use autopilot::link::lockstep::{LockstepStep, SimRead, read_next, step_on_frame};
 use autopilot::link::sim::{Assembled, FrameAssembler};
 use libfuzzer_sys::fuzz_target;
 use mambo_fuzz::{Input, check_motors, check_stack, stack_config, world_config};
 use mavlink::MavlinkReader;
 use mavlink::dialects::common::MavMessage;
-use simulator::bridge::encode_frames;
+use simulator::bridge::frame_encoder;
 use simulator::bridge::server::{
     FromAutopilot, Received, on_autopilot_message, receive, step_frames,
 };
@@ -72,7 +72,7 @@ fn autopilot_side(stream: Stream, len: usize) {
     });
     let mut assembler = FrameAssembler::new();
     let mut reader = MavlinkReader::new(stream);
-    let mut encoder = Encoder::default();
+    let mut encoder = Encoder::new(SYSTEM_ID, COMPONENT_ID);
     let mut closed = false;
     for _ in 0..read_bound(len) {
         match read_next(&mut reader) {
@@ -80,7 +80,8 @@ fn autopilot_side(stream: Stream, len: usize) {
                 let Assembled::Frame(frame) = assembler.push(&msg) else {
                     continue;
                 };
-                let (output, answer) = step_on_frame(&mut stack, Some(&mut script), &frame);
+                let LockstepStep { output, answer, .. } =
+                    step_on_frame(&mut stack, Some(&mut script), &frame);
                 check_motors(&output.motor_cmd);
                 check_stack(&stack);
                 let bytes = encoder.encode(&answer);
@@ -118,7 +119,7 @@ fn simulator_side(stream: Stream, len: usize) {
     let mut reader = MavlinkReader::new(stream);
     let deadline = Instant::now() + Duration::from_secs(3600);
     let mut truth_rate = Some(1u64);
-    let mut sequence = 0u8;
+    let mut sim_encoder = frame_encoder();
     let mut buf = Vec::with_capacity(512);
     let mut closed = false;
     for _ in 0..read_bound(len) {
@@ -136,7 +137,7 @@ fn simulator_side(stream: Stream, len: usize) {
                         "world not finite: {t:?}"
                     );
                     let due = truth_rate.is_some_and(|n| world.step_count() % n == 0);
-                    step_frames(&out, due, &mut sequence, &mut buf);
+                    step_frames(&out, due, &mut sim_encoder, &mut buf);
                     assert!(!buf.is_empty());
                 }
                 FromAutopilot::Command { ack, truth_every } => {
@@ -145,7 +146,7 @@ fn simulator_side(stream: Stream, len: usize) {
                         truth_rate = r;
                     }
                     buf.clear();
-                    encode_frames(&[ack], &mut sequence, &mut buf);
+                    sim_encoder.encode_into(&ack, &mut buf);
                     assert!(!buf.is_empty());
                 }
                 FromAutopilot::Ignored => {}

@@ -12,11 +12,11 @@ use std::path::Path;
 use std::sync::OnceLock;
 
 use autopilot::flight::stack::{FlightStack, StackConfig};
-use autopilot::link::lockstep::{SimRead, read_next, step_on_frame};
+use autopilot::link::lockstep::{LockstepStep, SimRead, read_next, step_on_frame};
 use autopilot::link::sim::{Assembled, FrameAssembler};
 use mavlink::dialects::common::MavMessage;
 use mavlink::{MavlinkReader, Message as _};
-use simulator::bridge::{actuator_commands, encode_frames, sensor_messages};
+use simulator::bridge::{FrameEncoder, actuator_commands, frame_encoder, sensor_messages};
 use simulator::world::{World, WorldConfig};
 
 /// The repository root (the fuzz crate lives in `fuzz/`).
@@ -478,7 +478,7 @@ pub struct Loop {
     pub stack: FlightStack,
     assembler: FrameAssembler,
     motor_cmd: [f64; 4],
-    sequence: u8,
+    encoder: FrameEncoder,
     started: bool,
 }
 
@@ -494,7 +494,7 @@ impl Loop {
             stack: FlightStack::new(stack_config().clone()),
             assembler: FrameAssembler::new(),
             motor_cmd: [0.0; 4],
-            sequence: 0,
+            encoder: frame_encoder(),
             started: false,
         }
     }
@@ -531,7 +531,7 @@ impl Loop {
             self.world.initial_output()
         };
         let mut buf = Vec::with_capacity(512);
-        encode_frames(&sensor_messages(&out), &mut self.sequence, &mut buf);
+        self.encoder.encode_all_into(&sensor_messages(&out), &mut buf);
         let mut reader = MavlinkReader::new(&buf[..]);
         // Bounded: one step is at most five messages.
         for _ in 0..8 {
@@ -539,7 +539,7 @@ impl Loop {
                 break;
             };
             if let Assembled::Frame(frame) = self.assembler.push(&msg) {
-                let (output, answer) = step_on_frame(&mut self.stack, None, &frame);
+                let LockstepStep { output, answer, .. } = step_on_frame(&mut self.stack, None, &frame);
                 if let MavMessage::HIL_ACTUATOR_CONTROLS(d) = &answer {
                     self.motor_cmd = actuator_commands(d);
                 }

@@ -302,39 +302,23 @@ fn run_serve(args: &ServeArgs) -> ExitCode {
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
-    let cli = match Cli::try_parse() {
-        Ok(c) => c,
-        Err(e) => {
-            let _ = e.print();
-            return if e.use_stderr() {
-                ExitCode::from(2)
-            } else {
-                ExitCode::SUCCESS
-            };
-        }
+    let preamble = cli_main::Preamble {
+        error_prefix: "error: ",
+        ansi_only_on_terminal: true,
     };
-    let result = match &cli.command {
-        Command::Serve(args) => return run_serve(args),
-        Command::Check { airframe } => check(airframe),
-        Command::Hover {
-            airframe,
-            seconds,
-            dt,
-        } => hover(airframe, *seconds, *dt),
-    };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::from(2)
-        }
-    }
+    preamble.run(
+        |cli: Cli| {
+            match &cli.command {
+                Command::Serve(args) => return Ok(run_serve(args)),
+                Command::Check { airframe } => check(airframe)?,
+                Command::Hover {
+                    airframe,
+                    seconds,
+                    dt,
+                } => hover(airframe, *seconds, *dt)?,
+            }
+            Ok(ExitCode::SUCCESS)
+        },
+        |_| 2,
+    )
 }

@@ -7,13 +7,13 @@ use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
 use autopilot::link::gcs::{Inbound, decode_datagram};
+use mav_frame::FrameEncoder;
 use mavlink::dialects::common::{
     COMMAND_LONG_DATA, HEARTBEAT_DATA, MISSION_COUNT_DATA, MISSION_REQUEST_INT_DATA,
     MISSION_REQUEST_LIST_DATA, MavAutopilot, MavMessage, MavMissionResult, MavMissionType,
     MavModeFlag, MavState, MavType, PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
 };
 pub use mavlink::dialects::common::{MavCmd, MavParamType, MavResult};
-use mavlink::{MavHeader, MavlinkVersion};
 
 /// The GCS's system id (QGroundControl and MAVProxy use 255; MAVSDK 245).
 pub const GCS_SYSTEM_ID: u8 = 255;
@@ -86,7 +86,7 @@ const READ_TIMEOUT: Duration = Duration::from_millis(50);
 pub struct Gcs {
     socket: UdpSocket,
     vehicle: SocketAddr,
-    sequence: u8,
+    encoder: FrameEncoder,
     telemetry: Telemetry,
     vehicle_system_id: u8,
     texts: Vec<String>,
@@ -100,7 +100,7 @@ impl Gcs {
         Ok(Self {
             socket,
             vehicle,
-            sequence: 0,
+            encoder: FrameEncoder::new(GCS_SYSTEM_ID, GCS_COMPONENT_ID),
             telemetry: Telemetry::default(),
             vehicle_system_id: 0,
             texts: Vec::new(),
@@ -123,14 +123,7 @@ impl Gcs {
     }
 
     fn send(&mut self, msg: &MavMessage) -> Result<(), GcsError> {
-        let header = MavHeader {
-            system_id: GCS_SYSTEM_ID.into(),
-            component_id: GCS_COMPONENT_ID,
-            sequence: self.sequence,
-        };
-        self.sequence = self.sequence.wrapping_add(1);
-        let mut buf = Vec::with_capacity(64);
-        let _ = mavlink::write_versioned_msg(&mut buf, MavlinkVersion::V2, header, msg);
+        let buf = self.encoder.encode(msg);
         self.socket.send_to(&buf, self.vehicle)?;
         Ok(())
     }

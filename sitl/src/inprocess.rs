@@ -14,10 +14,11 @@
 
 use autopilot::flight::commander::{AutoFlight, AutoPilotScript};
 use autopilot::flight::stack::{FlightStack, StackConfig, Status};
-use autopilot::link::sim::{Assembled, FrameAssembler, actuator_message};
-use mavlink::MavHeader;
+use autopilot::link::gcs::{COMPONENT_ID, Encoder, SYSTEM_ID};
+use autopilot::link::lockstep::{command_due, step_on_frame_with};
+use autopilot::link::sim::{Assembled, FrameAssembler};
 use mavlink::dialects::common::MavMessage;
-use simulator::bridge::{actuator_commands, encode_frames, sensor_messages};
+use simulator::bridge::{FrameEncoder, actuator_commands, frame_encoder, sensor_messages};
 use simulator::world::{World, WorldConfig, WorldError};
 
 /// One lockstep step as the simulator saw it.
@@ -50,9 +51,13 @@ pub struct InProcessSpec {
     pub max_steps: u64,
 }
 
-fn round_trip(msgs: &[MavMessage], sequence: &mut u8, buf: &mut Vec<u8>) -> Vec<MavMessage> {
+fn round_trip(
+    msgs: &[MavMessage],
+    encoder: &mut FrameEncoder,
+    buf: &mut Vec<u8>,
+) -> Vec<MavMessage> {
     buf.clear();
-    encode_frames(msgs, sequence, buf);
+    encoder.encode_all_into(msgs, buf);
     // A read-ahead buffer of the bytes' size: the default (16 KiB, zeroed on creation) cost
     // a third of a step's instructions when made twice per step.
     let mut reader = mavlink::MavlinkReader::with_capacity(buf.len(), &buf[..]);
@@ -85,9 +90,8 @@ pub fn fly(spec: &InProcessSpec) -> Result<Vec<LockstepRecord>, WorldError> {
                 }
                 return true;
             }
-            for cmd in script.due(t_s, stack.phase()) {
-                let _ = stack.command(cmd);
-            }
+            // A refused command is logged by `command_due`, as in `autopilot run`.
+            command_due(&mut script, t_s, stack);
             true
         },
     )
@@ -106,29 +110,23 @@ pub fn fly_with(
     let mut stack = FlightStack::new(stack);
     let mut assembler = FrameAssembler::new();
     let mut records = Vec::new();
-    let (mut sim_seq, mut ap_seq) = (0u8, 0u8);
+    let mut sim_encoder = frame_encoder();
+    let mut ap_encoder = Encoder::new(SYSTEM_ID, COMPONENT_ID);
     let mut buf = Vec::with_capacity(512);
     let mut out = world.initial_output();
     for _ in 0..max_steps {
         let mut answer = None;
-        for msg in round_trip(&sensor_messages(&out), &mut sim_seq, &mut buf) {
+        for msg in round_trip(&sensor_messages(&out), &mut sim_encoder, &mut buf) {
             if let Assembled::Frame(frame) = assembler.push(&msg) {
-                let now_us = frame.time_us;
-                hook(now_us as f64 * 1e-6, &mut stack, None);
-                answer = Some(stack.step(&frame, now_us));
+                answer = Some(step_on_frame_with(&mut stack, &frame, |t_s, stack| {
+                    hook(t_s, stack, None);
+                }));
             }
         }
-        let Some(output) = answer else { break };
+        let Some((output, reply)) = answer else { break };
         let time_us = output.status.time_us;
-        let reply = actuator_message(time_us, output.motor_cmd, output.status.phase.is_armed());
         buf.clear();
-        let header = MavHeader {
-            system_id: 1,
-            component_id: 1,
-            sequence: ap_seq,
-        };
-        ap_seq = ap_seq.wrapping_add(1);
-        let _ = mavlink::write_v2_msg(&mut buf, header, &reply);
+        ap_encoder.encode_into(&reply, &mut buf);
         let decoded = mavlink::MavlinkReader::with_capacity(buf.len(), &buf[..])
             .read_any_message::<MavMessage>();
         let motor_cmd = match decoded {

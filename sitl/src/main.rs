@@ -1207,44 +1207,31 @@ fn run_cmd(cfg: &Path, args: &RunArgs) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
-    let cli = match Cli::try_parse() {
-        Ok(c) => c,
-        Err(e) => {
-            let _ = e.print();
-            return if e.use_stderr() {
-                ExitCode::from(2)
-            } else {
-                ExitCode::SUCCESS
-            };
-        }
+    let preamble = cli_main::Preamble {
+        error_prefix: "error: ",
+        ansi_only_on_terminal: false,
     };
-    let cfg = config_dir(cli.config_dir.as_deref());
-    let result = match &cli.command {
-        Command::Paper(args) => paper(&cfg, args),
-        Command::Run(args) => run_cmd(&cfg, args),
-        Command::Up(args) => up(&cfg, args),
-        Command::Fly(args) => fly(&cfg, args),
-        Command::Bench(args) => bench_cmd(&cfg, args),
-        Command::Campaign(args) => campaign_cmd(&cfg, args),
-        Command::Tune(args) => tune_cmd(&cfg, args),
-    };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
+    preamble.run(
+        |cli: Cli| {
+            let cfg = config_dir(cli.config_dir.as_deref());
+            match &cli.command {
+                Command::Paper(args) => paper(&cfg, args)?,
+                Command::Run(args) => run_cmd(&cfg, args)?,
+                Command::Up(args) => up(&cfg, args)?,
+                Command::Fly(args) => fly(&cfg, args)?,
+                Command::Bench(args) => bench_cmd(&cfg, args)?,
+                Command::Campaign(args) => campaign_cmd(&cfg, args)?,
+                Command::Tune(args) => tune_cmd(&cfg, args)?,
+            }
+            Ok(ExitCode::SUCCESS)
+        },
+        |e| {
             // A bad configuration file or value is a usage error (2); anything else is 1.
             let usage = e.downcast_ref::<config_loader::ConfigError>().is_some()
                 || e.downcast_ref::<UsageError>().is_some()
                 || e.downcast_ref::<autopilot::flight::control::UnknownController>()
                     .is_some();
-            ExitCode::from(if usage { 2 } else { 1 })
-        }
-    }
+            if usage { 2 } else { 1 }
+        },
+    )
 }

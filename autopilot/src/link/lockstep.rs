@@ -18,9 +18,9 @@ use sim_link_io::{Endpoint, Stream};
 use tokio_util::sync::CancellationToken;
 
 use super::flight_log::FlightLog;
-use super::gcs::{Encoder, lock};
+use super::gcs::{COMPONENT_ID, Encoder, SYSTEM_ID, lock};
 use super::sim::{Assembled, FrameAssembler, actuator_message};
-use crate::flight::commander::AutoPilotScript;
+use crate::flight::commander::{AutoPilotScript, Command, Refusal};
 use crate::flight::sensors::SensorFrame;
 use crate::flight::stack::{FlightStack, StackOutput};
 
@@ -130,25 +130,76 @@ pub fn read_next<R: std::io::Read>(reader: &mut MavlinkReader<R>) -> SimRead {
     }
 }
 
+/// A scripted command the stack refused, and why.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RefusedCommand {
+    /// The command.
+    pub command: Command,
+    /// The stack's reason.
+    pub why: Refusal,
+}
+
+/// Give `stack` the commands of `script` due at simulated time `now_s`; each refused one is
+/// logged (`tracing::warn!`) and returned.
+pub fn command_due(
+    script: &mut AutoPilotScript,
+    now_s: f64,
+    stack: &mut FlightStack,
+) -> Vec<RefusedCommand> {
+    let mut refused = Vec::new();
+    for command in script.due(now_s, stack.phase()) {
+        if let Err(why) = stack.command(command) {
+            tracing::warn!(cmd = ?command, %why, "scripted command refused");
+            refused.push(RefusedCommand { command, why });
+        }
+    }
+    refused
+}
+
+/// One lockstep step on a complete sensor frame: `before` at the frame's simulated time (s,
+/// to give the stack its commands), the stack stepped at that time, and the
+/// `HIL_ACTUATOR_CONTROLS` to answer with.
+pub fn step_on_frame_with(
+    stack: &mut FlightStack,
+    frame: &SensorFrame,
+    before: impl FnOnce(f64, &mut FlightStack),
+) -> (StackOutput, MavMessage) {
+    let now_us = frame.time_us;
+    before(now_us as f64 * 1e-6, stack);
+    let output = stack.step(frame, now_us);
+    let answer = actuator_message(now_us, output.motor_cmd, output.status.phase.is_armed());
+    (output, answer)
+}
+
+/// What one lockstep step of [`step_on_frame`] gave.
+#[derive(Debug, Clone)]
+pub struct LockstepStep {
+    /// The stack's output.
+    pub output: StackOutput,
+    /// The `HIL_ACTUATOR_CONTROLS` to answer with.
+    pub answer: MavMessage,
+    /// The scripted commands due this step that the stack refused.
+    pub refused: Vec<RefusedCommand>,
+}
+
 /// One lockstep step on a complete sensor frame: the scripted commands due at the frame's
-/// simulated time, the stack stepped at that time, and the `HIL_ACTUATOR_CONTROLS` to answer
-/// with.
+/// simulated time ([`command_due`]), the stack stepped at that time, and the answer.
 pub fn step_on_frame(
     stack: &mut FlightStack,
     script: Option<&mut AutoPilotScript>,
     frame: &SensorFrame,
-) -> (StackOutput, MavMessage) {
-    let now_us = frame.time_us;
-    if let Some(s) = script {
-        for cmd in s.due(now_us as f64 * 1e-6, stack.phase()) {
-            if let Err(why) = stack.command(cmd) {
-                tracing::warn!(?cmd, %why, "scripted command refused");
-            }
+) -> LockstepStep {
+    let mut refused = Vec::new();
+    let (output, answer) = step_on_frame_with(stack, frame, |now_s, stack| {
+        if let Some(s) = script {
+            refused = command_due(s, now_s, stack);
         }
+    });
+    LockstepStep {
+        output,
+        answer,
+        refused,
     }
-    let output = stack.step(frame, now_us);
-    let answer = actuator_message(now_us, output.motor_cmd, output.status.phase.is_armed());
-    (output, answer)
 }
 
 /// How long one blocking read waits before the loop checks for a shutdown request.
@@ -181,7 +232,7 @@ pub fn run(
         Some(p) => Some(FlightLog::create(p)?),
         None => None,
     };
-    let mut encoder = Encoder::default();
+    let mut encoder = Encoder::new(SYSTEM_ID, COMPONENT_ID);
     let mut out = Vec::with_capacity(256);
     // PX4 speaks first: a HEARTBEAT starts the simulator's sensor stream.
     encoder.encode_into(
@@ -232,7 +283,8 @@ pub fn run(
         let now_us = frame.time_us;
         let (output, answer, laws) = {
             let mut stack = lock(&stack);
-            let (output, answer) = step_on_frame(&mut stack, script.as_mut(), &frame);
+            let LockstepStep { output, answer, .. } =
+                step_on_frame(&mut stack, script.as_mut(), &frame);
             let laws = log.is_some().then(|| stack.controller().law_states());
             (output, answer, laws)
         };

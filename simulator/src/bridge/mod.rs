@@ -21,7 +21,7 @@
 //! Every `time_usec` is the simulated time of the step; `DISTANCE_SENSOR.time_boot_ms` is
 //! the same time in ms.
 
-use mavlink::MavHeader;
+pub use mav_frame::FrameEncoder;
 use mavlink::dialects::common::{
     DISTANCE_SENSOR_DATA, HIL_ACTUATOR_CONTROLS_DATA, HIL_GPS_DATA, HIL_OPTICAL_FLOW_DATA,
     HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA, HilSensorUpdatedFlags, MavDistanceSensor,
@@ -233,19 +233,10 @@ pub fn actuator_commands(msg: &HIL_ACTUATOR_CONTROLS_DATA) -> [f64; 4] {
     out
 }
 
-/// Append `msgs` to `buf` as MAVLink 2 frames from [`SYSTEM_ID`]/[`COMPONENT_ID`],
-/// numbering them from `*sequence` (which advances, wrapping).
-pub fn encode_frames(msgs: &[MavMessage], sequence: &mut u8, buf: &mut Vec<u8>) {
-    for m in msgs {
-        let header = MavHeader {
-            system_id: u32::from(SYSTEM_ID),
-            component_id: COMPONENT_ID,
-            sequence: *sequence,
-        };
-        *sequence = sequence.wrapping_add(1);
-        // Writing into a Vec cannot fail.
-        let _ = mavlink::write_v2_msg(buf, header, m);
-    }
+/// The simulator's frame encoder: frames from [`SYSTEM_ID`]/[`COMPONENT_ID`], from
+/// sequence 0.
+pub fn frame_encoder() -> FrameEncoder {
+    FrameEncoder::new(SYSTEM_ID, COMPONENT_ID)
 }
 
 #[cfg(test)]
@@ -309,9 +300,13 @@ mod tests {
     /// Encode, send through a byte stream and decode again.
     fn round_trip(out: &SensorOutput) -> Vec<MavMessage> {
         let mut buf = Vec::new();
-        let mut seq = 250;
-        encode_frames(&sensor_messages(out), &mut seq, &mut buf);
-        assert_eq!(seq, 250u8.wrapping_add(sensor_messages(out).len() as u8));
+        let mut enc = frame_encoder();
+        enc.sequence = 250;
+        enc.encode_all_into(&sensor_messages(out), &mut buf);
+        assert_eq!(
+            enc.sequence,
+            250u8.wrapping_add(sensor_messages(out).len() as u8)
+        );
         let mut reader = MavlinkReader::new(buf.as_slice());
         let mut msgs = Vec::new();
         while let Ok((h, m)) = reader.read_any_message::<MavMessage>() {

@@ -26,7 +26,7 @@ use mavlink::dialects::common::{
 use mavlink::error::MessageReadError;
 
 use super::pacer::{Pacer, Speed};
-use super::{actuator_commands, encode_frames, sensor_messages};
+use super::{FrameEncoder, actuator_commands, frame_encoder, sensor_messages};
 use crate::world::{SensorOutput, World};
 use row_file::RowFile;
 use sim_link_io::{Endpoint, Listener, Stream};
@@ -402,13 +402,18 @@ pub fn on_autopilot_message(
 }
 
 /// One step's messages, without the truth when it is not due.
-pub fn step_frames(out: &SensorOutput, send_truth: bool, sequence: &mut u8, buf: &mut Vec<u8>) {
+pub fn step_frames(
+    out: &SensorOutput,
+    send_truth: bool,
+    encoder: &mut FrameEncoder,
+    buf: &mut Vec<u8>,
+) {
     let mut msgs = sensor_messages(out);
     if !send_truth {
         msgs.retain(|m| !matches!(m, MavMessage::HIL_STATE_QUATERNION(_)));
     }
     buf.clear();
-    encode_frames(&msgs, sequence, buf);
+    encoder.encode_all_into(&msgs, buf);
 }
 
 /// Write `buf` in one call; `Ok(false)` if the autopilot has gone.
@@ -447,9 +452,8 @@ pub fn serve_on(
                 if let Some(r) = rate {
                     truth_rate = r;
                 }
-                let mut seq = 0u8;
                 let mut buf = Vec::new();
-                encode_frames(&[ack], &mut seq, &mut buf);
+                frame_encoder().encode_into(&ack, &mut buf);
                 let _ = send(&mut writer, &buf)?;
             }
         }
@@ -468,7 +472,7 @@ pub fn serve_on(
         }
     }
 
-    let mut sequence = 0u8;
+    let mut encoder = frame_encoder();
     let mut buf = Vec::with_capacity(512);
     let pacer = Pacer::new(options.speed, Instant::now());
     let report = |world: &World, end: ServeEnd| ServeReport {
@@ -478,7 +482,7 @@ pub fn serve_on(
         wall_time_s: pacer.start().elapsed().as_secs_f64(),
     };
     let first = world.initial_output();
-    step_frames(&first, truth_rate.is_some(), &mut sequence, &mut buf);
+    step_frames(&first, truth_rate.is_some(), &mut encoder, &mut buf);
     if !send(&mut writer, &buf)? {
         return Ok(report(&world, ServeEnd::PeerClosed));
     }
@@ -498,7 +502,7 @@ pub fn serve_on(
                             truth_rate = r;
                         }
                         let mut ack_buf = Vec::new();
-                        encode_frames(&[ack], &mut sequence, &mut ack_buf);
+                        encoder.encode_into(&ack, &mut ack_buf);
                         if !send(&mut writer, &ack_buf)? {
                             break Err(ServeEnd::PeerClosed);
                         }
@@ -525,7 +529,7 @@ pub fn serve_on(
         }
         pacer.wait_for(out.time_us);
         let due = truth_rate.is_some_and(|n| world.step_count() % n == 0);
-        step_frames(&out, due, &mut sequence, &mut buf);
+        step_frames(&out, due, &mut encoder, &mut buf);
         if !send(&mut writer, &buf)? {
             break ServeEnd::PeerClosed;
         }

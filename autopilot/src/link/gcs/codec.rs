@@ -5,8 +5,11 @@
 
 use std::sync::Mutex;
 
-use mavlink::dialects::common::{MavMessage, MavResult};
-use mavlink::{MavHeader, MavlinkVersion};
+use mavlink::dialects::common::{
+    COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA, MISSION_ITEM_INT_DATA, MavMessage,
+    MavResult,
+};
+use mavlink::{MavHeader, MessageData as _};
 
 use crate::flight::stack::FlightStack;
 use crate::mission::{UnparsedItem, decode_unparsed_item};
@@ -16,58 +19,8 @@ pub const SYSTEM_ID: u8 = 1;
 /// The autopilot's component id (`MAV_COMP_ID_AUTOPILOT1`).
 pub const COMPONENT_ID: u8 = 1;
 
-/// Encodes messages from our system / component 1 with a running sequence number.
-#[derive(Debug)]
-pub struct Encoder {
-    system_id: u8,
-    sequence: u8,
-}
-
-impl Default for Encoder {
-    fn default() -> Self {
-        Self::new(SYSTEM_ID)
-    }
-}
-
-impl Encoder {
-    /// An encoder for messages from `system_id`, component 1.
-    pub fn new(system_id: u8) -> Self {
-        Self {
-            system_id,
-            sequence: 0,
-        }
-    }
-
-    /// Our system id.
-    pub fn system_id(&self) -> u8 {
-        self.system_id
-    }
-
-    /// Take the next sequence number (for a frame built by hand).
-    pub fn next_sequence(&mut self) -> u8 {
-        let s = self.sequence;
-        self.sequence = self.sequence.wrapping_add(1);
-        s
-    }
-
-    /// One MAVLink 2 frame.
-    pub fn encode(&mut self, msg: &MavMessage) -> Vec<u8> {
-        let mut buf = Vec::with_capacity(64);
-        self.encode_into(msg, &mut buf);
-        buf
-    }
-
-    /// Append one MAVLink 2 frame to `out`.
-    pub fn encode_into(&mut self, msg: &MavMessage, out: &mut Vec<u8>) {
-        let header = MavHeader {
-            system_id: self.system_id.into(),
-            component_id: COMPONENT_ID,
-            sequence: self.next_sequence(),
-        };
-        // Writing to a Vec cannot fail.
-        let _ = mavlink::write_versioned_msg(out, MavlinkVersion::V2, header, msg);
-    }
-}
+/// The encoder of the autopilot's frames: `FrameEncoder::new(system_id, COMPONENT_ID)`.
+pub type Encoder = mav_frame::FrameEncoder;
 
 /// One frame of a datagram.
 // Short-lived: each is handled as soon as it is decoded.
@@ -93,13 +46,18 @@ pub enum Inbound {
 }
 
 /// MAVLink id of COMMAND_LONG.
-const COMMAND_LONG_ID: u32 = 76;
+const COMMAND_LONG_ID: u32 = COMMAND_LONG_DATA::ID;
 /// MAVLink id of COMMAND_INT.
-const COMMAND_INT_ID: u32 = 75;
+const COMMAND_INT_ID: u32 = COMMAND_INT_DATA::ID;
 /// MAVLink ids of MISSION_ITEM and MISSION_ITEM_INT.
-const MISSION_ITEM_IDS: [u32; 2] = [39, 73];
+// MISSION_ITEM is deprecated, but real clients still send it.
+#[allow(deprecated)]
+const MISSION_ITEM_IDS: [u32; 2] = [
+    mavlink::dialects::common::MISSION_ITEM_DATA::ID,
+    MISSION_ITEM_INT_DATA::ID,
+];
 /// MAVLink id of COMMAND_ACK.
-const COMMAND_ACK_ID: u32 = 77;
+const COMMAND_ACK_ID: u32 = COMMAND_ACK_DATA::ID;
 
 /// Decode every frame of one datagram (v1 and v2), skipping garbage and frames with a bad
 /// CRC.
@@ -217,7 +175,7 @@ mod tests {
 
     #[test]
     fn datagrams_with_two_frames_and_garbage_decode_both_frames() {
-        let mut e = Encoder::default();
+        let mut e = Encoder::new(SYSTEM_ID, COMPONENT_ID);
         let mut bytes = vec![0x00, 0x11];
         bytes.extend(e.encode(&ping(1)));
         bytes.extend([0xFD, 0x01]);
@@ -237,9 +195,9 @@ mod tests {
         payload[28..30].copy_from_slice(&command.to_le_bytes());
         payload[30] = 1;
         payload[31] = 1;
-        let mut frame = vec![0xFD, 33, 0, 0, 7, 255, 190, 76, 0, 0];
+        let mut frame = vec![0xFD, 33, 0, 0, 7, 255, 190, COMMAND_LONG_ID as u8, 0, 0];
         frame.extend_from_slice(&payload);
-        let crc = mavlink::calculate_crc(&frame[1..], MavMessage::extra_crc(76));
+        let crc = mavlink::calculate_crc(&frame[1..], MavMessage::extra_crc(COMMAND_LONG_ID));
         frame.extend_from_slice(&crc.to_le_bytes());
         frame
     }
@@ -259,7 +217,7 @@ mod tests {
         let ack = unsupported_ack_frame(1, 3, 42424, (255, 190));
         let mut reader = mavlink::MavlinkReader::new(&ack[..]);
         let raw = reader.read_any_raw_message::<MavMessage>().unwrap();
-        assert_eq!(raw.message_id(), 77);
+        assert_eq!(raw.message_id(), COMMAND_ACK_ID);
         assert_eq!(raw.system_id(), 1);
         let p = raw.payload();
         assert_eq!(u16::from_le_bytes([p[0], p[1]]), 42424);

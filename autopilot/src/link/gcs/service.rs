@@ -208,7 +208,7 @@ impl Service {
             limits: limits(stack),
         });
         Self {
-            encoder: Encoder::new(config.system_id),
+            encoder: Encoder::new(config.system_id, COMPONENT_ID),
             params: ParamService::new(config.system_id, COMPONENT_ID),
             links,
             missions,
