@@ -11,6 +11,7 @@
 //! see it and signs every outgoing frame (link id = the link's index: 0 GCS, 1 API).
 
 pub mod codec;
+pub mod commands;
 pub mod mission_glue;
 pub mod service;
 pub mod signing;

@@ -3,7 +3,7 @@
 //! milliseconds since the service started, passed in by the caller.
 //!
 //! Services: heartbeat and telemetry streams per link; commands (COMMAND_LONG and
-//! COMMAND_INT, idempotent ACKs); the mission protocol (`crate::mission`); parameters
+//! COMMAND_INT, decoded in [`super::commands`], idempotent ACKs); the mission protocol (`crate::mission`); parameters
 //! (`crate::params`); the GCS-loss failsafe.
 
 // Real clients still send the deprecated PING, GET_HOME_POSITION, REQUEST_AUTOPILOT_
@@ -14,25 +14,21 @@ use std::collections::VecDeque;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 
-use mavlink::MavHeader;
 use mavlink::dialects::common::{
-    COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA, MavCmd, MavFrame, MavMessage, MavResult,
-    MavType, PING_DATA,
+    AUTOPILOT_VERSION_DATA, COMMAND_ACK_DATA, MavMessage, MavResult, MavType, PING_DATA,
 };
+use mavlink::{MavHeader, MessageData as _};
 
 use super::codec::{COMPONENT_ID, Encoder, Inbound, decode_datagram, unsupported_ack_frame};
+use super::commands::{self, Action, Cmd, CommandKey, inject_failure, refusal_result};
 use super::mission_glue::{Anchor, nav_mission};
 use super::telemetry::{self, LinkProfile, Schedule, Snapshot, Stream};
-use crate::flight::commander::{Command, Phase, Refusal};
+use crate::flight::commander::Phase;
 use crate::flight::guidance::geo::{GeoPoint, LocalFrame};
-use crate::flight::injection::{Mode as FailureMode, Sensor};
-use crate::flight::navigator::{Mode, NavCommand, NavEvent, OrbitRequest, Severity};
+use crate::flight::navigator::{Mode, NavCommand, NavEvent, Severity};
 use crate::flight::stack::{FlightStack, StackConfig};
 use crate::mission::{Event as MissionEvent, Limits, MissionServer, Peer, PlanKind, ServerConfig};
 use crate::params::ParamService;
-
-/// `param2` of COMPONENT_ARM_DISARM that forces a disarm in flight.
-pub const FORCE_DISARM_MAGIC: f32 = 21196.0;
 
 /// How long an accepted command's answer is replayed for a duplicate instead of acting again, ms.
 const DUPLICATE_WINDOW_MS: f64 = 3000.0;
@@ -74,76 +70,6 @@ pub struct Outgoing {
 struct LinkState {
     schedule: Schedule,
     last_peer: Option<SocketAddr>,
-}
-
-/// A command's identity, for duplicate detection.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct CommandKey {
-    sender: (u8, u8),
-    command: u16,
-    params: [u32; 7],
-}
-
-/// A command in one form for COMMAND_LONG and COMMAND_INT.
-#[derive(Debug, Clone, Copy)]
-struct Cmd {
-    command: MavCmd,
-    p: [f32; 4],
-    /// x, y: degrees (COMMAND_INT global frames), or param5/6 of COMMAND_LONG.
-    x: f64,
-    y: f64,
-    z: f32,
-    frame: Option<MavFrame>,
-    /// x/y were INT32_MAX ("current position") in a COMMAND_INT.
-    xy_unset: bool,
-}
-
-impl Cmd {
-    fn from_long(c: &COMMAND_LONG_DATA) -> Self {
-        Self {
-            command: c.command,
-            p: [c.param1, c.param2, c.param3, c.param4],
-            x: f64::from(c.param5),
-            y: f64::from(c.param6),
-            z: c.param7,
-            frame: None,
-            xy_unset: !c.param5.is_finite() || !c.param6.is_finite(),
-        }
-    }
-
-    fn from_int(c: &COMMAND_INT_DATA) -> Self {
-        let unset = c.x == i32::MAX || c.y == i32::MAX;
-        let local = matches!(
-            c.frame,
-            MavFrame::MAV_FRAME_LOCAL_NED | MavFrame::MAV_FRAME_LOCAL_OFFSET_NED
-        );
-        let scale = if local { 1e4 } else { 1e7 };
-        Self {
-            command: c.command,
-            p: [c.param1, c.param2, c.param3, c.param4],
-            x: f64::from(c.x) / scale,
-            y: f64::from(c.y) / scale,
-            z: c.z,
-            frame: Some(c.frame),
-            xy_unset: unset,
-        }
-    }
-
-    fn key(&self, sender: (u8, u8)) -> CommandKey {
-        CommandKey {
-            sender,
-            command: self.command as u16,
-            params: [
-                self.p[0].to_bits(),
-                self.p[1].to_bits(),
-                self.p[2].to_bits(),
-                self.p[3].to_bits(),
-                (self.x as f32).to_bits(),
-                (self.y as f32).to_bits(),
-                self.z.to_bits(),
-            ],
-        }
-    }
 }
 
 /// The service settings.
@@ -489,14 +415,7 @@ impl Service {
                 // Requests for messages are answered every time; accepted actions only once.
                 // A refusal changed nothing, so a repeat is judged again (it may succeed
                 // now, e.g. after SYS_FAILURE_EN was set).
-                if r == MavResult::MAV_RESULT_ACCEPTED
-                    && !matches!(
-                        cmd.command,
-                        MavCmd::MAV_CMD_REQUEST_MESSAGE
-                            | MavCmd::MAV_CMD_GET_HOME_POSITION
-                            | MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
-                    )
-                {
+                if r == MavResult::MAV_RESULT_ACCEPTED && !cmd.is_request() {
                     self.recent.push_back((key, r, now_ms));
                     if self.recent.len() > 32 {
                         self.recent.pop_front();
@@ -518,58 +437,6 @@ impl Service {
         out.push(o);
     }
 
-    /// The NED point of a command's x, y, z (COMMAND_INT frames; COMMAND_LONG: AMSL).
-    fn command_point(&self, cmd: &Cmd, stack: &FlightStack) -> Option<[f64; 3]> {
-        let home = stack.home_ned_m();
-        let here = stack.estimate().state.pos_ned_m;
-        let frame = cmd.frame.unwrap_or(MavFrame::MAV_FRAME_GLOBAL);
-        let local = matches!(frame, MavFrame::MAV_FRAME_LOCAL_NED);
-        let relative = matches!(
-            frame,
-            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
-        );
-        let global = matches!(
-            frame,
-            MavFrame::MAV_FRAME_GLOBAL
-                | MavFrame::MAV_FRAME_GLOBAL_INT
-                | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
-                | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
-        );
-        if !(local || global) {
-            return None;
-        }
-        let z = f64::from(cmd.z);
-        let mut p = if cmd.xy_unset {
-            here
-        } else if local {
-            [cmd.x, cmd.y, z]
-        } else {
-            let o = self.frame.origin();
-            let alt = if relative {
-                o.alt_amsl_m - home[2] + z
-            } else {
-                z
-            };
-            self.frame.to_ned(GeoPoint {
-                lat_deg: cmd.x,
-                lon_deg: cmd.y,
-                alt_amsl_m: alt,
-            })
-        };
-        if !z.is_finite() {
-            p[2] = f64::NAN;
-        } else if cmd.xy_unset {
-            p[2] = if local {
-                z
-            } else if relative {
-                home[2] - z
-            } else {
-                self.frame.origin().alt_amsl_m - z
-            };
-        }
-        Some(p)
-    }
-
     fn execute(
         &mut self,
         link: usize,
@@ -578,162 +445,77 @@ impl Service {
         stack: &mut FlightStack,
         out: &mut Vec<Outgoing>,
     ) -> MavResult {
-        let p = cmd.p;
+        let action = match commands::decode(&cmd, &self.frame, stack) {
+            Ok(a) => a,
+            Err(refused) => return refused,
+        };
         let nav = |stack: &mut FlightStack, c: NavCommand| refusal_result(stack.navigate(c));
-        match cmd.command {
-            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
-                if p[0] == 1.0 {
-                    nav(stack, NavCommand::Basic(Command::Arm))
-                } else if p[0] == 0.0 {
-                    nav(
-                        stack,
-                        NavCommand::Basic(Command::Disarm {
-                            force: p[1] == FORCE_DISARM_MAGIC,
-                        }),
-                    )
-                } else {
-                    MavResult::MAV_RESULT_DENIED
-                }
-            }
-            MavCmd::MAV_CMD_DO_SET_MODE => {
-                // Only the custom-mode bit matters (pymavlink sends 29, MAVSDK 1 | 128).
-                if (p[0] as u32) & 1 == 0 {
-                    return MavResult::MAV_RESULT_DENIED;
-                }
-                match telemetry::mode_from_px4(p[1] as u32, p[2] as u32) {
-                    Some(mode) => nav(stack, NavCommand::SetMode(mode)),
-                    None => MavResult::MAV_RESULT_DENIED,
-                }
-            }
-            MavCmd::MAV_CMD_MISSION_START => {
-                let first = (p[0].is_finite() && p[0] >= 0.0).then_some(p[0] as u16);
-                nav(stack, NavCommand::StartMission { first })
-            }
-            MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT => {
-                if !(p[0].is_finite() && p[0] >= 0.0) {
-                    return MavResult::MAV_RESULT_DENIED;
-                }
-                let r = nav(stack, NavCommand::SetCurrent(p[0] as u16));
+        match action {
+            Action::Nav(c) => nav(stack, c),
+            Action::SetCurrent(seq) => {
+                let r = nav(stack, NavCommand::SetCurrent(seq));
                 if r == MavResult::MAV_RESULT_ACCEPTED {
                     self.last_mission = None;
                 }
                 r
             }
-            MavCmd::MAV_CMD_NAV_TAKEOFF => {
-                // PX4: param7 is the altitude AMSL; NaN (MAVSDK) = MIS_TAKEOFF_ALT.
-                let altitude_m = if cmd.z.is_finite() {
-                    let ground_amsl = self.frame.origin().alt_amsl_m - stack.home_ned_m()[2];
-                    Some(f64::from(cmd.z) - ground_amsl)
-                } else {
-                    None
-                };
-                nav(stack, NavCommand::Basic(Command::Takeoff { altitude_m }))
-            }
-            MavCmd::MAV_CMD_NAV_LAND => nav(stack, NavCommand::Basic(Command::Land)),
-            MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => nav(stack, NavCommand::SetMode(Mode::Return)),
-            MavCmd::MAV_CMD_DO_ORBIT => {
-                let radius = if p[0].is_finite() {
-                    f64::from(p[0])
-                } else {
-                    1.0
-                };
-                if radius == 0.0 {
-                    return MavResult::MAV_RESULT_DENIED;
-                }
-                let speed = (p[1].is_finite() && p[1] != 0.0).then(|| f64::from(p[1].abs()));
-                let turns = if p[3].is_finite() && p[3] > 0.0 {
-                    Some(f64::from(p[3]) / std::f64::consts::TAU)
-                } else {
-                    None
-                };
-                let Some(center) = self.command_point(&cmd, stack) else {
-                    return MavResult::MAV_RESULT_DENIED;
-                };
-                nav(
-                    stack,
-                    NavCommand::Orbit(OrbitRequest {
-                        center_ned_m: Some(center),
-                        radius_m: radius.abs(),
-                        clockwise: radius > 0.0,
-                        speed_m_s: speed,
-                        turns,
-                    }),
-                )
-            }
-            MavCmd::MAV_CMD_DO_REPOSITION => {
-                if p[0].is_finite() && p[0] > 0.0 {
-                    let r = nav(stack, NavCommand::ChangeSpeed(Some(f64::from(p[0]))));
+            Action::Reposition {
+                speed_m_s,
+                target_ned_m,
+            } => {
+                if let Some(speed) = speed_m_s {
+                    let r = nav(stack, NavCommand::ChangeSpeed(Some(speed)));
                     if r != MavResult::MAV_RESULT_ACCEPTED {
                         return r;
                     }
                 }
-                let Some(target) = self.command_point(&cmd, stack) else {
+                let Some(target) = target_ned_m else {
                     return MavResult::MAV_RESULT_DENIED;
                 };
                 nav(stack, NavCommand::Reposition { pos_ned_m: target })
             }
-            MavCmd::MAV_CMD_DO_CHANGE_SPEED => {
-                if p[1] == -1.0 {
-                    MavResult::MAV_RESULT_ACCEPTED
-                } else if p[1] == -2.0 {
-                    nav(stack, NavCommand::ChangeSpeed(None))
-                } else {
-                    nav(stack, NavCommand::ChangeSpeed(Some(f64::from(p[1]))))
-                }
-            }
-            MavCmd::MAV_CMD_REQUEST_MESSAGE => {
-                if !p[0].is_finite() || p[0] < 0.0 {
-                    return MavResult::MAV_RESULT_DENIED;
-                }
-                match self.message_by_id(p[0] as u32, stack) {
-                    Some(msgs) => {
-                        for m in msgs {
-                            let o = self.reply(link, peer, &m);
-                            out.push(o);
-                        }
-                        MavResult::MAV_RESULT_ACCEPTED
+            Action::Accept => MavResult::MAV_RESULT_ACCEPTED,
+            Action::RequestMessage(id) => match self.message_by_id(id, stack) {
+                Some(msgs) => {
+                    for m in msgs {
+                        let o = self.reply(link, peer, &m);
+                        out.push(o);
                     }
-                    None => MavResult::MAV_RESULT_DENIED,
+                    MavResult::MAV_RESULT_ACCEPTED
                 }
-            }
-            MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
+                None => MavResult::MAV_RESULT_DENIED,
+            },
+            Action::AutopilotVersion => {
                 let m = telemetry::autopilot_version(self.config.system_id);
                 let o = self.reply(link, peer, &m);
                 out.push(o);
                 MavResult::MAV_RESULT_ACCEPTED
             }
-            MavCmd::MAV_CMD_GET_HOME_POSITION => {
+            Action::HomePosition => {
                 let snap = Snapshot::take(stack);
                 let m = telemetry::home_position(&snap, &self.frame);
                 let o = self.reply(link, peer, &m);
                 out.push(o);
                 MavResult::MAV_RESULT_ACCEPTED
             }
-            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
-                let Some(stream) = (p[0] >= 0.0)
-                    .then(|| Stream::from_message_id(p[0] as u32))
-                    .flatten()
-                else {
-                    return MavResult::MAV_RESULT_DENIED;
-                };
-                if !p[1].is_finite() {
-                    return MavResult::MAV_RESULT_DENIED;
-                }
+            Action::SetInterval {
+                stream,
+                interval_us,
+            } => {
                 if let Some(l) = self.links.get_mut(link) {
-                    l.schedule.set_interval(stream, p[1], 0.0);
+                    l.schedule.set_interval(stream, interval_us, 0.0);
                 }
                 MavResult::MAV_RESULT_ACCEPTED
             }
-            MavCmd::MAV_CMD_INJECT_FAILURE => inject_failure(p, stack, |t| {
+            Action::InjectFailure(p) => inject_failure(p, stack, |t| {
                 self.broadcast(&telemetry::status_text(Severity::Warning, t), out);
             }),
-            _ => MavResult::MAV_RESULT_UNSUPPORTED,
         }
     }
 
     /// The messages REQUEST_MESSAGE can ask for.
     fn message_by_id(&self, id: u32, stack: &FlightStack) -> Option<Vec<MavMessage>> {
-        if id == 148 {
+        if id == AUTOPILOT_VERSION_DATA::ID {
             return Some(vec![telemetry::autopilot_version(self.config.system_id)]);
         }
         let snap = Snapshot::take(stack);
@@ -847,49 +629,24 @@ impl Service {
     }
 }
 
-/// MAV_CMD_INJECT_FAILURE (param1 FAILURE_UNIT, param2 FAILURE_TYPE), as PX4: DENIED
-/// unless SYS_FAILURE_EN is set, UNSUPPORTED for a unit or type this vehicle cannot fail.
-fn inject_failure(p: [f32; 4], stack: &mut FlightStack, mut text: impl FnMut(&str)) -> MavResult {
-    if !stack.config().failsafe.failure_injection {
-        text("failure injection is off (SYS_FAILURE_EN 0)");
-        return MavResult::MAV_RESULT_DENIED;
-    }
-    let as_u32 =
-        |v: f32| (v.is_finite() && v >= 0.0 && v.fract() == 0.0 && v <= 255.0).then_some(v as u32);
-    let sensor = as_u32(p[0]).and_then(Sensor::from_failure_unit);
-    let mode = as_u32(p[1]).and_then(FailureMode::from_failure_type);
-    let (Some(sensor), Some(mode)) = (sensor, mode) else {
-        return MavResult::MAV_RESULT_UNSUPPORTED;
-    };
-    stack.inject_failure(sensor, mode);
-    text(&format!("failure injected: {sensor:?} {mode:?}"));
-    MavResult::MAV_RESULT_ACCEPTED
-}
-
-/// A refusal as a MAVLink command result.
-pub fn refusal_result(r: Result<(), Refusal>) -> MavResult {
-    match r {
-        Ok(()) | Err(Refusal::AlreadyThere) => MavResult::MAV_RESULT_ACCEPTED,
-        Err(Refusal::EstimateInvalid) => MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
-        Err(
-            Refusal::BadParameter
-            | Refusal::NoMission
-            | Refusal::NotArmed
-            | Refusal::NotLanded
-            | Refusal::NotFlying
-            | Refusal::OutsideFence,
-        ) => MavResult::MAV_RESULT_DENIED,
-    }
-}
-
 #[cfg(test)]
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
     use crate::flight::stack::StackConfig;
-    use mavlink::dialects::common::{COMMAND_LONG_DATA, MavMessage};
+    use mavlink::dialects::common::{COMMAND_LONG_DATA, MavCmd, MavMessage};
 
     const GCS: (u8, u8) = (255, 190);
+    /// REQUEST_MESSAGE's parameters asking for AUTOPILOT_VERSION.
+    const REQUEST_VERSION: [f32; 7] = [
+        AUTOPILOT_VERSION_DATA::ID as f32,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    ];
 
     fn stack() -> FlightStack {
         let path = std::path::Path::new(concat!(
@@ -990,13 +747,7 @@ mod tests {
     fn commands_for_another_system_are_ignored_and_target_zero_is_for_us() {
         let mut st = stack();
         let mut s = service(&st);
-        let req = |target| {
-            long(
-                MavCmd::MAV_CMD_REQUEST_MESSAGE,
-                [148.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-                target,
-            )
-        };
+        let req = |target| long(MavCmd::MAV_CMD_REQUEST_MESSAGE, REQUEST_VERSION, target);
         assert!(ack_of(&send(&mut s, &mut st, &req(7), 0.0)).is_none());
         let out = send(&mut s, &mut st, &req(0), 0.0);
         assert_eq!(
@@ -1033,11 +784,9 @@ mod tests {
             (1, 190, false),
             (0, 100, false),
         ] {
-            let MavMessage::COMMAND_LONG(mut c) = long(
-                MavCmd::MAV_CMD_REQUEST_MESSAGE,
-                [148.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-                ts,
-            ) else {
+            let MavMessage::COMMAND_LONG(mut c) =
+                long(MavCmd::MAV_CMD_REQUEST_MESSAGE, REQUEST_VERSION, ts)
+            else {
                 unreachable!()
             };
             c.target_component = tc;
@@ -1050,14 +799,25 @@ mod tests {
         let mut payload = vec![0u8; 33];
         payload[28..30].copy_from_slice(&42424u16.to_le_bytes());
         payload[30] = 2;
-        let mut f = vec![0xFD, 33, 0, 0, 0, GCS.0, GCS.1, 76, 0, 0];
+        let mut f = vec![
+            0xFD,
+            33,
+            0,
+            0,
+            0,
+            GCS.0,
+            GCS.1,
+            COMMAND_LONG_DATA::ID as u8,
+            0,
+            0,
+        ];
         f.extend_from_slice(&payload);
-        let crc = mavlink::calculate_crc(&f[1..], MavMessage::extra_crc(76));
+        let crc = mavlink::calculate_crc(&f[1..], MavMessage::extra_crc(COMMAND_LONG_DATA::ID));
         f.extend_from_slice(&crc.to_le_bytes());
         let peer: SocketAddr = "127.0.0.1:2".parse().unwrap();
         assert!(s.on_datagram(0, peer, &f, 0.0, &mut st).is_empty());
         f[10 + 30] = 1;
-        let crc = mavlink::calculate_crc(&f[1..43], MavMessage::extra_crc(76));
+        let crc = mavlink::calculate_crc(&f[1..43], MavMessage::extra_crc(COMMAND_LONG_DATA::ID));
         f[43..].copy_from_slice(&crc.to_le_bytes());
         assert_eq!(s.on_datagram(0, peer, &f, 0.0, &mut st).len(), 1);
     }

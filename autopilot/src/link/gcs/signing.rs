@@ -642,7 +642,12 @@ mod tests {
         let mut changed = signed(&key(), 0, NOW, &arm());
         changed[10] ^= 0x40;
         let len = usize::from(changed[1]);
-        let crc = mavlink::calculate_crc(&changed[1..10 + len], MavMessage::extra_crc(76));
+        let crc = mavlink::calculate_crc(
+            &changed[1..10 + len],
+            MavMessage::extra_crc(
+                <mavlink::dialects::common::COMMAND_LONG_DATA as mavlink::MessageData>::ID,
+            ),
+        );
         changed[10 + len..12 + len].copy_from_slice(&crc.to_le_bytes());
         assert_eq!(
             verdict(&mut s, &changed, NOW),

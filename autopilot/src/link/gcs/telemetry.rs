@@ -5,6 +5,8 @@
 
 use std::collections::BTreeMap;
 
+use mavlink::MessageData as _;
+
 use mavlink::dialects::common::{
     ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, AUTOPILOT_VERSION_DATA, BATTERY_STATUS_DATA,
     EXTENDED_SYS_STATE_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA,
@@ -503,16 +505,16 @@ impl Stream {
     /// The MAVLink message id.
     pub fn message_id(self) -> u32 {
         match self {
-            Stream::SysStatus => 1,
-            Stream::Attitude => 30,
-            Stream::AttitudeQuaternion => 31,
-            Stream::LocalPosition => 32,
-            Stream::GlobalPosition => 33,
-            Stream::MissionCurrent => 42,
-            Stream::Battery => 147,
-            Stream::Home => 242,
-            Stream::ExtendedSysState => 245,
-            Stream::Gains => 251,
+            Stream::SysStatus => SYS_STATUS_DATA::ID,
+            Stream::Attitude => ATTITUDE_DATA::ID,
+            Stream::AttitudeQuaternion => ATTITUDE_QUATERNION_DATA::ID,
+            Stream::LocalPosition => LOCAL_POSITION_NED_DATA::ID,
+            Stream::GlobalPosition => GLOBAL_POSITION_INT_DATA::ID,
+            Stream::MissionCurrent => MISSION_CURRENT_DATA::ID,
+            Stream::Battery => BATTERY_STATUS_DATA::ID,
+            Stream::Home => HOME_POSITION_DATA::ID,
+            Stream::ExtendedSysState => EXTENDED_SYS_STATE_DATA::ID,
+            Stream::Gains => NAMED_VALUE_FLOAT_DATA::ID,
         }
     }
 
