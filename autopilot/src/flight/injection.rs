@@ -120,7 +120,7 @@ impl Injection {
         fail(&mut f.gps, self.mode(Sensor::Gps), |g| {
             g.lat_deg = f64::NAN;
             g.lon_deg = f64::NAN;
-            g.alt_msl_m = f64::NAN;
+            g.alt_amsl_m = f64::NAN;
             g.vel_ned_m_s = nan3;
         });
         fail(&mut f.flow, self.mode(Sensor::Flow), |o| {

@@ -19,6 +19,7 @@ use mavlink::dialects::common::{
 };
 use nalgebra::{Quaternion, UnitQuaternion};
 
+use crate::flight::guidance::geo::{GeoPoint, LocalFrame};
 use crate::flight::sensors::{
     BaroSample, FlowSample, GpsSample, ImuSample, RangeSample, SensorFrame,
 };
@@ -33,25 +34,26 @@ pub struct Truth {
     /// Longitude, degrees.
     pub lon_deg: f64,
     /// Altitude above mean sea level, m.
-    pub alt_msl_m: f64,
+    pub alt_amsl_m: f64,
     /// Velocity, NED, m/s.
     pub vel_ned_m_s: [f64; 3],
     /// ZYX Euler angles [roll, pitch, yaw], rad.
     pub euler_rad: [f64; 3],
 }
 
-/// Mean Earth radius for the flat-earth conversion of truth positions, m.
-const EARTH_RADIUS_M: f64 = 6_371_000.0;
-
 impl Truth {
-    /// Position NED, m, relative to `origin` (flat-earth around the origin).
+    /// Geodetic position.
+    pub fn geo(&self) -> GeoPoint {
+        GeoPoint {
+            lat_deg: self.lat_deg,
+            lon_deg: self.lon_deg,
+            alt_amsl_m: self.alt_amsl_m,
+        }
+    }
+
+    /// Position NED, m, relative to `origin` (the projection of [`LocalFrame`]).
     pub fn pos_ned_from(&self, origin: &Truth) -> [f64; 3] {
-        let lat0 = origin.lat_deg.to_radians();
-        [
-            (self.lat_deg - origin.lat_deg).to_radians() * EARTH_RADIUS_M,
-            (self.lon_deg - origin.lon_deg).to_radians() * EARTH_RADIUS_M * lat0.cos(),
-            -(self.alt_msl_m - origin.alt_msl_m),
-        ]
+        LocalFrame::new(origin.geo()).to_ned(self.geo())
     }
 }
 
@@ -152,7 +154,7 @@ fn decode_gps(d: &HIL_GPS_DATA) -> GpsSample {
         fix_type: d.fix_type,
         lat_deg: f64::from(d.lat) * 1e-7,
         lon_deg: f64::from(d.lon) * 1e-7,
-        alt_msl_m: f64::from(d.alt) * 1e-3,
+        alt_amsl_m: f64::from(d.alt) * 1e-3,
         vel_ned_m_s: [d.vn, d.ve, d.vd].map(|v| f64::from(v) * 0.01),
         // PX4 reads eph/epv as cm of accuracy (spec/simulator.md §1.1).
         eph_m: f64::from(d.eph) * 0.01,
@@ -187,7 +189,7 @@ fn decode_truth(d: &HIL_STATE_QUATERNION_DATA) -> Truth {
         time_us: d.time_usec,
         lat_deg: f64::from(d.lat) * 1e-7,
         lon_deg: f64::from(d.lon) * 1e-7,
-        alt_msl_m: f64::from(d.alt) * 1e-3,
+        alt_amsl_m: f64::from(d.alt) * 1e-3,
         vel_ned_m_s: [d.vx, d.vy, d.vz].map(|v| f64::from(v) * 0.01),
         euler_rad: [
             m[(2, 1)].atan2(m[(2, 2)]),
@@ -296,13 +298,13 @@ mod tests {
         let o = Truth {
             lat_deg: 47.0,
             lon_deg: 8.0,
-            alt_msl_m: 488.0,
+            alt_amsl_m: 488.0,
             ..Truth::default()
         };
         let p = Truth {
             lat_deg: 47.0 + 1.0 / 111_194.9,
             lon_deg: 8.0,
-            alt_msl_m: 489.0,
+            alt_amsl_m: 489.0,
             ..o
         };
         let ned = p.pos_ned_from(&o);

@@ -486,7 +486,8 @@ impl Controller {
     }
 }
 
-/// Wrap an angle to (−π, π].
+/// Wrap an angle to (−π, π], rad: the one angle wrap of the flight code (control, estimation,
+/// guidance).
 pub fn wrap_pi(a: f64) -> f64 {
     let w = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
     if w <= -std::f64::consts::PI {
@@ -501,6 +502,28 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use crate::flight::stack::StackConfig;
+
+    #[test]
+    fn wrap_pi_gives_plus_pi_for_minus_pi_and_equals_the_plain_wrap_elsewhere() {
+        use std::f64::consts::{PI, TAU};
+        assert_eq!(wrap_pi(-PI), PI);
+        assert_eq!(wrap_pi(PI), PI);
+        assert_eq!(wrap_pi(3.0 * PI), PI);
+        assert_eq!(wrap_pi(0.25), 0.25);
+        // The [−π, π) wrap guidance had differs only where it gives −π; orbit takes `abs()`
+        // of it and geo a longitude, where −π and π are the same.
+        let plain = |a: f64| (a + PI).rem_euclid(TAU) - PI;
+        for i in -2000..=2000 {
+            let a = f64::from(i) * 0.00731 * PI;
+            let (ours, theirs) = (wrap_pi(a), plain(a));
+            if theirs == -PI {
+                assert_eq!(ours, PI);
+            } else {
+                assert_eq!(ours.to_bits(), theirs.to_bits(), "{a}");
+            }
+            assert_eq!(ours.abs().to_bits(), theirs.abs().to_bits(), "{a}");
+        }
+    }
 
     fn config() -> StackConfig {
         let path = Path::new(concat!(

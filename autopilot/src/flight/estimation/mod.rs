@@ -47,6 +47,8 @@ use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 pub use self::config::EstimatorConfig;
 use self::ekf::{Ekf, Fusion, Nominal, ProcessNoise, Row, idx, unit_row};
 use self::history::{History, Past};
+use super::control::wrap_pi;
+use super::guidance::geo::{GeoPoint, LocalFrame};
 use super::sensors::{FlowSample, GpsSample, ImuSample, RangeSample, SensorFrame};
 use super::types::VehicleState;
 
@@ -62,8 +64,6 @@ const GATE_RESET_COUNT: u32 = 10;
 const RANGE_CLIP_MARGIN_M: f64 = 1e-3;
 /// Weakest horizontal magnetic field used for heading, gauss.
 const MIN_MAG_HORIZONTAL_GAUSS: f64 = 0.02;
-/// Mean Earth radius for the GNSS flat-earth projection, m.
-const EARTH_RADIUS_M: f64 = 6_371_000.0;
 
 /// What the estimator knows about itself.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -188,11 +188,12 @@ impl Default for Landing {
     }
 }
 
-/// The GNSS local frame: the first fix is the flat-earth origin; `offset_ned_m` maps it onto
-/// the estimator's frame (averaged while landed, then frozen).
+/// The GNSS local frame: the first fix is the origin of the projection
+/// ([`LocalFrame`], the one the mission items use); `offset_ned_m` maps it onto the
+/// estimator's frame (averaged while landed, then frozen).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 struct GpsFrame {
-    origin: Option<(f64, f64, f64)>,
+    origin: Option<LocalFrame>,
     offset_sum_ned_m: Vector3<f64>,
     samples: u32,
     frozen: bool,
@@ -227,12 +228,6 @@ pub struct Estimator {
 
 fn finite3(v: &[f64; 3]) -> bool {
     v.iter().all(|c| c.is_finite())
-}
-
-/// Wrap an angle to (−π, π].
-fn wrap_pi(a: f64) -> f64 {
-    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
-    if w <= -PI { w + 2.0 * PI } else { w }
 }
 
 impl Estimator {
@@ -767,7 +762,7 @@ impl Estimator {
         }
         let values_ok = gps.lat_deg.is_finite()
             && gps.lon_deg.is_finite()
-            && gps.alt_msl_m.is_finite()
+            && gps.alt_amsl_m.is_finite()
             && finite3(&gps.vel_ned_m_s)
             && gps.lat_deg.abs() <= 90.0;
         if !values_ok {
@@ -777,16 +772,13 @@ impl Estimator {
         if !gps.has_3d_fix() {
             return;
         }
-        let (lat0, lon0, alt0) =
-            *self
-                .gps
-                .origin
-                .get_or_insert((gps.lat_deg, gps.lon_deg, gps.alt_msl_m));
-        let local = Vector3::new(
-            (gps.lat_deg - lat0).to_radians() * EARTH_RADIUS_M,
-            wrap_pi((gps.lon_deg - lon0).to_radians()) * EARTH_RADIUS_M * lat0.to_radians().cos(),
-            -(gps.alt_msl_m - alt0),
-        );
+        let fix = GeoPoint {
+            lat_deg: gps.lat_deg,
+            lon_deg: gps.lon_deg,
+            alt_amsl_m: gps.alt_amsl_m,
+        };
+        let frame = *self.gps.origin.get_or_insert_with(|| LocalFrame::new(fix));
+        let local = Vector3::from(frame.to_ned(fix));
         let Some(now) = self.nominal() else { return };
         let past = self
             .history

@@ -11,6 +11,7 @@
 
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
+use crate::flight::guidance::geo::{GeoPoint, LocalFrame};
 use crate::flight::sensors::{
     BaroSample, FlowSample, GpsSample, ImuSample, RangeSample, SensorFrame,
 };
@@ -35,7 +36,6 @@ pub const MAG_NED_GAUSS: [f64; 3] = [0.21, 0.0, 0.43];
 pub const GROUND_ALT_M: f64 = 488.0;
 const HOME_LAT_DEG: f64 = 47.397742;
 const HOME_LON_DEG: f64 = 8.545594;
-const EARTH_RADIUS_M: f64 = 6_371_000.0;
 const DRAG_PER_S: f64 = 0.16;
 const YAW0_RAD: f64 = 0.3;
 
@@ -253,10 +253,13 @@ pub fn truth(t: f64) -> Truth {
 }
 
 fn to_geodetic(p: &Vector3<f64>) -> (f64, f64, f64) {
-    let lat = HOME_LAT_DEG + (p.x / EARTH_RADIUS_M).to_degrees();
-    let lon =
-        HOME_LON_DEG + (p.y / (EARTH_RADIUS_M * HOME_LAT_DEG.to_radians().cos())).to_degrees();
-    (lat, lon, GROUND_ALT_M - p.z)
+    let home = LocalFrame::new(GeoPoint {
+        lat_deg: HOME_LAT_DEG,
+        lon_deg: HOME_LON_DEG,
+        alt_amsl_m: GROUND_ALT_M,
+    });
+    let g = home.to_geo([p.x, p.y, p.z]);
+    (g.lat_deg, g.lon_deg, g.alt_amsl_m)
 }
 
 /// All steps of the flight with `noise` and `seed`.
@@ -347,7 +350,7 @@ pub fn flight(seed: u64, noise: &Noise) -> Vec<Step> {
                 fix_type: 3,
                 lat_deg: lat,
                 lon_deg: lon,
-                alt_msl_m: alt,
+                alt_amsl_m: alt,
                 vel_ned_m_s: (old.vel_ned_m_s + rng.vec3(noise.gps_vel_std)).into(),
                 eph_m: noise.gps_pos_std[0],
                 epv_m: noise.gps_pos_std[2],

@@ -146,6 +146,36 @@ mod tests {
     }
 
     #[test]
+    fn the_flat_earth_conversion_of_the_simulator_differs_by_a_millimetre_at_100_m() {
+        // The simulator writes GPS fixes with a flat-earth conversion around home; this
+        // projection (also the estimator's, since the one-projection refactor) reads them
+        // back within 10 µm at 10 m, 1 mm at 100 m and 10 cm at 1 km: below the 1e-7°
+        // (≈ 1 cm) quantisation of HIL_GPS within a few hundred metres.
+        let f = home();
+        let o = f.origin();
+        let flat = |ned: [f64; 2]| GeoPoint {
+            lat_deg: o.lat_deg + (ned[0] / EARTH_RADIUS_M).to_degrees(),
+            lon_deg: o.lon_deg
+                + (ned[1] / (EARTH_RADIUS_M * o.lat_deg.to_radians().cos())).to_degrees(),
+            alt_amsl_m: o.alt_amsl_m,
+        };
+        for (d, limit) in [(10.0, 1e-5), (100.0, 1e-3), (1000.0, 0.1)] {
+            let mut worst: f64 = 0.0;
+            for k in 0..72 {
+                let b = f64::from(k) * 5f64.to_radians();
+                let ned = [d * b.cos(), d * b.sin()];
+                let back = f.to_ned(flat(ned));
+                worst = worst.max((back[0] - ned[0]).hypot(back[1] - ned[1]));
+            }
+            assert!(worst < limit, "{d} m: {worst} m");
+            assert!(
+                worst > limit / 20.0,
+                "{d} m: {worst} m is not the expected size"
+            );
+        }
+    }
+
+    #[test]
     fn the_default_home_is_the_origin_at_zero_ned() {
         let f = home();
         let o = f.origin();

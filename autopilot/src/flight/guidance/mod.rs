@@ -48,8 +48,6 @@ fn sub2h(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
     [a[0] - b[0], a[1] - b[1]]
 }
 
-/// An angle wrapped into [−π, π), rad.
-fn wrap_pi(a: f64) -> f64 {
-    use std::f64::consts::{PI, TAU};
-    (a + PI).rem_euclid(TAU) - PI
-}
+// The one angle wrap, (−π, π]: guidance's callers take `abs()` of it (orbit) or a longitude
+// (geo), where −π and π are the same.
+use super::control::wrap_pi;
