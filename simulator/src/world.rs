@@ -259,7 +259,7 @@ pub struct TruthReading {
     /// Longitude, degrees.
     pub lon_deg: f64,
     /// Altitude, m MSL.
-    pub alt_msl_m: f64,
+    pub alt_amsl_m: f64,
     /// Resting on the ground.
     pub on_ground: bool,
 }
@@ -350,7 +350,7 @@ impl World {
         let atmosphere = Atmosphere::new(
             config.atmosphere,
             a.body.gravity_m_s2,
-            config.home.alt_msl_m,
+            config.home.alt_amsl_m,
         );
         Ok(World {
             body: RigidBody::new(a, initial),
@@ -457,7 +457,7 @@ impl World {
             wind_ned_m_s: self.wind_ned_m_s.into(),
             lat_deg: g.lat_deg,
             lon_deg: g.lon_deg,
-            alt_msl_m: g.alt_msl_m,
+            alt_amsl_m: g.alt_amsl_m,
             on_ground: s.on_ground,
         }
     }

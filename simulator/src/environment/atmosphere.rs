@@ -56,18 +56,18 @@ pub fn standard_pressure_altitude_m(pressure_pa: f64) -> f64 {
 pub struct Atmosphere {
     config: AtmosphereConfig,
     gravity_m_s2: f64,
-    home_alt_msl_m: f64,
+    home_alt_amsl_m: f64,
     home_std_alt_m: f64,
 }
 
 impl Atmosphere {
     /// The atmosphere of `config` under gravity `gravity_m_s2` (m/s²), the home being at
-    /// `home_alt_msl_m` (m MSL).
-    pub fn new(config: AtmosphereConfig, gravity_m_s2: f64, home_alt_msl_m: f64) -> Self {
+    /// `home_alt_amsl_m` (m MSL).
+    pub fn new(config: AtmosphereConfig, gravity_m_s2: f64, home_alt_amsl_m: f64) -> Self {
         Self {
             config,
             gravity_m_s2,
-            home_alt_msl_m,
+            home_alt_amsl_m,
             home_std_alt_m: standard_pressure_altitude_m(config.pressure_home_pa),
         }
     }
@@ -85,7 +85,7 @@ impl Atmosphere {
     /// Pressure altitude of `pressure_pa` (Pa), m MSL, referenced so that the home pressure
     /// reads the home altitude.
     pub fn pressure_altitude_m(&self, pressure_pa: f64) -> f64 {
-        self.home_alt_msl_m + standard_pressure_altitude_m(pressure_pa) - self.home_std_alt_m
+        self.home_alt_amsl_m + standard_pressure_altitude_m(pressure_pa) - self.home_std_alt_m
     }
 
     /// Air temperature, °C.

@@ -28,7 +28,7 @@ pub struct HomeConfig {
     /// Longitude of the NED origin, degrees.
     pub lon_deg: f64,
     /// Altitude of the ground (z_ned = 0), m MSL.
-    pub alt_msl_m: f64,
+    pub alt_amsl_m: f64,
 }
 
 impl Default for HomeConfig {
@@ -36,7 +36,7 @@ impl Default for HomeConfig {
         Self {
             lat_deg: 47.397742,
             lon_deg: 8.545594,
-            alt_msl_m: 488.0,
+            alt_amsl_m: 488.0,
         }
     }
 }
@@ -49,7 +49,7 @@ pub struct Geodetic {
     /// Longitude, degrees.
     pub lon_deg: f64,
     /// Altitude, m MSL.
-    pub alt_msl_m: f64,
+    pub alt_amsl_m: f64,
 }
 
 impl HomeConfig {
@@ -59,7 +59,7 @@ impl HomeConfig {
             return Err(v.fail("home.lat_deg", "must be a latitude within ±89 degrees"));
         }
         v.finite("home.lon_deg", self.lon_deg)?;
-        v.finite("home.alt_msl_m", self.alt_msl_m)
+        v.finite("home.alt_amsl_m", self.alt_amsl_m)
     }
 
     /// The position `pos_ned_m` (NED, m, from the home) on the Earth (flat-earth around the
@@ -69,7 +69,7 @@ impl HomeConfig {
         Geodetic {
             lat_deg: self.lat_deg + (pos_ned_m.x / EARTH_RADIUS_M).to_degrees(),
             lon_deg: self.lon_deg + (pos_ned_m.y / (EARTH_RADIUS_M * lat0.cos())).to_degrees(),
-            alt_msl_m: self.alt_msl_m - pos_ned_m.z,
+            alt_amsl_m: self.alt_amsl_m - pos_ned_m.z,
         }
     }
 }
@@ -200,7 +200,7 @@ impl Gps {
             fix_type: c.fix_type,
             lat_deg: g.lat_deg,
             lon_deg: g.lon_deg,
-            alt_msl_m: g.alt_msl_m,
+            alt_amsl_m: g.alt_amsl_m,
             vel_ned_m_s: vel.into(),
             eph_m: c.horizontal_sigma_m,
             epv_m: c.vertical_sigma_m,
@@ -219,7 +219,7 @@ mod tests {
         let home = HomeConfig::default();
         let g = home.geodetic(&Vector3::new(111_194.9, 0.0, -10.0));
         assert!((g.lat_deg - home.lat_deg - 1.0).abs() < 1e-6, "{g:?}");
-        assert_eq!(g.alt_msl_m, 498.0);
+        assert_eq!(g.alt_amsl_m, 498.0);
         let e = home.geodetic(&Vector3::new(0.0, 1000.0, 0.0));
         let expected = (1000.0 / (EARTH_RADIUS_M * 47.397742f64.to_radians().cos())).to_degrees();
         assert!((e.lon_deg - home.lon_deg - expected).abs() < 1e-12);
@@ -258,7 +258,7 @@ mod tests {
                 (north_reported - north_expected).abs() < 1e-6,
                 "step {k}: {north_reported} vs {north_expected}"
             );
-            assert!((fix.alt_msl_m - 489.0).abs() < 1e-9);
+            assert!((fix.alt_amsl_m - 489.0).abs() < 1e-9);
         }
         assert!(
             gps.history.len() <= 21,
@@ -279,7 +279,7 @@ mod tests {
         for _ in 0..n {
             last = gps.sample(&t);
             north.push((last.lat_deg - 47.397742).to_radians() * EARTH_RADIUS_M);
-            down.push(489.0 - last.alt_msl_m);
+            down.push(489.0 - last.alt_amsl_m);
             vel.push(last.vel_ned_m_s[0]);
         }
         let rms = |xs: &[f64]| (xs.iter().map(|x| x * x).sum::<f64>() / xs.len() as f64).sqrt();

@@ -138,7 +138,7 @@ pub struct GpsReading {
     /// Longitude, degrees.
     pub lon_deg: f64,
     /// Altitude, m MSL.
-    pub alt_msl_m: f64,
+    pub alt_amsl_m: f64,
     /// Velocity, NED, m/s.
     pub vel_ned_m_s: [f64; 3],
     /// Horizontal position accuracy (1σ), m.
