@@ -118,22 +118,6 @@ struct Bounds {
 }
 
 impl Bounds {
-    const fn closed(min: f64, max: f64) -> Self {
-        Self {
-            min,
-            max,
-            min_exclusive: false,
-        }
-    }
-
-    const fn left_open(min: f64, max: f64) -> Self {
-        Self {
-            min,
-            max,
-            min_exclusive: true,
-        }
-    }
-
     fn contains(&self, x: f64) -> bool {
         let above = if self.min_exclusive {
             x > self.min
@@ -152,16 +136,116 @@ impl Bounds {
     }
 }
 
-/// One row of the table.
+/// The upper bound of a range: a number, or another configuration field.
 #[derive(Clone, Copy)]
+enum Max {
+    /// A fixed bound.
+    Value(f64),
+    /// The current value of the configuration field `name`.
+    Field {
+        name: &'static str,
+        get: fn(&StackConfig) -> f64,
+    },
+}
+
+/// A parameter's allowed values: the bounds that are checked and the text that documents
+/// them, both from the same numbers so that they cannot disagree.
+#[derive(Clone, Copy)]
+struct Range {
+    min: f64,
+    min_exclusive: bool,
+    max: Max,
+    /// For a code parameter, the codes and their meanings (the text instead of the interval).
+    codes: Option<&'static str>,
+    /// Appended to the interval's text after a comma (e.g. "0 = no limit").
+    note: Option<&'static str>,
+}
+
+impl Range {
+    /// `[min, max]`.
+    const fn closed(min: f64, max: f64) -> Self {
+        Self {
+            min,
+            min_exclusive: false,
+            max: Max::Value(max),
+            codes: None,
+            note: None,
+        }
+    }
+
+    /// `(min, max]`.
+    const fn left_open(min: f64, max: f64) -> Self {
+        Self {
+            min_exclusive: true,
+            ..Self::closed(min, max)
+        }
+    }
+
+    /// `(min, field]`, the upper bound being the configuration field `name`.
+    const fn left_open_to(min: f64, name: &'static str, get: fn(&StackConfig) -> f64) -> Self {
+        Self {
+            max: Max::Field { name, get },
+            ..Self::left_open(min, 0.0)
+        }
+    }
+
+    /// Documented by its codes instead of the interval.
+    const fn codes(self, text: &'static str) -> Self {
+        Self {
+            codes: Some(text),
+            ..self
+        }
+    }
+
+    /// With a note after the interval.
+    const fn note(self, text: &'static str) -> Self {
+        Self {
+            note: Some(text),
+            ..self
+        }
+    }
+
+    /// The bounds in force under `config`.
+    fn bounds(&self, config: &StackConfig) -> Bounds {
+        let max = match self.max {
+            Max::Value(v) => v,
+            Max::Field { get, .. } => get(config),
+        };
+        Bounds {
+            min: self.min,
+            max,
+            min_exclusive: self.min_exclusive,
+        }
+    }
+
+    /// The documentation text, e.g. `[0, 1]`, `(0, 10]`, `(0, commander.max_altitude_m]`.
+    fn text(&self) -> String {
+        if let Some(codes) = self.codes {
+            return codes.to_string();
+        }
+        let open = if self.min_exclusive { "(" } else { "[" };
+        let max = match self.max {
+            Max::Value(v) => format!("{v}"),
+            Max::Field { name, .. } => name.to_string(),
+        };
+        let mut t = format!("{open}{}, {max}]", self.min);
+        if let Some(n) = self.note {
+            t.push_str(", ");
+            t.push_str(n);
+        }
+        t
+    }
+}
+
+/// One row of the table.
+#[derive(Clone)]
 pub(crate) struct ParamDef {
     name: &'static str,
     kind: ParamType,
     unit: &'static str,
-    range_text: &'static str,
     description: &'static str,
     while_armed: bool,
-    bounds: fn(&StackConfig) -> Bounds,
+    range: Range,
     get: fn(&StackConfig) -> f64,
     set: fn(&mut StackConfig, f64),
 }
@@ -186,9 +270,9 @@ impl ParamDef {
         self.kind
     }
 
-    /// The unit and description, for comments.
-    pub(crate) fn comment(&self) -> (&'static str, &'static str, &'static str) {
-        (self.unit, self.range_text, self.description)
+    /// The unit, range text and description, for comments.
+    pub(crate) fn comment(&self) -> (&'static str, String, &'static str) {
+        (self.unit, self.range.text(), self.description)
     }
 
     /// The field's value as stored (`f64`).
@@ -219,7 +303,7 @@ impl ParamDef {
         if !x.is_finite() {
             return Err(ParamError::NotFinite);
         }
-        let b = (self.bounds)(config);
+        let b = self.range.bounds(config);
         if !b.contains(x) {
             return Err(b.error());
         }
@@ -229,7 +313,7 @@ impl ParamDef {
 }
 
 /// What [`ParamTable::describe`] lists for each parameter (for documentation).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ParamInfo {
     /// Name, ≤ 16 characters.
     pub name: &'static str,
@@ -238,7 +322,7 @@ pub struct ParamInfo {
     /// Unit ("" for a dimensionless value or a code).
     pub unit: &'static str,
     /// The allowed values, as text (e.g. `(0, 10]`).
-    pub range: &'static str,
+    pub range: String,
     /// One-line description.
     pub description: &'static str,
     /// Whether it may change while armed.
@@ -306,7 +390,7 @@ impl ParamTable {
             name: d.name,
             kind: d.kind,
             unit: d.unit,
-            range: d.range_text,
+            range: d.range.text(),
             description: d.description,
             while_armed: d.while_armed,
         })
@@ -348,10 +432,9 @@ fn failsafe_params() -> [ParamDef; 13] {
             name: "BAT1_CAPACITY",
             kind: ParamType::Real32,
             unit: "mAh",
-            range_text: "[1, 100000]",
             description: "usable battery capacity (the simulated battery drains with thrust)",
             while_armed: true,
-            bounds: |_| Bounds::closed(1.0, 100_000.0),
+            range: Range::closed(1.0, 100_000.0),
             get: |c| c.failsafe.battery_capacity_mah,
             set: |c, x| c.failsafe.battery_capacity_mah = x,
         },
@@ -359,10 +442,9 @@ fn failsafe_params() -> [ParamDef; 13] {
             name: "BAT_LOW_THR",
             kind: ParamType::Real32,
             unit: "",
-            range_text: "[0, 1]",
             description: "charge fraction of the low-battery warning",
             while_armed: true,
-            bounds: |_| Bounds::closed(0.0, 1.0),
+            range: Range::closed(0.0, 1.0),
             get: |c| c.failsafe.battery_low,
             set: |c, x| c.failsafe.battery_low = x,
         },
@@ -370,10 +452,9 @@ fn failsafe_params() -> [ParamDef; 13] {
             name: "BAT_CRIT_THR",
             kind: ParamType::Real32,
             unit: "",
-            range_text: "[0, 1]",
             description: "charge fraction where COM_LOW_BAT_ACT acts",
             while_armed: true,
-            bounds: |_| Bounds::closed(0.0, 1.0),
+            range: Range::closed(0.0, 1.0),
             get: |c| c.failsafe.battery_critical,
             set: |c, x| c.failsafe.battery_critical = x,
         },
@@ -381,10 +462,9 @@ fn failsafe_params() -> [ParamDef; 13] {
             name: "BAT_EMERGEN_THR",
             kind: ParamType::Real32,
             unit: "",
-            range_text: "[0, 1]",
             description: "charge fraction where the vehicle lands (unless warn only)",
             while_armed: true,
-            bounds: |_| Bounds::closed(0.0, 1.0),
+            range: Range::closed(0.0, 1.0),
             get: |c| c.failsafe.battery_emergency,
             set: |c, x| c.failsafe.battery_emergency = x,
         },
@@ -392,10 +472,9 @@ fn failsafe_params() -> [ParamDef; 13] {
             name: "COM_LOW_BAT_ACT",
             kind: ParamType::Int32,
             unit: "",
-            range_text: "0 warn, 2 land, 3 return then land (1 = 3)",
             description: "action at the critical battery level",
             while_armed: true,
-            bounds: |_| Bounds::closed(0.0, 3.0),
+            range: Range::closed(0.0, 3.0).codes("0 warn, 2 land, 3 return then land (1 = 3)"),
             get: |c| f64::from(c.failsafe.battery_action.px4_code()),
             set: |c, x| {
                 if let Some(a) = BatteryAction::from_px4_code(x as i32) {
@@ -407,10 +486,9 @@ fn failsafe_params() -> [ParamDef; 13] {
             name: "GF_MAX_HOR_DIST",
             kind: ParamType::Real32,
             unit: "m",
-            range_text: "[0, 10000], 0 = no limit",
             description: "geofence: largest horizontal distance from home",
             while_armed: true,
-            bounds: |_| Bounds::closed(0.0, 10_000.0),
+            range: Range::closed(0.0, 10_000.0).note("0 = no limit"),
             get: |c| c.failsafe.fence_max_horizontal_m,
             set: |c, x| c.failsafe.fence_max_horizontal_m = x,
         },
@@ -418,10 +496,9 @@ fn failsafe_params() -> [ParamDef; 13] {
             name: "GF_MAX_VER_DIST",
             kind: ParamType::Real32,
             unit: "m",
-            range_text: "[0, 10000], 0 = no limit",
             description: "geofence: largest height above home",
             while_armed: true,
-            bounds: |_| Bounds::closed(0.0, 10_000.0),
+            range: Range::closed(0.0, 10_000.0).note("0 = no limit"),
             get: |c| c.failsafe.fence_max_vertical_m,
             set: |c, x| c.failsafe.fence_max_vertical_m = x,
         },
@@ -429,10 +506,10 @@ fn failsafe_params() -> [ParamDef; 13] {
             name: "GF_ACTION",
             kind: ParamType::Int32,
             unit: "",
-            range_text: "0 none, 1 warn, 2 hold, 3 return, 4 terminate, 5 land",
             description: "action on a geofence breach",
             while_armed: true,
-            bounds: |_| Bounds::closed(0.0, 5.0),
+            range: Range::closed(0.0, 5.0)
+                .codes("0 none, 1 warn, 2 hold, 3 return, 4 terminate, 5 land"),
             get: |c| f64::from(c.failsafe.fence_action.px4_code()),
             set: |c, x| {
                 if let Some(a) = FenceAction::from_px4_code(x as i32) {
@@ -444,10 +521,9 @@ fn failsafe_params() -> [ParamDef; 13] {
             name: "COM_IMU_LOSS_T",
             kind: ParamType::Real32,
             unit: "s",
-            range_text: "[0.01, 1]",
             description: "no usable IMU sample this long in flight: motors off",
             while_armed: true,
-            bounds: |_| Bounds::closed(0.01, 1.0),
+            range: Range::closed(0.01, 1.0),
             get: |c| c.failsafe.imu_timeout_s,
             set: |c, x| c.failsafe.imu_timeout_s = x,
         },
@@ -455,10 +531,9 @@ fn failsafe_params() -> [ParamDef; 13] {
             name: "COM_EST_LOSS_T",
             kind: ParamType::Real32,
             unit: "s",
-            range_text: "[0.1, 10]",
             description: "invalid estimate this long in flight triggers COM_EST_ACT",
             while_armed: true,
-            bounds: |_| Bounds::closed(0.1, 10.0),
+            range: Range::closed(0.1, 10.0),
             get: |c| c.failsafe.estimator_timeout_s,
             set: |c, x| c.failsafe.estimator_timeout_s = x,
         },
@@ -466,10 +541,9 @@ fn failsafe_params() -> [ParamDef; 13] {
             name: "COM_EST_ACT",
             kind: ParamType::Int32,
             unit: "",
-            range_text: "0 warn, 1 land, 2 terminate",
             description: "action on an invalid estimate",
             while_armed: true,
-            bounds: |_| Bounds::closed(0.0, 2.0),
+            range: Range::closed(0.0, 2.0).codes("0 warn, 1 land, 2 terminate"),
             get: |c| f64::from(c.failsafe.estimator_action.code()),
             set: |c, x| {
                 if let Some(a) = EstimatorAction::from_code(x as i32) {
@@ -481,10 +555,9 @@ fn failsafe_params() -> [ParamDef; 13] {
             name: "SYS_FAILURE_EN",
             kind: ParamType::Int32,
             unit: "",
-            range_text: "0 off, 1 on",
             description: "allow MAV_CMD_INJECT_FAILURE",
             while_armed: true,
-            bounds: |_| Bounds::closed(0.0, 1.0),
+            range: Range::closed(0.0, 1.0).codes("0 off, 1 on"),
             get: |c| f64::from(u8::from(c.failsafe.failure_injection)),
             set: |c, x| c.failsafe.failure_injection = x != 0.0,
         },
@@ -492,10 +565,9 @@ fn failsafe_params() -> [ParamDef; 13] {
             name: "APID_GAIN_BND",
             kind: ParamType::Real32,
             unit: "",
-            range_text: "[0, 1000], 0 = unbounded",
             description: "adaptation bound, times each channel's gain scale (next take-off)",
             while_armed: false,
-            bounds: |_| Bounds::closed(0.0, 1000.0),
+            range: Range::closed(0.0, 1000.0).note("0 = unbounded"),
             get: |c| c.controller_config.apid.gain_bound_factor,
             set: |c, x| c.controller_config.apid.gain_bound_factor = x,
         },
@@ -525,10 +597,9 @@ fn general() -> [ParamDef; 8] {
             name: "CTRL_LAW",
             kind: ParamType::Int32,
             unit: "",
-            range_text: "0 apid, 1 sta, 2 tanh",
             description: "control law flown from the next take-off",
             while_armed: false,
-            bounds: |_| Bounds::closed(0.0, 2.0),
+            range: Range::closed(0.0, 2.0).codes("0 apid, 1 sta, 2 tanh"),
             get: |c| controller_code(c.controller),
             set: |c, x| {
                 if let Some(k) = controller_from_code(x) {
@@ -540,10 +611,11 @@ fn general() -> [ParamDef; 8] {
             name: "MIS_TAKEOFF_ALT",
             kind: ParamType::Real32,
             unit: "m",
-            range_text: "(0, commander.max_altitude_m]",
             description: "take-off altitude when NAV_TAKEOFF gives none",
             while_armed: true,
-            bounds: |c| Bounds::left_open(0.0, c.commander.max_altitude_m),
+            range: Range::left_open_to(0.0, "commander.max_altitude_m", |c| {
+                c.commander.max_altitude_m
+            }),
             get: |c| c.commander.takeoff_altitude_m,
             set: |c, x| c.commander.takeoff_altitude_m = x,
         },
@@ -551,10 +623,9 @@ fn general() -> [ParamDef; 8] {
             name: "RTL_RETURN_ALT",
             kind: ParamType::Real32,
             unit: "m",
-            range_text: "(0, 10]",
             description: "return-to-launch climbs to this above home first",
             while_armed: true,
-            bounds: |_| Bounds::left_open(0.0, 10.0),
+            range: Range::left_open(0.0, 10.0),
             get: |c| c.guidance.rtl_return_alt_m,
             set: |c, x| c.guidance.rtl_return_alt_m = x,
         },
@@ -562,10 +633,9 @@ fn general() -> [ParamDef; 8] {
             name: "MPC_XY_CRUISE",
             kind: ParamType::Real32,
             unit: "m/s",
-            range_text: "(0, guidance.max_speed_m_s]",
             description: "horizontal cruise speed of missions, orbits and returns",
             while_armed: true,
-            bounds: |c| Bounds::left_open(0.0, c.guidance.max_speed_m_s),
+            range: Range::left_open_to(0.0, "guidance.max_speed_m_s", |c| c.guidance.max_speed_m_s),
             get: |c| c.guidance.cruise_speed_m_s,
             set: |c, x| c.guidance.cruise_speed_m_s = x,
         },
@@ -573,10 +643,9 @@ fn general() -> [ParamDef; 8] {
             name: "COM_DL_LOSS_T",
             kind: ParamType::Int32,
             unit: "s",
-            range_text: "[5, 300]",
             description: "ground-station heartbeats missing this long = link lost",
             while_armed: true,
-            bounds: |_| Bounds::closed(5.0, 300.0),
+            range: Range::closed(5.0, 300.0),
             get: |c| c.failsafe.gcs_loss_timeout_s,
             set: |c, x| c.failsafe.gcs_loss_timeout_s = x,
         },
@@ -584,10 +653,9 @@ fn general() -> [ParamDef; 8] {
             name: "NAV_DLL_ACT",
             kind: ParamType::Int32,
             unit: "",
-            range_text: "0 disabled, 1 hold, 2 return, 3 land",
             description: "action on a lost ground-station link",
             while_armed: true,
-            bounds: |_| Bounds::closed(0.0, 3.0),
+            range: Range::closed(0.0, 3.0).codes("0 disabled, 1 hold, 2 return, 3 land"),
             get: |c| f64::from(c.failsafe.gcs_loss_action.px4_code()),
             set: |c, x| {
                 if let Some(a) = LinkLossAction::from_px4_code(x as i32) {
@@ -599,10 +667,9 @@ fn general() -> [ParamDef; 8] {
             name: "COM_DISARM_LAND",
             kind: ParamType::Real32,
             unit: "s",
-            range_text: "[0, 60]",
             description: "disarm this long after touchdown",
             while_armed: true,
-            bounds: |_| Bounds::closed(0.0, 60.0),
+            range: Range::closed(0.0, 60.0),
             get: |c| c.commander.disarm_after_landing_s,
             set: |c, x| c.commander.disarm_after_landing_s = x,
         },
@@ -610,10 +677,9 @@ fn general() -> [ParamDef; 8] {
             name: "COM_DISARM_PRFLT",
             kind: ParamType::Real32,
             unit: "s",
-            range_text: "[0, 600]",
             description: "disarm this long after arming without take-off (0 never)",
             while_armed: true,
-            bounds: |_| Bounds::closed(0.0, 600.0),
+            range: Range::closed(0.0, 600.0),
             get: |c| c.commander.disarm_preflight_s,
             set: |c, x| c.commander.disarm_preflight_s = x,
         },
@@ -639,18 +705,16 @@ macro_rules! apid_channel {
             }
             let row = |name: &'static str,
                        unit: &'static str,
-                       range_text: &'static str,
                        description: &'static str,
-                       bounds: fn(&StackConfig) -> Bounds,
+                       range: Range,
                        get: fn(&StackConfig) -> f64,
                        set: fn(&mut StackConfig, f64)| ParamDef {
                 name,
                 kind: ParamType::Real32,
                 unit,
-                range_text,
                 description,
                 while_armed: false,
-                bounds,
+                range,
                 get,
                 set,
             };
@@ -658,90 +722,80 @@ macro_rules! apid_channel {
                 row(
                     concat!("APID_", $code, "_BETA_P"),
                     "",
-                    "[0, 10000]",
                     "learning rate beta_p of k_p (Eq. 31)",
-                    |_| Bounds::closed(0.0, 1e4),
+                    Range::closed(0.0, 1e4),
                     |c| ch(c).beta_p,
                     |c, x| ch_mut(c).beta_p = x,
                 ),
                 row(
                     concat!("APID_", $code, "_BETA_I"),
                     "",
-                    "[0, 10000]",
                     "learning rate beta_i of k_i (Eq. 31)",
-                    |_| Bounds::closed(0.0, 1e4),
+                    Range::closed(0.0, 1e4),
                     |c| ch(c).beta_i,
                     |c, x| ch_mut(c).beta_i = x,
                 ),
                 row(
                     concat!("APID_", $code, "_BETA_D"),
                     "",
-                    "[0, 10000]",
                     "learning rate beta_d of k_d (Eq. 31)",
-                    |_| Bounds::closed(0.0, 1e4),
+                    Range::closed(0.0, 1e4),
                     |c| ch(c).beta_d,
                     |c, x| ch_mut(c).beta_d = x,
                 ),
                 row(
                     concat!("APID_", $code, "_K1"),
                     "1/s",
-                    "(0, 10000]",
                     "sliding constant k1, weight of e in s (Eq. 18)",
-                    |_| Bounds::left_open(0.0, 1e4),
+                    Range::left_open(0.0, 1e4),
                     |c| ch(c).k1,
                     |c, x| ch_mut(c).k1 = x,
                 ),
                 row(
                     concat!("APID_", $code, "_K2"),
                     "1/s^2",
-                    "[0, 10000]",
                     "sliding constant k2, weight of the integral of e (Eq. 18)",
-                    |_| Bounds::closed(0.0, 1e4),
+                    Range::closed(0.0, 1e4),
                     |c| ch(c).k2,
                     |c, x| ch_mut(c).k2 = x,
                 ),
                 row(
                     concat!("APID_", $code, "_ETA_R"),
                     "",
-                    "[-1000, 1000]",
                     "fuzzy-compensator learning rate eta_r, signed (Eq. 51)",
-                    |_| Bounds::closed(-1e3, 1e3),
+                    Range::closed(-1e3, 1e3),
                     |c| ch(c).eta_r,
                     |c, x| ch_mut(c).eta_r = x,
                 ),
                 row(
                     concat!("APID_", $code, "_PHI_F"),
                     "",
-                    "(0, 1000]",
                     "membership breakpoint phi_f = s_a = -s_b, units of s",
-                    |_| Bounds::left_open(0.0, 1e3),
+                    Range::left_open(0.0, 1e3),
                     |c| ch(c).phi_f,
                     |c, x| ch_mut(c).phi_f = x,
                 ),
                 row(
                     concat!("APID_", $code, "_KP0"),
                     "",
-                    "[-10000, 10000]",
                     "initial k_p (default: the preset's value)",
-                    |_| Bounds::closed(-1e4, 1e4),
+                    Range::closed(-1e4, 1e4),
                     |c| ch(c).kp0.unwrap_or_else(|| preset(c, $axis).kp),
                     |c, x| ch_mut(c).kp0 = Some(x),
                 ),
                 row(
                     concat!("APID_", $code, "_KI0"),
                     "",
-                    "[-10000, 10000]",
                     "initial k_i (default: the preset's value)",
-                    |_| Bounds::closed(-1e4, 1e4),
+                    Range::closed(-1e4, 1e4),
                     |c| ch(c).ki0.unwrap_or_else(|| preset(c, $axis).ki),
                     |c, x| ch_mut(c).ki0 = Some(x),
                 ),
                 row(
                     concat!("APID_", $code, "_KD0"),
                     "",
-                    "[-10000, 10000]",
                     "initial k_d (default: the preset's value)",
-                    |_| Bounds::closed(-1e4, 1e4),
+                    Range::closed(-1e4, 1e4),
                     |c| ch(c).kd0.unwrap_or_else(|| preset(c, $axis).kd),
                     |c, x| ch_mut(c).kd0 = Some(x),
                 ),

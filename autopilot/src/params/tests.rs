@@ -694,3 +694,57 @@ fn a_malformed_file_is_an_error_naming_the_key_and_line_and_changes_nothing() {
     assert!(unchanged);
     assert!(matches!(err, ParamFileError::Parse(_)), "{err}");
 }
+
+#[test]
+fn range_texts_read_as_before_and_name_the_bounds_that_are_checked() {
+    let text = |name: &str| {
+        ParamTable::describe()
+            .find(|p| p.name == name)
+            .map(|p| p.range)
+            .unwrap()
+    };
+    assert_eq!(text("BAT1_CAPACITY"), "[1, 100000]");
+    assert_eq!(text("COM_EST_LOSS_T"), "[0.1, 10]");
+    assert_eq!(text("GF_MAX_HOR_DIST"), "[0, 10000], 0 = no limit");
+    assert_eq!(text("MIS_TAKEOFF_ALT"), "(0, commander.max_altitude_m]");
+    assert_eq!(text("APID_X_ETA_R"), "[-1000, 1000]");
+    assert_eq!(text("APID_YAW_K1"), "(0, 10000]");
+    assert_eq!(text("CTRL_LAW"), "0 apid, 1 sta, 2 tanh");
+    // Every parameter refuses a value far above its range with the bounds its text names.
+    for p in ParamTable::describe() {
+        let mut c = config();
+        let huge = match p.kind {
+            ParamType::Real32 => ParamValue::Real32(1e9),
+            ParamType::Int32 => ParamValue::Int32(1_000_000_000),
+        };
+        let Err(ParamError::OutOfRange {
+            min,
+            max,
+            min_exclusive,
+        }) = ParamTable::set(&mut c, p.name, huge, false)
+        else {
+            panic!("{}: 1e9 accepted", p.name)
+        };
+        if p.range.starts_with(['[', '(']) {
+            let open = if min_exclusive { '(' } else { '[' };
+            let interval = format!("{open}{min}, {max}]");
+            let field_max = p.range.contains("commander.") || p.range.contains("guidance.");
+            assert!(
+                field_max || p.range.starts_with(&interval),
+                "{}: {} vs {interval}",
+                p.name,
+                p.range
+            );
+        } else {
+            // A code list: its smallest and largest codes are the bounds.
+            let codes: Vec<f64> = p
+                .range
+                .split(", ")
+                .filter_map(|item| item.split(' ').next()?.parse().ok())
+                .collect();
+            let lo = codes.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = codes.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            assert_eq!((lo, hi, min_exclusive), (min, max, false), "{}", p.name);
+        }
+    }
+}
