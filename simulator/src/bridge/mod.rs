@@ -21,7 +21,7 @@
 //! Every `time_usec` is the simulated time of the step; `DISTANCE_SENSOR.time_boot_ms` is
 //! the same time in ms.
 
-use mavlink::MavHeader;
+pub use mav_frame::FrameEncoder;
 use mavlink::dialects::common::{
     DISTANCE_SENSOR_DATA, HIL_ACTUATOR_CONTROLS_DATA, HIL_GPS_DATA, HIL_OPTICAL_FLOW_DATA,
     HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA, HilSensorUpdatedFlags, MavDistanceSensor,
@@ -117,7 +117,7 @@ pub fn sensor_messages(out: &SensorOutput) -> Vec<MavMessage> {
             time_usec: t,
             lat: deg_e7(g.lat_deg),
             lon: deg_e7(g.lon_deg),
-            alt: to_i32(g.alt_msl_m * 1000.0),
+            alt: to_i32(g.alt_amsl_m * 1000.0),
             eph: to_u16(g.eph_m * 100.0),
             epv: to_u16(g.epv_m * 100.0),
             vel: to_u16(vn.hypot(ve) * 100.0),
@@ -180,7 +180,7 @@ pub fn sensor_messages(out: &SensorOutput) -> Vec<MavMessage> {
             yawspeed: tr.rate_frd_rad_s[2] as f32,
             lat: deg_e7(tr.lat_deg),
             lon: deg_e7(tr.lon_deg),
-            alt: to_i32(tr.alt_msl_m * 1000.0),
+            alt: to_i32(tr.alt_amsl_m * 1000.0),
             vx: to_i16(vn * 100.0),
             vy: to_i16(ve * 100.0),
             vz: to_i16(vd * 100.0),
@@ -233,19 +233,10 @@ pub fn actuator_commands(msg: &HIL_ACTUATOR_CONTROLS_DATA) -> [f64; 4] {
     out
 }
 
-/// Append `msgs` to `buf` as MAVLink 2 frames from [`SYSTEM_ID`]/[`COMPONENT_ID`],
-/// numbering them from `*sequence` (which advances, wrapping).
-pub fn encode_frames(msgs: &[MavMessage], sequence: &mut u8, buf: &mut Vec<u8>) {
-    for m in msgs {
-        let header = MavHeader {
-            system_id: u32::from(SYSTEM_ID),
-            component_id: COMPONENT_ID,
-            sequence: *sequence,
-        };
-        *sequence = sequence.wrapping_add(1);
-        // Writing into a Vec cannot fail.
-        let _ = mavlink::write_v2_msg(buf, header, m);
-    }
+/// The simulator's frame encoder: frames from [`SYSTEM_ID`]/[`COMPONENT_ID`], from
+/// sequence 0.
+pub fn frame_encoder() -> FrameEncoder {
+    FrameEncoder::new(SYSTEM_ID, COMPONENT_ID)
 }
 
 #[cfg(test)]
@@ -285,7 +276,7 @@ mod tests {
                 fix_type: 3,
                 lat_deg: 47.397_751_2,
                 lon_deg: 8.545_594_9,
-                alt_msl_m: 489.02,
+                alt_amsl_m: 489.02,
                 vel_ned_m_s: [0.0, -1.0, 0.25],
                 eph_m: 0.3,
                 epv_m: 0.5,
@@ -300,7 +291,7 @@ mod tests {
                 wind_ned_m_s: [0.5, 0.0, 0.0],
                 lat_deg: 47.397_751_2,
                 lon_deg: 8.545_594_9,
-                alt_msl_m: 489.0,
+                alt_amsl_m: 489.0,
                 on_ground: false,
             },
         }
@@ -309,9 +300,13 @@ mod tests {
     /// Encode, send through a byte stream and decode again.
     fn round_trip(out: &SensorOutput) -> Vec<MavMessage> {
         let mut buf = Vec::new();
-        let mut seq = 250;
-        encode_frames(&sensor_messages(out), &mut seq, &mut buf);
-        assert_eq!(seq, 250u8.wrapping_add(sensor_messages(out).len() as u8));
+        let mut enc = frame_encoder();
+        enc.sequence = 250;
+        enc.encode_all_into(&sensor_messages(out), &mut buf);
+        assert_eq!(
+            enc.sequence,
+            250u8.wrapping_add(sensor_messages(out).len() as u8)
+        );
         let mut reader = MavlinkReader::new(buf.as_slice());
         let mut msgs = Vec::new();
         while let Ok((h, m)) = reader.read_any_message::<MavMessage>() {
