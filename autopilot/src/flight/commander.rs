@@ -118,6 +118,30 @@ pub enum Command {
     Hold,
 }
 
+/// What [`takeoff_altitude`] did to a requested take-off altitude.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TakeoffNote {
+    /// None was given: the minimum (`MIS_TAKEOFF_ALT`) is used.
+    Default,
+    /// The request was more than 0.1 m below the minimum: raised to it.
+    Raised,
+}
+
+/// PX4's take-off altitude rule (its navigator's take-off mode): `MIS_TAKEOFF_ALT`
+/// (`min_m`, m above the take-off point) is the lowest take-off; a request below it (below
+/// home too) is raised to it, and none given means it. Returns the altitude to climb to, m
+/// above the take-off point, and what was done (PX4 tells the operator "Using minimum
+/// takeoff altitude", as info for none given, as critical for a request raised by more
+/// than 0.1 m). A non-finite request is returned as it is, for the commander to refuse.
+pub fn takeoff_altitude(requested_m: Option<f64>, min_m: f64) -> (f64, Option<TakeoffNote>) {
+    match requested_m {
+        None => (min_m, Some(TakeoffNote::Default)),
+        Some(a) if !a.is_finite() || a >= min_m => (a, None),
+        Some(a) if a < min_m - 0.1 => (min_m, Some(TakeoffNote::Raised)),
+        Some(_) => (min_m, None),
+    }
+}
+
 /// Why a command was refused.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum Refusal {
@@ -699,6 +723,27 @@ mod tests {
         .unwrap();
         assert_eq!(c.command(Command::Disarm { force: true }, &s, true), Ok(()));
         assert_eq!(c.phase(), Phase::Disarmed);
+    }
+
+    #[test]
+    fn mis_takeoff_alt_is_the_lowest_take_off_and_none_given_means_it() {
+        assert_eq!(
+            takeoff_altitude(None, 1.0),
+            (1.0, Some(TakeoffNote::Default))
+        );
+        assert_eq!(takeoff_altitude(Some(2.5), 1.0), (2.5, None));
+        assert_eq!(takeoff_altitude(Some(1.0), 1.0), (1.0, None));
+        // Within 10 cm below: raised without a word, as PX4.
+        assert_eq!(takeoff_altitude(Some(0.95), 1.0), (1.0, None));
+        assert_eq!(
+            takeoff_altitude(Some(-487.0), 1.0),
+            (1.0, Some(TakeoffNote::Raised))
+        );
+        let (nan, note) = takeoff_altitude(Some(f64::NAN), 1.0);
+        assert!(
+            nan.is_nan() && note.is_none(),
+            "left for the commander to refuse"
+        );
     }
 
     #[test]

@@ -12,7 +12,9 @@ use config_loader::{ConfigError, Validator, load_toml};
 use serde::{Deserialize, Serialize};
 
 use super::battery::{Battery, BatteryModel, BatteryState};
-use super::commander::{Command, Commander, CommanderConfig, MotorPolicy, Phase, Refusal};
+use super::commander::{
+    Command, Commander, CommanderConfig, MotorPolicy, Phase, Refusal, TakeoffNote, takeoff_altitude,
+};
 use super::control::mixer::Mixer;
 use super::control::{Controller, ControllerConfig, ControllerKind};
 use super::estimation::{Estimate, Estimator, EstimatorConfig};
@@ -20,7 +22,7 @@ use super::failsafe::{self, Action, FailsafeConfig, Monitor, Observation};
 use super::guidance::{GuidanceConfig, HomeConfig};
 use super::injection::{Injection, Mode as FailureMode, Sensor};
 use super::navigator::{
-    MissionItem, MissionState, Mode, NavCommand, NavEvent, NavOutput, Navigator,
+    MissionItem, MissionState, Mode, NavCommand, NavEvent, NavOutput, Navigator, Severity,
 };
 use super::nominal::NominalModel;
 use super::sensors::SensorFrame;
@@ -243,11 +245,44 @@ impl FlightStack {
         {
             return Err(Refusal::OutsideFence);
         }
+        // PX4's take-off altitude: MIS_TAKEOFF_ALT is the minimum, and is said so.
+        let (cmd, takeoff) = match cmd {
+            NavCommand::Basic(Command::Takeoff { altitude_m }) => {
+                let min_m = self.config.commander.takeoff_altitude_m;
+                let (alt, note) = takeoff_altitude(altitude_m, min_m);
+                let max_m = self.config.commander.max_altitude_m;
+                if alt.is_finite() && alt > max_m {
+                    self.events.push(NavEvent::Text(
+                        Severity::Warning,
+                        format!(
+                            "Takeoff refused: {alt:.2} m is above the {max_m:.2} m altitude limit"
+                        ),
+                    ));
+                    return Err(Refusal::BadParameter);
+                }
+                let cmd = NavCommand::Basic(Command::Takeoff {
+                    altitude_m: Some(alt),
+                });
+                (cmd, note.map(|n| (n, min_m)))
+            }
+            other => (other, None),
+        };
         let est = self.estimator.estimate();
         let out = self
             .navigator
             .command(cmd, self.commander.view(), &est.state)?;
-        self.hand_to_commander(out, &est.state, est.is_valid())
+        self.hand_to_commander(out, &est.state, est.is_valid())?;
+        if let Some((note, min_m)) = takeoff {
+            let severity = match note {
+                TakeoffNote::Default => Severity::Info,
+                TakeoffNote::Raised => Severity::Critical,
+            };
+            self.events.push(NavEvent::Text(
+                severity,
+                format!("Using minimum takeoff altitude: {min_m:.2} m"),
+            ));
+        }
+        Ok(())
     }
 
     /// Give the navigator's output to the commander: the track, then the request, whose
@@ -339,7 +374,7 @@ impl FlightStack {
     pub fn sensor_stream_lost(&mut self, why: &str) {
         self.failsafes.sensor_stream_lost();
         self.events.push(NavEvent::Text(
-            super::navigator::Severity::Emergency,
+            Severity::Emergency,
             format!("simulator lost: {why}"),
         ));
     }
