@@ -4,7 +4,7 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
 fn sitl() -> Command {
@@ -13,10 +13,12 @@ fn sitl() -> Command {
     c
 }
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("sitl-campaign-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+/// A fresh folder of this test's own, removed when the guard drops.
+fn temp_dir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("sitl-campaign-{name}-"))
+        .tempdir()
+        .expect("temp dir")
 }
 
 fn run(args: &[&str]) -> Output {
@@ -44,7 +46,8 @@ const SMALL: [&str; 6] = [
 
 #[test]
 fn two_shards_merged_from_their_files_give_the_unsharded_summary_byte_for_byte() {
-    let dir = temp_dir("shards");
+    let tmp = temp_dir("shards");
+    let dir = tmp.path();
     let (whole, a, b, merged) = (
         dir.join("whole"),
         dir.join("a"),
@@ -80,7 +83,8 @@ fn two_shards_merged_from_their_files_give_the_unsharded_summary_byte_for_byte()
 
 #[test]
 fn the_summary_answers_per_error_level_and_the_figures_are_written() {
-    let dir = temp_dir("summary");
+    let tmp = temp_dir("summary");
+    let dir = tmp.path();
     let out = run(&[
         "campaign",
         "--flights",
@@ -91,7 +95,7 @@ fn the_summary_answers_per_error_level_and_the_figures_are_written() {
         "0.5,1.0",
         "--json",
         "--out",
-        path(&dir),
+        path(dir),
     ]);
     let v: serde_json::Value =
         serde_json::from_str(String::from_utf8(out.stdout).unwrap().trim()).unwrap();
@@ -124,8 +128,9 @@ fn usage_error(args: &[&str], needle: &str) {
 
 #[test]
 fn bad_campaign_settings_are_usage_errors_naming_the_problem() {
-    let dir = temp_dir("bad");
-    let o = path(&dir);
+    let tmp = temp_dir("bad");
+    let dir = tmp.path();
+    let o = path(dir);
     usage_error(&["campaign", "--shard", "3/2", "--out", o], "--shard `3/2`");
     usage_error(&["campaign", "--levels", "1.5", "--out", o], "level 1.5");
     usage_error(&["campaign", "--flights", "0", "--out", o], "--flights");
@@ -148,7 +153,8 @@ fn bad_campaign_settings_are_usage_errors_naming_the_problem() {
 
 #[test]
 fn tune_never_worsens_the_training_cost_and_writes_a_file_the_autopilot_loads() {
-    let dir = temp_dir("tune");
+    let tmp = temp_dir("tune");
+    let dir = tmp.path();
     let out = run(&[
         "tune",
         "--iterations",
@@ -160,7 +166,7 @@ fn tune_never_worsens_the_training_cost_and_writes_a_file_the_autopilot_loads() 
         "--duration",
         "6",
         "--out",
-        path(&dir),
+        path(dir),
     ]);
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("held-out campaign"), "{text}");

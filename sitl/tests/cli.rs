@@ -12,10 +12,12 @@ fn sitl() -> Command {
     c
 }
 
-fn temp_dir(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("sitl-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+/// A fresh folder of this test's own, removed when the guard drops.
+fn temp_dir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("sitl-cli-{name}-"))
+        .tempdir()
+        .expect("temp dir")
 }
 
 #[test]
@@ -65,7 +67,9 @@ fn paper_json_prints_one_object_with_the_documented_layout_and_nothing_else() {
 
 #[test]
 fn paper_writes_six_csv_traces_and_ten_figures() {
-    let dir = temp_dir("files");
+    let tmp = temp_dir("files");
+    // A folder `sitl paper` creates itself.
+    let dir = tmp.path().join("out");
     let out = sitl()
         .args(["paper", "--out"])
         .arg(&dir)
@@ -94,13 +98,12 @@ fn paper_writes_six_csv_traces_and_ten_figures() {
     );
     let csv = std::fs::read_to_string(dir.join("apid_unperturbed.csv")).expect("csv");
     assert_eq!(csv.lines().count(), 1 + 12_000);
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn a_bad_parameter_file_is_a_usage_error_naming_the_key() {
-    let dir = temp_dir("badcfg");
-    std::fs::create_dir_all(&dir).expect("tmp");
+    let tmp = temp_dir("badcfg");
+    let dir = tmp.path();
     let good = std::fs::read_to_string(common::config_dir().join("controllers/section4.toml"))
         .expect("shipped file");
     let bad = good.replacen("k1 = 1.0", "kone = 1.0", 1);
@@ -115,7 +118,6 @@ fn a_bad_parameter_file_is_a_usage_error_naming_the_key() {
     assert!(out.stdout.is_empty(), "nothing on stdout on error");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("kone"), "{err}");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// `sitl args…` exits with code 2 and says `needle` on stderr.
