@@ -12,7 +12,7 @@ use e2e::{config_dir, gcs_for, options, out_dir, start};
 use mavlink::dialects::common::{MavMessage, MavMissionResult, MavState};
 use sitl::gcs::{Gcs, MavCmd, MavParamType, MavResult, takeoff_params};
 use sitl::launcher::Speed;
-use sitl::scenario::{self, Scenario};
+use sitl::missions::{self as scenario, Mission as Scenario};
 
 fn connected(gcs: &mut Gcs) {
     gcs.heartbeat().unwrap();

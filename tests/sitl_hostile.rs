@@ -21,7 +21,7 @@ use mavlink::dialects::common::{
 use rand_chacha::ChaCha8Rng;
 use rand_core::{Rng, SeedableRng};
 use sitl::gcs::{Gcs, MavParamType, takeoff_params};
-use sitl::scenario::{self, Scenario};
+use sitl::missions::{self as scenario, Mission as Scenario};
 
 const HOSTILE: [f32; 5] = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 1e30, -1e30];
 

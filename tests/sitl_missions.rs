@@ -7,7 +7,7 @@
 use autopilot::flight::stack::StackConfig;
 use e2e::{config_dir, options, out_dir};
 use sitl::fly_mission::fly_mission;
-use sitl::scenario::{SQUARE_ACCEPTANCE_M, Scenario};
+use sitl::missions::{Mission as Scenario, SQUARE_ACCEPTANCE_M};
 
 fn home() -> autopilot::flight::navigation::HomeConfig {
     StackConfig::load(&config_dir().join("autopilot/mambo.toml"))

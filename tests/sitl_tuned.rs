@@ -5,7 +5,7 @@
 use autopilot::flight::stack::StackConfig;
 use e2e::{config_dir, gcs_for, options, out_dir, start};
 use sitl::fly_mission::fly_mission;
-use sitl::scenario::Scenario;
+use sitl::missions::Mission as Scenario;
 
 /// A copy of the shipped file in `dir` (the autopilot rewrites its file on every change).
 fn tuned_copy(dir: &std::path::Path) -> std::path::PathBuf {

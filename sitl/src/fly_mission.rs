@@ -16,7 +16,7 @@ use crate::fly::{FlyError, log_paths};
 use crate::gcs::{Gcs, GcsError};
 use crate::launcher::{Sitl, SitlOptions};
 use crate::metrics::AxisValues;
-use crate::scenario::{self, Scenario};
+use crate::missions::{self, Mission};
 use crate::trace::{RunTrace, TraceSample};
 
 /// MAVLink's MISSION_STATE_COMPLETE.
@@ -54,7 +54,7 @@ pub struct MissionReport {
 
 /// Fly `s` with the processes of `options`; logs and figures go to `out_dir`.
 pub fn fly_mission(
-    s: Scenario,
+    s: Mission,
     mut options: SitlOptions,
     home: &HomeConfig,
     out_dir: &Path,
@@ -83,7 +83,7 @@ pub fn fly_mission(
 }
 
 fn drive(
-    s: Scenario,
+    s: Mission,
     sitl: &mut Sitl,
     gcs: &mut Gcs,
     home: &HomeConfig,
@@ -115,7 +115,7 @@ fn drive(
         }
     }
     gcs.set_rate(30, 50.0)?;
-    let items = scenario::mission(s, home);
+    let items = missions::mission(s, home);
     match gcs.upload_mission(&items, cap)? {
         MavMissionResult::MAV_MISSION_ACCEPTED => {}
         other => {
@@ -194,7 +194,7 @@ fn trace(ap_log: &Path) -> Result<RunTrace, LogError> {
     })
 }
 
-fn analyse(s: Scenario, ap_log: &Path, sim_log: &Path) -> Result<MissionReport, LogError> {
+fn analyse(s: Mission, ap_log: &Path, sim_log: &Path) -> Result<MissionReport, LogError> {
     let tr = trace(ap_log)?;
     let mut iae = [0.0; 6];
     for w in tr.samples.windows(2) {
@@ -225,7 +225,7 @@ fn analyse(s: Scenario, ap_log: &Path, sim_log: &Path) -> Result<MissionReport, 
     let mut radius = None;
     let mut corners = None;
     match s {
-        Scenario::Orbit => {
+        Mission::Orbit => {
             // Once on the circle: from the first sample within 5 cm of it while the
             // vehicle orbits (Mission mode, above 0.5 m), to the start of the landing.
             let ap = Table::read(ap_log)?;
@@ -236,8 +236,8 @@ fn analyse(s: Scenario, ap_log: &Path, sim_log: &Path) -> Result<MissionReport, 
             let errs: Vec<f64> = (0..tn.len())
                 .filter(|&i| phase[i] == "Track" && phases[i] == "Mission" && td[i] < -0.5)
                 .map(|i| {
-                    let [cn, ce] = scenario::ORBIT_CENTER_NE_M;
-                    (tn[i] - cn).hypot(te[i] - ce) - scenario::ORBIT_RADIUS_M
+                    let [cn, ce] = missions::ORBIT_CENTER_NE_M;
+                    (tn[i] - cn).hypot(te[i] - ce) - missions::ORBIT_RADIUS_M
                 })
                 .skip_while(|d| d.abs() > 0.05)
                 .collect();
@@ -245,7 +245,7 @@ fn analyse(s: Scenario, ap_log: &Path, sim_log: &Path) -> Result<MissionReport, 
                 radius = Some((errs.iter().map(|d| d * d).sum::<f64>() / errs.len() as f64).sqrt());
             }
         }
-        Scenario::Square => corners = Some(corner_distances(&pts)),
+        Mission::Square => corners = Some(corner_distances(&pts)),
     }
     Ok(MissionReport {
         scenario: s.name(),
@@ -266,7 +266,7 @@ fn analyse(s: Scenario, ap_log: &Path, sim_log: &Path) -> Result<MissionReport, 
 pub fn corner_distances(pts: &[[f64; 2]]) -> Vec<f64> {
     let mut from = 0;
     let mut out = Vec::new();
-    for c in &scenario::square_corners_ne()[1..] {
+    for c in &missions::square_corners_ne()[1..] {
         let (best_i, best) = pts
             .iter()
             .enumerate()
@@ -279,34 +279,16 @@ pub fn corner_distances(pts: &[[f64; 2]]) -> Vec<f64> {
     out
 }
 
-fn write_plots(s: Scenario, ap_log: &Path, dir: &Path) -> Result<Vec<PathBuf>, LogError> {
+fn write_plots(s: Mission, ap_log: &Path, dir: &Path) -> Result<Vec<PathBuf>, LogError> {
     let tr = trace(ap_log)?;
     let io = |e: crate::report::ReportError| LogError::Io {
         path: dir.to_path_buf(),
         source: std::io::Error::other(e.to_string()),
     };
-    let written = crate::report::plots::write_figures(dir, &[tr]).map_err(io)?;
-    // Name them after the paper's Figures 8–11: 8/9 the orbit's path and states, 10/11 the
-    // square's.
-    let (path_fig, states_fig) = match s {
-        Scenario::Orbit => ("fig8_orbit_path.svg", "fig9_orbit_states.svg"),
-        Scenario::Square => ("fig10_square_path.svg", "fig11_square_states.svg"),
+    // Our Figures 8–11: 8/9 the orbit's path and states, 10/11 the square's.
+    let path_figure = match s {
+        Mission::Orbit => 8,
+        Mission::Square => 10,
     };
-    let mut out = Vec::new();
-    for w in written {
-        let name = w.file_name().and_then(|n| n.to_str()).unwrap_or_default();
-        let target = if name.contains("xy") {
-            dir.join(path_fig)
-        } else if name.contains("states") {
-            dir.join(states_fig)
-        } else {
-            dir.join(format!("{}_inputs.svg", s.name()))
-        };
-        std::fs::rename(&w, &target).map_err(|source| LogError::Io {
-            path: target.clone(),
-            source,
-        })?;
-        out.push(target);
-    }
-    Ok(out)
+    crate::report::plots::write_mission_figures(dir, &tr, s.name(), path_figure).map_err(io)
 }

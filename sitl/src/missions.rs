@@ -13,27 +13,27 @@ use mavlink::dialects::common::{MavCmd, MavFrame};
 
 /// Which flight.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Scenario {
+pub enum Mission {
     /// NAV_LOITER_TURNS, radius 0.5 m clockwise.
     Orbit,
     /// NAV_WAYPOINTs around a 1.5 m square.
     Square,
 }
 
-impl Scenario {
+impl Mission {
     /// The name used on the command line and in the JSON report.
     pub fn name(self) -> &'static str {
         match self {
-            Scenario::Orbit => "orbit",
-            Scenario::Square => "square",
+            Mission::Orbit => "orbit",
+            Mission::Square => "square",
         }
     }
 
     /// The paper's Table 5 IAE row (x, y, z, φ, θ, ψ).
     pub fn paper_table5(self) -> [f64; 6] {
         match self {
-            Scenario::Orbit => [6.4330, 6.2010, 1.1290, 0.03619, 0.04502, 0.00118],
-            Scenario::Square => [6.6441, 4.8270, 1.1280, 0.05802, 0.05134, 0.00116],
+            Mission::Orbit => [6.4330, 6.2010, 1.1290, 0.03619, 0.04502, 0.00118],
+            Mission::Square => [6.6441, 4.8270, 1.1280, 0.05802, 0.05134, 0.00116],
         }
     }
 }
@@ -78,9 +78,9 @@ fn item(seq: u16, frame: MavFrame, command: MavCmd, param: [f32; 4], xyz: (f64, 
     }
 }
 
-/// The mission of a scenario, in GLOBAL_RELATIVE_ALT (frame 3, as MAVSDK sends), positions
+/// The items of mission `s`, in GLOBAL_RELATIVE_ALT (frame 3, as MAVSDK sends), positions
 /// from the home `h`.
-pub fn mission(s: Scenario, h: &HomeConfig) -> Vec<Item> {
+pub fn mission(s: Mission, h: &HomeConfig) -> Vec<Item> {
     let frame = LocalFrame::new(GeoPoint {
         lat_deg: h.lat_deg,
         lon_deg: h.lon_deg,
@@ -110,7 +110,7 @@ pub fn mission(s: Scenario, h: &HomeConfig) -> Vec<Item> {
         ),
     ];
     match s {
-        Scenario::Orbit => {
+        Mission::Orbit => {
             let (lat, lon) = geo(ORBIT_CENTER_NE_M[0], ORBIT_CENTER_NE_M[1]);
             items.push(item(
                 2,
@@ -120,7 +120,7 @@ pub fn mission(s: Scenario, h: &HomeConfig) -> Vec<Item> {
                 (lat, lon, alt),
             ));
         }
-        Scenario::Square => {
+        Mission::Square => {
             items.push(item(
                 2,
                 mis,
@@ -155,10 +155,10 @@ pub fn mission(s: Scenario, h: &HomeConfig) -> Vec<Item> {
     items
 }
 
-/// Fly a scenario in process (no sockets): arm, Mission mode, until disarmed after the
+/// Fly mission `s` in process (no sockets): arm, Mission mode, until disarmed after the
 /// landing or `max_s` of simulated time.
 pub fn fly_in_process(
-    s: Scenario,
+    s: Mission,
     world: simulator::world::WorldConfig,
     stack: autopilot::flight::stack::StackConfig,
     max_s: f64,

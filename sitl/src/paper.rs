@@ -1,11 +1,11 @@
 //! The reproduction of the paper's §4.1 and §4.2: each of SMC-STA, SMC-TanH and APID flies
 //! the circle without and with the perturbation; Table 2's ISE values are printed beside ours.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use autopilot::{ControllerConfig, ControllerKind, NominalModel};
 use config_loader::ConfigError;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use simulator::airframe::{MamboAirframe, PaperAirframe};
 
 use crate::harness::{self, PlantSpec, RunResult, RunSpec};
@@ -70,13 +70,42 @@ pub struct Experiment {
     pub nominal: NominalModel,
 }
 
-/// Which plant to fly.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which plant is the truth: one name on the command line (`--plant`) and in campaign files
+/// ("paper" or "mambo").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
 pub enum PlantChoice {
-    /// The paper's Euler model.
+    /// The paper's idealised Euler model (Eqs. 1-10).
     Paper,
-    /// The Mambo rigid body through the mixer.
+    /// The 6-DOF Mambo rigid body, through the mixer and motor limits.
     Mambo,
+}
+
+impl PlantChoice {
+    /// "paper" or "mambo", as the command line and campaign files name it.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlantChoice::Paper => "paper",
+            PlantChoice::Mambo => "mambo",
+        }
+    }
+}
+
+impl std::fmt::Display for PlantChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// `name` as a path if it names a file (or looks like one), else `<dir>/<name>.toml`: how
+/// scenarios and parameter sets are named on the command line and in campaign files.
+pub fn resolve(dir: &Path, name: &str) -> PathBuf {
+    let p = PathBuf::from(name);
+    if p.is_file() || name.ends_with(".toml") || name.contains('/') {
+        p
+    } else {
+        dir.join(format!("{name}.toml"))
+    }
 }
 
 impl Experiment {

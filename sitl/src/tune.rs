@@ -9,16 +9,22 @@
 //! ISE x + y + z (Table 2's index); a flight that diverges costs [`DIVERGED_COST`]. The best
 //! set is then flown on a held-out campaign (another seed), beside the starting set.
 
-use argmin::core::{CostFunction, Error as ArgminError, Executor, State};
-use argmin::solver::neldermead::NelderMead;
-use autopilot::ControllerConfig;
-use autopilot::flight::control::apid::ApidChannelParams;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
+use argmin::core::{CostFunction, Error as ArgminError, Executor, State};
+use argmin::solver::neldermead::NelderMead;
+use autopilot::flight::control::apid::ApidChannelParams;
+use autopilot::flight::stack::StackConfig;
+use autopilot::params::file::ParamFileError;
+use autopilot::{ControllerConfig, ControllerKind};
+use config_loader::ConfigError;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::campaign::Campaign;
+use crate::campaign::draw::DrawRanges;
+use crate::campaign::{Campaign, CampaignRequest};
+use crate::paper::PlantChoice;
 
 /// The cost of a flight that diverged, m² s (a circle flown from the ground costs about 1).
 pub const DIVERGED_COST: f64 = 1000.0;
@@ -32,12 +38,78 @@ pub const COORDINATES: [&str; 8] = [
     "xy_beta", "xy_k", "z_beta", "z_k", "rp_beta", "rp_k", "yaw_beta", "yaw_k",
 ];
 
-/// Why tuning failed.
+/// The RMS position error above which a flight of a tuning campaign failed, m.
+pub const FAIL_RMS_M: f64 = 0.25;
+
+/// Why tuning, or writing its result, failed.
 #[derive(Debug, thiserror::Error)]
 pub enum TuneError {
     /// The optimiser failed.
     #[error("optimiser: {0}")]
     Optimiser(String),
+    /// The autopilot's configuration could not be read.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The autopilot parameter file could not be written or read back.
+    #[error(transparent)]
+    ParamFile(#[from] ParamFileError),
+    /// The parameter file read back differs from the tuned set.
+    #[error("{} does not read back as the tuned set", .0.display())]
+    ReadBack(PathBuf),
+    /// The tuned set could not be written as TOML.
+    #[error("cannot write the parameter set as TOML")]
+    Toml(#[from] toml::ser::Error),
+    /// The output folder could not be created.
+    #[error("cannot create {}", path.display())]
+    CreateDir {
+        /// The folder.
+        path: PathBuf,
+        /// What the operating system said.
+        source: std::io::Error,
+    },
+    /// An output file could not be written.
+    #[error("cannot write {}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// What the operating system said.
+        source: std::io::Error,
+    },
+}
+
+/// What the training and the held-out campaigns of a tuning run share.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TuneSettings {
+    /// The scenario: a name under `<config>/scenarios/`, or a path.
+    pub scenario: String,
+    /// The truth.
+    pub plant: PlantChoice,
+    /// The starting parameter set: a name under `<config>/controllers/`, or a path.
+    pub params: String,
+    /// The ranges of the draws.
+    pub ranges: DrawRanges,
+    /// Whether the scenario's §4.2 perturbation acts as well.
+    pub paper_perturbation: bool,
+    /// Simulated length of each flight, s (None: the scenario's).
+    pub duration_s: Option<f64>,
+}
+
+impl TuneSettings {
+    /// The campaign of `flights` APID flights from `seed` (failed above [`FAIL_RMS_M`]).
+    pub fn campaign(&self, seed: u64, flights: usize) -> CampaignRequest {
+        CampaignRequest {
+            seed,
+            flights,
+            controllers: vec![ControllerKind::Apid],
+            ranges: self.ranges.clone(),
+            paper_perturbation: self.paper_perturbation,
+            scenario: self.scenario.clone(),
+            plant: self.plant,
+            params: self.params.clone(),
+            duration_s: self.duration_s,
+            fail_rms_m: FAIL_RMS_M,
+        }
+    }
 }
 
 /// The parameter set `base` with the multipliers 2^θ applied.
@@ -181,6 +253,150 @@ pub fn tune(
     })
 }
 
+/// A finished tuning run: the search and the held-out judgement.
+#[derive(Debug, Clone)]
+pub struct TuneRun {
+    /// The starting parameter set, as given.
+    pub start: String,
+    /// The training campaign's seed and flights.
+    pub train: (u64, usize),
+    /// The held-out campaign's seed and flights.
+    pub held_out: (u64, usize),
+    /// What the search found.
+    pub result: TuneResult,
+    /// The starting set's cost on the held-out campaign.
+    pub held_out_start_cost: f64,
+    /// The best set's cost on the held-out campaign.
+    pub held_out_best_cost: f64,
+    /// Wall-clock length of the search, s.
+    pub wall_s: f64,
+}
+
+/// The files [`write_outputs`] wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TunedFiles {
+    /// `apid-tuned.params`, for the autopilot's `--params`.
+    pub params: PathBuf,
+    /// `apid-tuned.toml`, a parameter set for `sitl --params`.
+    pub toml: PathBuf,
+    /// `tune.json`, the search's report.
+    pub json: PathBuf,
+}
+
+impl TunedFiles {
+    /// The three files, in the order written.
+    pub fn all(&self) -> [&Path; 3] {
+        [&self.params, &self.toml, &self.json]
+    }
+}
+
+/// Write the result of `run` into `out`: the autopilot's parameter file (its configuration
+/// from `config_dir` with the APID law and the tuned set, read back to check that the
+/// autopilot accepts every value), the set as TOML and the JSON report.
+pub fn write_outputs(
+    config_dir: &Path,
+    out: &Path,
+    run: &TuneRun,
+) -> Result<TunedFiles, TuneError> {
+    let r = &run.result;
+    std::fs::create_dir_all(out).map_err(|source| TuneError::CreateDir {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    let stack_file = config_dir.join("autopilot").join("mambo.toml");
+    let mut stack = StackConfig::load(&stack_file)?;
+    stack.controller = ControllerKind::Apid;
+    stack.controller_config = r.best;
+    let params_file = out.join("apid-tuned.params");
+    autopilot::params::file::save(&params_file, &stack)?;
+    let mut check = StackConfig::load(&stack_file)?;
+    autopilot::params::file::load(&params_file, &mut check)?;
+    if autopilot::params::file::render(&check) != autopilot::params::file::render(&stack) {
+        return Err(TuneError::ReadBack(params_file));
+    }
+    let toml_file = out.join("apid-tuned.toml");
+    let text = toml::to_string(&r.best)?;
+    std::fs::write(
+        &toml_file,
+        format!(
+            "# APID set tuned by `sitl tune` from {} (Nelder-Mead, {} iterations).\n{text}",
+            run.start, r.iterations
+        ),
+    )
+    .map_err(|source| TuneError::Write {
+        path: toml_file.clone(),
+        source,
+    })?;
+    let report = serde_json::json!({
+        "start": run.start,
+        "coordinates": COORDINATES,
+        "theta_log2": r.theta,
+        "multipliers": r.theta.iter().map(|t| 2f64.powf(*t)).collect::<Vec<_>>(),
+        "train": {"seed": run.train.0, "flights": run.train.1,
+                  "start_cost": r.start_cost, "best_cost": r.best_cost},
+        "held_out": {"seed": run.held_out.0, "flights": run.held_out.1,
+                     "start_cost": run.held_out_start_cost, "best_cost": run.held_out_best_cost},
+        "iterations": r.iterations,
+        "evaluations": r.evaluations,
+        "wall_s": run.wall_s,
+    });
+    let json_file = out.join("tune.json");
+    crate::campaign::write_json(&json_file, &report).map_err(|source| TuneError::Write {
+        path: json_file.clone(),
+        source,
+    })?;
+    Ok(TunedFiles {
+        params: params_file,
+        toml: toml_file,
+        json: json_file,
+    })
+}
+
+/// The text `sitl tune` prints: the costs before and after, the multipliers, the files.
+pub fn format_report(run: &TuneRun, files: &TunedFiles) -> String {
+    use std::fmt::Write as _;
+    let r = &run.result;
+    let (held_start, held_best) = (run.held_out_start_cost, run.held_out_best_cost);
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "tuned APID from {} in {} iterations ({} cost evaluations, {:.1} s wall)",
+        run.start, r.iterations, r.evaluations, run.wall_s
+    );
+    let _ = writeln!(
+        out,
+        "  cost = mean ISE x+y+z of the paper circle per flight (m^2 s; diverged = {DIVERGED_COST})"
+    );
+    let _ = writeln!(
+        out,
+        "  training campaign (seed {}, {} flights): {:.4} -> {:.4} ({:+.1} %)",
+        run.train.0,
+        run.train.1,
+        r.start_cost,
+        r.best_cost,
+        (r.best_cost / r.start_cost - 1.0) * 100.0
+    );
+    let _ = writeln!(
+        out,
+        "  held-out campaign (seed {}, {} flights): {:.4} -> {:.4} ({:+.1} %)",
+        run.held_out.0,
+        run.held_out.1,
+        held_start,
+        held_best,
+        (held_best / held_start - 1.0) * 100.0
+    );
+    let mults: Vec<String> = COORDINATES
+        .iter()
+        .zip(&r.theta)
+        .map(|(n, t)| format!("{n} x{:.3}", 2f64.powf(*t)))
+        .collect();
+    let _ = writeln!(out, "  multipliers: {}", mults.join(", "));
+    for f in files.all() {
+        let _ = writeln!(out, "  wrote {}", f.display());
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -207,7 +423,7 @@ mod tests {
             },
             paper_perturbation: true,
             scenario: "paper-circle".into(),
-            plant: "mambo".into(),
+            plant: crate::paper::PlantChoice::Mambo,
             params: "table4".into(),
             duration_s: 2.0,
             fail_rms_m: 0.25,

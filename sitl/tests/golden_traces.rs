@@ -17,8 +17,8 @@ use std::path::PathBuf;
 use autopilot::ControllerKind;
 use sitl::harness;
 use sitl::inprocess::LockstepRecord;
+use sitl::missions::{self, Mission};
 use sitl::paper::PlantChoice;
-use sitl::scenario::{self, Scenario};
 
 /// One sample in every this many control steps (5 ms each: one per 0.5 s).
 const EVERY: usize = 100;
@@ -119,14 +119,14 @@ fn sitl_trace(records: &[LockstepRecord]) -> String {
 #[test]
 fn the_sitl_orbit_mission_flies_the_committed_trace() {
     let (world, stack) = common::sitl_config();
-    let rec = scenario::fly_in_process(Scenario::Orbit, world, stack, 120.0).expect("flight");
+    let rec = missions::fly_in_process(Mission::Orbit, world, stack, 120.0).expect("flight");
     check("sitl-orbit", &sitl_trace(&rec));
 }
 
 #[test]
 fn the_sitl_square_mission_flies_the_committed_trace() {
     let (world, stack) = common::sitl_config();
-    let rec = scenario::fly_in_process(Scenario::Square, world, stack, 120.0).expect("flight");
+    let rec = missions::fly_in_process(Mission::Square, world, stack, 120.0).expect("flight");
     check("sitl-square", &sitl_trace(&rec));
 }
 

@@ -4,7 +4,7 @@
 //! disarm.
 
 use sitl::inprocess::LockstepRecord;
-use sitl::scenario::{self, Scenario};
+use sitl::missions::{self, Mission};
 
 mod common;
 
@@ -16,14 +16,14 @@ fn horizontal(r: &LockstepRecord) -> [f64; 2] {
 
 /// Horizontal position relative to the orbit's centre.
 fn from_centre(r: &LockstepRecord) -> [f64; 2] {
-    let [cn, ce] = scenario::ORBIT_CENTER_NE_M;
+    let [cn, ce] = missions::ORBIT_CENTER_NE_M;
     [r.pos_ned_m[0] - cn, r.pos_ned_m[1] - ce]
 }
 
 #[test]
 fn the_orbit_keeps_its_half_metre_radius_and_lands() {
     let (world, stack) = config();
-    let rec = scenario::fly_in_process(Scenario::Orbit, world, stack, 120.0).expect("flight");
+    let rec = missions::fly_in_process(Mission::Orbit, world, stack, 120.0).expect("flight");
     let last = rec.last().expect("steps");
     let t_end = last.time_us as f64 * 1e-6;
     assert!(
@@ -63,7 +63,7 @@ fn the_orbit_keeps_its_half_metre_radius_and_lands() {
 #[test]
 fn the_square_reaches_every_corner_and_lands() {
     let (world, stack) = config();
-    let rec = scenario::fly_in_process(Scenario::Square, world, stack, 120.0).expect("flight");
+    let rec = missions::fly_in_process(Mission::Square, world, stack, 120.0).expect("flight");
     let last = rec.last().expect("steps");
     let t_end = last.time_us as f64 * 1e-6;
     assert!(
@@ -75,7 +75,7 @@ fn the_square_reaches_every_corner_and_lands() {
     eprintln!("square: corners {corners:?}");
     assert_eq!(corners.len(), 4);
     for d in corners {
-        assert!(d <= scenario::SQUARE_ACCEPTANCE_M, "corner missed by {d} m");
+        assert!(d <= missions::SQUARE_ACCEPTANCE_M, "corner missed by {d} m");
     }
     eprintln!("square: end {t_end:.1} s");
 }

@@ -12,6 +12,7 @@
 pub mod draw;
 pub mod plant;
 pub mod plots;
+pub mod setup;
 
 use std::path::Path;
 
@@ -25,7 +26,9 @@ use self::draw::{Draw, DrawRanges, WindChoice};
 use self::plant::{PerturbedMambo, PerturbedPaper};
 use crate::harness::{self, PlantSpec, RunResult, RunSpec};
 use crate::metrics::AxisValues;
-use crate::paper::Experiment;
+use crate::paper::{Experiment, PlantChoice};
+
+pub use self::setup::{CampaignRequest, SetupError, load};
 
 /// Why a campaign could not run or merge.
 #[derive(Debug, thiserror::Error)]
@@ -54,8 +57,8 @@ pub struct CampaignSpec {
     pub paper_perturbation: bool,
     /// The scenario's name.
     pub scenario: String,
-    /// "paper" or "mambo".
-    pub plant: String,
+    /// The truth ("paper" or "mambo" in the files).
+    pub plant: PlantChoice,
     /// The parameter set's file name.
     pub params: String,
     /// Simulated length of each flight, s.

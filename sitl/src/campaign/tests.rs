@@ -29,7 +29,7 @@ fn spec(flights: usize, duration_s: f64) -> CampaignSpec {
         },
         paper_perturbation: false,
         scenario: "paper-circle".into(),
-        plant: "mambo".into(),
+        plant: PlantChoice::Mambo,
         params: "table4.toml".into(),
         duration_s,
         fail_rms_m: 0.25,

@@ -3,7 +3,9 @@
 pub mod csv;
 pub mod plots;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+use crate::trace::RunTrace;
 
 /// Why a report could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -24,4 +26,20 @@ pub enum ReportError {
         /// The plotting library's message.
         message: String,
     },
+}
+
+/// Write one CSV trace per run and the figures of [`plots::write_figures`] into the existing
+/// folder `dir`; returns the files written, in that order.
+pub fn write_traces_and_figures(
+    dir: &Path,
+    traces: &[RunTrace],
+) -> Result<Vec<PathBuf>, ReportError> {
+    let mut written = Vec::new();
+    for t in traces {
+        let p = dir.join(csv::trace_file_name(t));
+        csv::write_trace_csv(&p, t)?;
+        written.push(p);
+    }
+    written.extend(plots::write_figures(dir, traces)?);
+    Ok(written)
 }

@@ -82,37 +82,102 @@ pub fn write_figures(dir: &Path, runs: &[RunTrace]) -> Result<Vec<PathBuf>, Repo
         } else {
             ("fig4a", "fig4b", "fig5", "unperturbed")
         };
+        let inputs_of = |controller: &str| {
+            (
+                format!("{inputs}_inputs_{}.svg", file_safe(controller)),
+                format!(
+                    "Control inputs of {controller}, {state_name} (cf. paper {})",
+                    fig(inputs)
+                ),
+            )
+        };
+        let figures = GroupFigures {
+            states: (
+                format!("{states}_states.svg"),
+                format!(
+                    "States against time, {state_name} (cf. paper {})",
+                    fig(states)
+                ),
+            ),
+            xy: (
+                format!("{xy}_xy.svg"),
+                format!("Path in the xy plane, {state_name} (cf. paper {})", fig(xy)),
+            ),
+            inputs: &inputs_of,
+        };
+        written.extend(write_group(dir, &styled, &figures)?);
+    }
+    Ok(written)
+}
 
-        let path = dir.join(format!("{states}_states.svg"));
-        let title = format!(
-            "States against time, {state_name} (cf. paper {})",
-            fig(states)
-        );
-        write_svg(&path, STATES_SIZE, |root| {
-            draw_states(root, &title, &styled)
+/// Writes the figures of one SITL mission flight `run` (`mission` is "orbit" or "square")
+/// into the existing folder `dir`, numbered as our Figures `path_figure` (the xy path) and
+/// `path_figure + 1` (the states against time), and returns the files written: the states,
+/// the path, then the control inputs.
+///
+/// Files: `fig<N+1>_<mission>_states.svg`, `fig<N>_<mission>_path.svg` and
+/// `<mission>_inputs.svg`; titles such as "Figure 8: orbit path (SITL)". Errors as
+/// [`write_figures`].
+pub fn write_mission_figures(
+    dir: &Path,
+    run: &RunTrace,
+    mission: &str,
+    path_figure: u32,
+) -> Result<Vec<PathBuf>, ReportError> {
+    let states_figure = path_figure + 1;
+    let styled = with_colours(&[run]);
+    let inputs_of = |controller: &str| {
+        (
+            format!("{mission}_inputs.svg"),
+            format!("Control inputs of {controller}, {mission} (SITL)"),
+        )
+    };
+    let figures = GroupFigures {
+        states: (
+            format!("fig{states_figure}_{mission}_states.svg"),
+            format!("Figure {states_figure}: {mission} states against time (SITL)"),
+        ),
+        xy: (
+            format!("fig{path_figure}_{mission}_path.svg"),
+            format!("Figure {path_figure}: {mission} path (SITL)"),
+        ),
+        inputs: &inputs_of,
+    };
+    write_group(dir, &styled, &figures)
+}
+
+/// File names and titles of one group's figures: (file, title) of the states and of the xy
+/// path, and of one inputs figure per controller.
+struct GroupFigures<'a> {
+    states: (String, String),
+    xy: (String, String),
+    inputs: &'a dyn Fn(&str) -> (String, String),
+}
+
+/// Writes the states, xy and per-law inputs figures of `styled` into `dir`, in that order.
+fn write_group(
+    dir: &Path,
+    styled: &[(&RunTrace, RGBColor)],
+    figures: &GroupFigures<'_>,
+) -> Result<Vec<PathBuf>, ReportError> {
+    let mut written = Vec::new();
+    let (file, title) = &figures.states;
+    let path = dir.join(file);
+    write_svg(&path, STATES_SIZE, |root| draw_states(root, title, styled))?;
+    written.push(path);
+
+    let (file, title) = &figures.xy;
+    let path = dir.join(file);
+    write_svg(&path, XY_SIZE, |root| draw_xy(root, title, styled))?;
+    written.push(path);
+
+    for &(run, colour) in styled {
+        let (file, title) = (figures.inputs)(&run.controller);
+        let path = dir.join(file);
+        write_svg(&path, INPUTS_SIZE, |root| {
+            draw_inputs(root, &title, run, colour)
         })?;
         written.push(path);
-
-        let path = dir.join(format!("{xy}_xy.svg"));
-        let title = format!("Path in the xy plane, {state_name} (cf. paper {})", fig(xy));
-        write_svg(&path, XY_SIZE, |root| draw_xy(root, &title, &styled))?;
-        written.push(path);
-
-        for &(run, colour) in &styled {
-            let path = dir.join(format!(
-                "{inputs}_inputs_{}.svg",
-                file_safe(&run.controller)
-            ));
-            let title = format!(
-                "Control inputs of {}, {state_name} (cf. paper {})",
-                run.controller,
-                fig(inputs)
-            );
-            write_svg(&path, INPUTS_SIZE, |root| {
-                draw_inputs(root, &title, run, colour)
-            })?;
-            written.push(path);
-        }
     }
     Ok(written)
 }
