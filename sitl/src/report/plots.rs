@@ -898,6 +898,51 @@ mod tests {
     }
 
     #[test]
+    fn mission_figures_are_numbered_and_titled_as_our_figures_8_to_11()
+    -> Result<(), Box<dyn std::error::Error>> {
+        let dir = unique_dir("mission");
+        std::fs::create_dir_all(&dir)?;
+        let run = circle_run("apid", false, 50);
+        for (mission, path_figure, names) in [
+            (
+                "orbit",
+                8,
+                [
+                    "fig9_orbit_states.svg",
+                    "fig8_orbit_path.svg",
+                    "orbit_inputs.svg",
+                ],
+            ),
+            (
+                "square",
+                10,
+                [
+                    "fig11_square_states.svg",
+                    "fig10_square_path.svg",
+                    "square_inputs.svg",
+                ],
+            ),
+        ] {
+            let written = write_mission_figures(&dir, &run, mission, path_figure)?;
+            let got: Vec<_> = written.iter().filter_map(|p| p.file_name()).collect();
+            assert_eq!(got, names);
+            let states = format!(
+                "Figure {}: {mission} states against time (SITL)",
+                path_figure + 1
+            );
+            let path = format!("Figure {path_figure}: {mission} path (SITL)");
+            let inputs = format!("Control inputs of apid, {mission} (SITL)");
+            for (file, title) in written.iter().zip([states, path, inputs]) {
+                check_svg(file, &[&title])?;
+                let text = std::fs::read_to_string(file)?;
+                assert!(!text.contains("cf. paper"), "{}", file.display());
+            }
+        }
+        std::fs::remove_dir_all(&dir)?;
+        Ok(())
+    }
+
+    #[test]
     fn subset_of_runs_skips_absent_figures() -> Result<(), Box<dyn std::error::Error>> {
         let dir = unique_dir("subset");
         std::fs::create_dir_all(&dir)?;
