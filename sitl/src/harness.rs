@@ -90,6 +90,8 @@ pub struct RunResult {
     pub diverged: bool,
     /// Simulated time reached, s.
     pub t_end_s: f64,
+    /// The largest height the truth rose above its starting point, m (up, −z of NED).
+    pub max_height_m: f64,
     /// The time series (empty unless `record_trace`).
     pub trace: RunTrace,
 }
@@ -106,6 +108,10 @@ pub trait LoopPlant {
     fn apply(&mut self, u: [f64; 4]) -> [f64; 4];
     /// Advance by `dt_s` with the last applied input and the disturbance `d` held.
     fn step(&mut self, d: &Disturbance, dt_s: f64);
+    /// The truth's position, NED m (by default what the controller sees: the truth).
+    fn truth_pos_ned_m(&self) -> [f64; 3] {
+        self.measured().pos_ned_m
+    }
 }
 
 /// What the controller sees of the paper plant: its state, which is already in Euler form.
@@ -228,6 +234,8 @@ pub fn run_on<P: LoopPlant>(spec: &RunSpec<'_>, mut plant: P) -> RunResult {
     // The state after each step is measured once, for the divergence check and as the next
     // step's input.
     let mut state = plant.measured();
+    let start_down_m = plant.truth_pos_ned_m()[2];
+    let mut max_height_m = 0.0_f64;
 
     for k in 0..steps {
         let t = k as f64 * dt;
@@ -262,6 +270,10 @@ pub fn run_on<P: LoopPlant>(spec: &RunSpec<'_>, mut plant: P) -> RunResult {
             plant.step(&d, h);
         }
         t_end = t + dt;
+        let height_m = start_down_m - plant.truth_pos_ned_m()[2];
+        if height_m > max_height_m {
+            max_height_m = height_m;
+        }
 
         let next = plant.measured();
         let pos_err = (0..3)
@@ -291,6 +303,7 @@ pub fn run_on<P: LoopPlant>(spec: &RunSpec<'_>, mut plant: P) -> RunResult {
         metrics: metrics.finish(),
         diverged,
         t_end_s: t_end,
+        max_height_m,
         trace: RunTrace {
             controller: spec.controller.name().to_string(),
             perturbed: spec.perturbed,

@@ -108,6 +108,10 @@ fn the_summary_answers_per_error_level_and_the_figures_are_written() {
         assert_eq!(laws.len(), 3);
         let flown: u64 = laws.iter().map(|x| x["flights"].as_u64().unwrap()).sum();
         assert_eq!(flown, 3, "each level has one draw flown by the three laws");
+        for law in laws {
+            let grounded = law["grounded"].as_u64().unwrap();
+            assert!(grounded <= law["flights"].as_u64().unwrap(), "{law}");
+        }
     }
     let answer = v["answer"].as_array().unwrap();
     assert_eq!(answer.len(), 2);

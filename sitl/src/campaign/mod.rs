@@ -162,6 +162,10 @@ impl std::str::FromStr for Shard {
     }
 }
 
+/// A flight took off when its truth rose more than this above its starting point, m (a
+/// tenth of the paper circle's 1 m altitude); one that never did stayed on the ground.
+pub const TAKE_OFF_HEIGHT_M: f64 = 0.1;
+
 /// The outcome of one flight.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FlightRecord {
@@ -186,6 +190,18 @@ pub struct FlightRecord {
     /// RMS 3-D position error after the scenario's window start, m (None when the flight
     /// ended before the window).
     pub rms_position_error_m: Option<f64>,
+    /// The largest height the truth rose above its starting point, m (None in flight files
+    /// written before it was recorded).
+    #[serde(default)]
+    pub max_height_m: Option<f64>,
+}
+
+impl FlightRecord {
+    /// Whether the flight never took off: its truth never rose more than
+    /// [`TAKE_OFF_HEIGHT_M`] above its start (false when the height was not recorded).
+    pub fn grounded(&self) -> bool {
+        self.max_height_m.is_some_and(|h| h <= TAKE_OFF_HEIGHT_M)
+    }
 }
 
 /// The flights of one shard (or of the whole campaign), as written to `flights.json`.
@@ -304,6 +320,7 @@ impl Campaign {
             ise_pos: m.ise.x + m.ise.y + m.ise.z,
             iae_pos: m.iae.x + m.iae.y + m.iae.z,
             rms_position_error_m: Some(m.rms_position_error_m).filter(|v| v.is_finite()),
+            max_height_m: Some(run.max_height_m),
         };
         (record, run)
     }
@@ -432,6 +449,9 @@ pub struct LawSummary {
     pub failed: usize,
     /// failed / flights.
     pub failed_fraction: f64,
+    /// Flights that never took off: the truth never rose more than [`TAKE_OFF_HEIGHT_M`]
+    /// above its start (see [`FlightRecord::grounded`]).
+    pub grounded: usize,
     /// ISE of x + y + z over the flights that did not diverge, m² s.
     pub ise_pos: Option<Distribution>,
     /// IAE of x + y + z over the flights that did not diverge, m s.
@@ -496,6 +516,7 @@ fn law_summary(
         diverged_fraction: fraction(diverged),
         failed,
         failed_fraction: fraction(failed),
+        grounded: mine.iter().filter(|f| f.grounded()).count(),
         ise_pos: Distribution::of(&ise),
         iae_pos: Distribution::of(&iae),
         worst_flight: ok
@@ -581,6 +602,10 @@ pub fn format_summary(s: &Summary) -> String {
     );
     let _ = writeln!(
         out,
+        "  grounded = never took off: the truth never rose more than {TAKE_OFF_HEIGHT_M:.2} m above its start"
+    );
+    let _ = writeln!(
+        out,
         "  draws: motor gains ±{:.0} %, winds {}, estimate-error levels {:?}{}",
         c.ranges.motor_spread * 100.0,
         winds.join("/"),
@@ -594,12 +619,13 @@ pub fn format_summary(s: &Summary) -> String {
     for l in &s.levels {
         let _ = writeln!(
             out,
-            "mass/inertia ±{:.0} %: {:<6}{:>8}{:>10}{:>10}{:>12}{:>12}{:>12}{:>12}{:>12}",
+            "mass/inertia ±{:.0} %: {:<6}{:>8}{:>10}{:>10}{:>10}{:>12}{:>12}{:>12}{:>12}{:>12}",
             l.mass_inertia_level * 100.0,
             "law",
             "flights",
             "diverged",
             "failed",
+            "grounded",
             "IAE p25",
             "IAE median",
             "IAE p95",
@@ -612,12 +638,13 @@ pub fn format_summary(s: &Summary) -> String {
             };
             let _ = writeln!(
                 out,
-                "{:>22}{:<6}{:>8}{:>9.1}%{:>9.1}%{:>12}{:>12}{:>12}{:>12}{:>12}",
+                "{:>22}{:<6}{:>8}{:>9.1}%{:>9.1}%{:>10}{:>12}{:>12}{:>12}{:>12}{:>12}",
                 "",
                 law.controller.name(),
                 law.flights,
                 law.diverged_fraction * 100.0,
                 law.failed_fraction * 100.0,
+                law.grounded,
                 d(law.iae_pos, |d| d.p25),
                 d(law.iae_pos, |d| d.median),
                 d(law.iae_pos, |d| d.p95),

@@ -158,6 +158,10 @@ impl LoopPlant for PerturbedPaper {
         self.error.advance(dt_s);
         self.seen = self.error.apply(measured_paper(self.plant.state()));
     }
+
+    fn truth_pos_ned_m(&self) -> [f64; 3] {
+        self.plant.state().pos_ned_m
+    }
 }
 
 /// The Mambo rigid body with a drawn mass and inertia, per-motor gains, wind and estimate
@@ -246,5 +250,9 @@ impl LoopPlant for PerturbedMambo {
         self.t_s += dt_s;
         self.error.advance(dt_s);
         self.seen = self.error.apply(measured_rigid_body(self.body.state()));
+    }
+
+    fn truth_pos_ned_m(&self) -> [f64; 3] {
+        self.body.state().pos_ned_m.into()
     }
 }

@@ -145,6 +145,42 @@ fn the_summary_counts_divergences_per_law_and_level() {
 }
 
 #[test]
+fn a_nominal_truth_takes_off_and_a_flight_below_the_take_off_height_counts_as_grounded() {
+    let mut s = spec(3, 5.0);
+    s.ranges.mass_inertia_levels = vec![0.0];
+    s.ranges.motor_spread = 0.0;
+    s.ranges.winds = vec![WindChoice::None];
+    s.ranges.noise_levels = vec![0.0];
+    let mut file = campaign(s).run(Shard::ALL, || {});
+    // APID climbs to the circle's 1 m within 5 s.
+    let apid = file.flights[0].max_height_m.unwrap();
+    assert!(apid > 0.8 && apid < 1.3, "APID rose {apid} m");
+    assert!(!file.flights[0].grounded());
+    // The rule is on the recorded height: at most TAKE_OFF_HEIGHT_M is grounded; a flight file
+    // written before the height was recorded counts none.
+    file.flights[1].max_height_m = Some(TAKE_OFF_HEIGHT_M);
+    file.flights[2].max_height_m = None;
+    assert!(file.flights[1].grounded());
+    assert!(!file.flights[2].grounded());
+    let laws = &summarise(&file).levels[0].laws;
+    let grounded: Vec<usize> = laws.iter().map(|l| l.grounded).collect();
+    assert_eq!(grounded, vec![0, 1, 0]);
+}
+
+#[test]
+fn flight_files_without_the_height_still_read() {
+    let c = campaign(spec(3, 1.0));
+    let file = c.run(Shard::ALL, || {});
+    let mut v = serde_json::to_value(&file).unwrap();
+    for f in v["flights"].as_array_mut().unwrap() {
+        f.as_object_mut().unwrap().remove("max_height_m");
+    }
+    let old: FlightsFile = serde_json::from_value(v).unwrap();
+    assert!(old.flights.iter().all(|f| f.max_height_m.is_none()));
+    assert_eq!(old.flights[0].iae_pos, file.flights[0].iae_pos);
+}
+
+#[test]
 fn shards_parse_as_k_of_n() {
     assert_eq!("2/4".parse::<Shard>().unwrap(), Shard { k: 2, n: 4 });
     for bad in ["0/2", "3/2", "1/0", "x/2", "2"] {
