@@ -11,6 +11,7 @@ use autopilot::flight::control::wrap_pi;
 use autopilot::flight::types::VehicleState;
 use autopilot::{Controller, ControllerConfig, ControllerKind, NominalModel};
 use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
 use simulator::airframe::{MamboAirframe, PaperAirframe};
 use simulator::environment::Disturbance;
 use simulator::environment::perturbation::{BodyScale, PaperPerturbation};
@@ -20,6 +21,33 @@ use simulator::model::rigid_body::{RigidBody, RigidBodyState};
 use crate::metrics::{MetricsAccumulator, RunMetrics};
 use crate::scenarios::{InitialStateSpec, Scenario};
 use crate::trace::{RunTrace, TraceSample};
+
+/// Which plant is the truth: one name on the command line (`--plant`) and in campaign files
+/// ("paper" or "mambo").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum PlantChoice {
+    /// The paper's idealised Euler model (Eqs. 1-10).
+    Paper,
+    /// The 6-DOF Mambo rigid body, through the mixer and motor limits.
+    Mambo,
+}
+
+impl PlantChoice {
+    /// "paper" or "mambo", as the command line and campaign files name it.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlantChoice::Paper => "paper",
+            PlantChoice::Mambo => "mambo",
+        }
+    }
+}
+
+impl std::fmt::Display for PlantChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
 
 /// Which plant is the truth.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -49,12 +77,17 @@ impl PlantSpec {
         }
     }
 
+    /// Which of the two plants this is.
+    pub fn choice(&self) -> PlantChoice {
+        match self {
+            PlantSpec::Paper(_) => PlantChoice::Paper,
+            PlantSpec::Mambo(_) => PlantChoice::Mambo,
+        }
+    }
+
     /// "paper" or "mambo".
     pub fn name(&self) -> &'static str {
-        match self {
-            PlantSpec::Paper(_) => "paper",
-            PlantSpec::Mambo(_) => "mambo",
-        }
+        self.choice().name()
     }
 }
 

@@ -5,7 +5,7 @@
 //! - `sitl run`: a scenario file flown with one law or all ([`harness`], [`scenarios`]).
 //! - `sitl up`: the simulator and the autopilot until Ctrl-C ([`launcher`], [`multi`]).
 //! - `sitl fly`: the hover ([`fly`]), orbit or square ([`fly_mission`], [`missions`]) over MAVLink.
-//! - `sitl bench`: steps, flights, upload, memory, pacing, RotorPy ([`bench`], [`bench_report`]).
+//! - `sitl bench`: step, flight and peer timings ([`bench`](mod@bench), [`bench_report`]).
 //! - `sitl campaign`: robustness campaigns over drawn errors, sharded or whole ([`campaign`]).
 //! - `sitl tune`: the APID gains tuned against a campaign, written as parameter files ([`tune`]).
 //!
@@ -25,7 +25,7 @@
 //!   process, for determinism checks and fast runs.
 //! - [`missions`]: the paper's §4.3 orbit and square as MAVLink missions;
 //!   [`fly_mission`]: flying them over MAVLink.
-//! - [`bench`]: the lockstep real-time factor, the pacing error, the mission upload and
+//! - [`bench`](mod@bench): the lockstep real-time factor, the pacing error, the mission upload and
 //!   the autopilot's peak memory; [`bench_micro`]: control, physics and world steps;
 //!   [`bench_report`]: the `sitl bench` table and JSON, and the RotorPy peer run.
 //! - [`hover_circle`]: the hover-and-circle flight compared with RotorPy.

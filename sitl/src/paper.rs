@@ -5,9 +5,10 @@ use std::path::{Path, PathBuf};
 
 use autopilot::{ControllerConfig, ControllerKind, NominalModel};
 use config_loader::ConfigError;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use simulator::airframe::{MamboAirframe, PaperAirframe};
 
+pub use crate::harness::PlantChoice;
 use crate::harness::{self, PlantSpec, RunResult, RunSpec};
 use crate::metrics::{AxisValues, Chatter};
 use crate::scenarios::Scenario;
@@ -68,33 +69,6 @@ pub struct Experiment {
     pub controllers: ControllerConfig,
     /// The autopilot's nominal model.
     pub nominal: NominalModel,
-}
-
-/// Which plant is the truth: one name on the command line (`--plant`) and in campaign files
-/// ("paper" or "mambo").
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum PlantChoice {
-    /// The paper's idealised Euler model (Eqs. 1-10).
-    Paper,
-    /// The 6-DOF Mambo rigid body, through the mixer and motor limits.
-    Mambo,
-}
-
-impl PlantChoice {
-    /// "paper" or "mambo", as the command line and campaign files name it.
-    pub fn name(self) -> &'static str {
-        match self {
-            PlantChoice::Paper => "paper",
-            PlantChoice::Mambo => "mambo",
-        }
-    }
-}
-
-impl std::fmt::Display for PlantChoice {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
 }
 
 /// `name` as a path if it names a file (or looks like one), else `<dir>/<name>.toml`: how

@@ -181,6 +181,22 @@ fn flight_files_without_the_height_still_read() {
 }
 
 #[test]
+fn the_plant_reads_and_writes_as_the_lowercase_names_campaign_files_hold() {
+    for (plant, name) in [(PlantChoice::Paper, "paper"), (PlantChoice::Mambo, "mambo")] {
+        assert_eq!(
+            serde_json::to_string(&plant).unwrap(),
+            format!("\"{name}\"")
+        );
+        let read: PlantChoice = serde_json::from_str(&format!("\"{name}\"")).unwrap();
+        assert_eq!(read, plant);
+        assert_eq!(plant.name(), name);
+        let parsed = <PlantChoice as clap::ValueEnum>::from_str(name, false).unwrap();
+        assert_eq!(parsed, plant);
+    }
+    assert!(serde_json::from_str::<PlantChoice>("\"rotorpy\"").is_err());
+}
+
+#[test]
 fn shards_parse_as_k_of_n() {
     assert_eq!("2/4".parse::<Shard>().unwrap(), Shard { k: 2, n: 4 });
     for bad in ["0/2", "3/2", "1/0", "x/2", "2"] {
