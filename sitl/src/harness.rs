@@ -11,6 +11,7 @@ use autopilot::flight::control::wrap_pi;
 use autopilot::flight::types::VehicleState;
 use autopilot::{Controller, ControllerConfig, ControllerKind, NominalModel};
 use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
 use simulator::airframe::{MamboAirframe, PaperAirframe};
 use simulator::environment::Disturbance;
 use simulator::environment::perturbation::{BodyScale, PaperPerturbation};
@@ -20,6 +21,33 @@ use simulator::model::rigid_body::{RigidBody, RigidBodyState};
 use crate::metrics::{MetricsAccumulator, RunMetrics};
 use crate::scenarios::{InitialStateSpec, Scenario};
 use crate::trace::{RunTrace, TraceSample};
+
+/// Which plant is the truth: one name on the command line (`--plant`) and in campaign files
+/// ("paper" or "mambo").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum PlantChoice {
+    /// The paper's idealised Euler model (Eqs. 1-10).
+    Paper,
+    /// The 6-DOF Mambo rigid body, through the mixer and motor limits.
+    Mambo,
+}
+
+impl PlantChoice {
+    /// "paper" or "mambo", as the command line and campaign files name it.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlantChoice::Paper => "paper",
+            PlantChoice::Mambo => "mambo",
+        }
+    }
+}
+
+impl std::fmt::Display for PlantChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
 
 /// Which plant is the truth.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -49,12 +77,17 @@ impl PlantSpec {
         }
     }
 
+    /// Which of the two plants this is.
+    pub fn choice(&self) -> PlantChoice {
+        match self {
+            PlantSpec::Paper(_) => PlantChoice::Paper,
+            PlantSpec::Mambo(_) => PlantChoice::Mambo,
+        }
+    }
+
     /// "paper" or "mambo".
     pub fn name(&self) -> &'static str {
-        match self {
-            PlantSpec::Paper(_) => "paper",
-            PlantSpec::Mambo(_) => "mambo",
-        }
+        self.choice().name()
     }
 }
 
@@ -90,6 +123,8 @@ pub struct RunResult {
     pub diverged: bool,
     /// Simulated time reached, s.
     pub t_end_s: f64,
+    /// The largest height the truth rose above its starting point, m (up, −z of NED).
+    pub max_height_m: f64,
     /// The time series (empty unless `record_trace`).
     pub trace: RunTrace,
 }
@@ -106,6 +141,10 @@ pub trait LoopPlant {
     fn apply(&mut self, u: [f64; 4]) -> [f64; 4];
     /// Advance by `dt_s` with the last applied input and the disturbance `d` held.
     fn step(&mut self, d: &Disturbance, dt_s: f64);
+    /// The truth's position, NED m (by default what the controller sees: the truth).
+    fn truth_pos_ned_m(&self) -> [f64; 3] {
+        self.measured().pos_ned_m
+    }
 }
 
 /// What the controller sees of the paper plant: its state, which is already in Euler form.
@@ -228,6 +267,8 @@ pub fn run_on<P: LoopPlant>(spec: &RunSpec<'_>, mut plant: P) -> RunResult {
     // The state after each step is measured once, for the divergence check and as the next
     // step's input.
     let mut state = plant.measured();
+    let start_down_m = plant.truth_pos_ned_m()[2];
+    let mut max_height_m = 0.0_f64;
 
     for k in 0..steps {
         let t = k as f64 * dt;
@@ -262,6 +303,10 @@ pub fn run_on<P: LoopPlant>(spec: &RunSpec<'_>, mut plant: P) -> RunResult {
             plant.step(&d, h);
         }
         t_end = t + dt;
+        let height_m = start_down_m - plant.truth_pos_ned_m()[2];
+        if height_m > max_height_m {
+            max_height_m = height_m;
+        }
 
         let next = plant.measured();
         let pos_err = (0..3)
@@ -291,6 +336,7 @@ pub fn run_on<P: LoopPlant>(spec: &RunSpec<'_>, mut plant: P) -> RunResult {
         metrics: metrics.finish(),
         diverged,
         t_end_s: t_end,
+        max_height_m,
         trace: RunTrace {
             controller: spec.controller.name().to_string(),
             perturbed: spec.perturbed,

@@ -1,13 +1,14 @@
 //! The reproduction of the paper's §4.1 and §4.2: each of SMC-STA, SMC-TanH and APID flies
 //! the circle without and with the perturbation; Table 2's ISE values are printed beside ours.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use autopilot::{ControllerConfig, ControllerKind, NominalModel};
 use config_loader::ConfigError;
 use serde::Serialize;
 use simulator::airframe::{MamboAirframe, PaperAirframe};
 
+pub use crate::harness::PlantChoice;
 use crate::harness::{self, PlantSpec, RunResult, RunSpec};
 use crate::metrics::{AxisValues, Chatter};
 use crate::scenarios::Scenario;
@@ -70,13 +71,15 @@ pub struct Experiment {
     pub nominal: NominalModel,
 }
 
-/// Which plant to fly.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PlantChoice {
-    /// The paper's Euler model.
-    Paper,
-    /// The Mambo rigid body through the mixer.
-    Mambo,
+/// `name` as a path if it names a file (or looks like one), else `<dir>/<name>.toml`: how
+/// scenarios and parameter sets are named on the command line and in campaign files.
+pub fn resolve(dir: &Path, name: &str) -> PathBuf {
+    let p = PathBuf::from(name);
+    if p.is_file() || name.ends_with(".toml") || name.contains('/') {
+        p
+    } else {
+        dir.join(format!("{name}.toml"))
+    }
 }
 
 impl Experiment {

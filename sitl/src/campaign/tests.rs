@@ -29,7 +29,7 @@ fn spec(flights: usize, duration_s: f64) -> CampaignSpec {
         },
         paper_perturbation: false,
         scenario: "paper-circle".into(),
-        plant: "mambo".into(),
+        plant: PlantChoice::Mambo,
         params: "table4.toml".into(),
         duration_s,
         fail_rms_m: 0.25,
@@ -142,6 +142,58 @@ fn the_summary_counts_divergences_per_law_and_level() {
     assert!(sta.iae_pos.is_none());
     assert_ne!(l0.most_robust, Some(ControllerKind::Sta));
     assert_eq!(s.answer.len(), 2);
+}
+
+#[test]
+fn a_nominal_truth_takes_off_and_a_flight_below_the_take_off_height_counts_as_grounded() {
+    let mut s = spec(3, 5.0);
+    s.ranges.mass_inertia_levels = vec![0.0];
+    s.ranges.motor_spread = 0.0;
+    s.ranges.winds = vec![WindChoice::None];
+    s.ranges.noise_levels = vec![0.0];
+    let mut file = campaign(s).run(Shard::ALL, || {});
+    // APID climbs to the circle's 1 m within 5 s.
+    let apid = file.flights[0].max_height_m.unwrap();
+    assert!(apid > 0.8 && apid < 1.3, "APID rose {apid} m");
+    assert!(!file.flights[0].grounded());
+    // The rule is on the recorded height: at most TAKE_OFF_HEIGHT_M is grounded; a flight file
+    // written before the height was recorded counts none.
+    file.flights[1].max_height_m = Some(TAKE_OFF_HEIGHT_M);
+    file.flights[2].max_height_m = None;
+    assert!(file.flights[1].grounded());
+    assert!(!file.flights[2].grounded());
+    let laws = &summarise(&file).levels[0].laws;
+    let grounded: Vec<usize> = laws.iter().map(|l| l.grounded).collect();
+    assert_eq!(grounded, vec![0, 1, 0]);
+}
+
+#[test]
+fn flight_files_without_the_height_still_read() {
+    let c = campaign(spec(3, 1.0));
+    let file = c.run(Shard::ALL, || {});
+    let mut v = serde_json::to_value(&file).unwrap();
+    for f in v["flights"].as_array_mut().unwrap() {
+        f.as_object_mut().unwrap().remove("max_height_m");
+    }
+    let old: FlightsFile = serde_json::from_value(v).unwrap();
+    assert!(old.flights.iter().all(|f| f.max_height_m.is_none()));
+    assert_eq!(old.flights[0].iae_pos, file.flights[0].iae_pos);
+}
+
+#[test]
+fn the_plant_reads_and_writes_as_the_lowercase_names_campaign_files_hold() {
+    for (plant, name) in [(PlantChoice::Paper, "paper"), (PlantChoice::Mambo, "mambo")] {
+        assert_eq!(
+            serde_json::to_string(&plant).unwrap(),
+            format!("\"{name}\"")
+        );
+        let read: PlantChoice = serde_json::from_str(&format!("\"{name}\"")).unwrap();
+        assert_eq!(read, plant);
+        assert_eq!(plant.name(), name);
+        let parsed = <PlantChoice as clap::ValueEnum>::from_str(name, false).unwrap();
+        assert_eq!(parsed, plant);
+    }
+    assert!(serde_json::from_str::<PlantChoice>("\"rotorpy\"").is_err());
 }
 
 #[test]
