@@ -272,14 +272,9 @@ pub struct CommandPoint {
 /// a frame we do not take. MAVLink's "NaN = unchanged" is decoded here: an unset x, y is
 /// where the vehicle is, an unset z is `None` (keep the altitude).
 pub fn command_point(cmd: &Cmd, frame: &LocalFrame, stack: &FlightStack) -> Option<CommandPoint> {
-    let home = stack.home_ned_m();
     let here = stack.estimate().state.pos_ned_m;
     let mav_frame = cmd.frame.unwrap_or(MavFrame::MAV_FRAME_GLOBAL);
     let local = matches!(mav_frame, MavFrame::MAV_FRAME_LOCAL_NED);
-    let relative = matches!(
-        mav_frame,
-        MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
-    );
     let global = matches!(
         mav_frame,
         MavFrame::MAV_FRAME_GLOBAL
@@ -290,22 +285,20 @@ pub fn command_point(cmd: &Cmd, frame: &LocalFrame, stack: &FlightStack) -> Opti
     if !(local || global) {
         return None;
     }
+    // PX4 copies a COMMAND_INT's z into param7 whatever its frame, and DO_ORBIT,
+    // DO_REPOSITION and NAV_TAKEOFF read param7 as AMSL: so does this, in every global frame
+    // (MAVSDK's do_orbit sends its absolute altitude with frame GLOBAL_RELATIVE_ALT).
+    // LOCAL_NED (ours, not PX4's) takes x, y, z in the local frame.
     let z = f64::from(cmd.z);
     let p = if cmd.xy_unset {
         here
     } else if local {
         [cmd.x, cmd.y, z]
     } else {
-        let o = frame.origin();
-        let alt = if relative {
-            o.alt_amsl_m - home[2] + z
-        } else {
-            z
-        };
         frame.to_ned(GeoPoint {
             lat_deg: cmd.x,
             lon_deg: cmd.y,
-            alt_amsl_m: alt,
+            alt_amsl_m: z,
         })
     };
     let down_m = if !z.is_finite() {
@@ -313,8 +306,6 @@ pub fn command_point(cmd: &Cmd, frame: &LocalFrame, stack: &FlightStack) -> Opti
     } else if cmd.xy_unset {
         Some(if local {
             z
-        } else if relative {
-            home[2] - z
         } else {
             frame.origin().alt_amsl_m - z
         })
@@ -363,5 +354,106 @@ pub fn refusal_result(r: Result<(), Refusal>) -> MavResult {
             | Refusal::NotFlying
             | Refusal::OutsideFence,
         ) => MavResult::MAV_RESULT_DENIED,
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+    use crate::flight::stack::StackConfig;
+
+    fn stack() -> FlightStack {
+        let path = std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/autopilot/mambo.toml"
+        ));
+        FlightStack::new(StackConfig::load(path).unwrap())
+    }
+
+    /// A COMMAND_INT at home's latitude and longitude plus `north_m`, z = `z`.
+    fn int_at(command: MavCmd, frame: MavFrame, north_m: f64, z: f32) -> Cmd {
+        let st = stack();
+        let home = st.config().home;
+        let lat = home.lat_deg + (north_m / 6_371_000.0).to_degrees();
+        Cmd::from_int(&COMMAND_INT_DATA {
+            param1: 0.5,
+            param2: f32::NAN,
+            param3: f32::NAN,
+            param4: f32::NAN,
+            x: (lat * 1e7).round() as i32,
+            y: (home.lon_deg * 1e7).round() as i32,
+            z,
+            command,
+            target_system: 1,
+            target_component: 1,
+            frame,
+            current: 0,
+            autocontinue: 0,
+        })
+    }
+
+    #[test]
+    fn do_orbit_reads_its_altitude_as_amsl_in_every_global_frame_as_px4_does() {
+        let st = stack();
+        let home = st.config().home;
+        let origin = LocalFrame::new(GeoPoint {
+            lat_deg: home.lat_deg,
+            lon_deg: home.lon_deg,
+            alt_amsl_m: home.alt_amsl_m,
+        });
+        // MAVSDK's do_orbit(absolute_altitude_m = home + 1) sends frame GLOBAL_RELATIVE_ALT.
+        let amsl = (home.alt_amsl_m + 1.0) as f32;
+        for frame in [
+            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            MavFrame::MAV_FRAME_GLOBAL,
+            MavFrame::MAV_FRAME_GLOBAL_INT,
+        ] {
+            let cmd = int_at(MavCmd::MAV_CMD_DO_ORBIT, frame, 2.0, amsl);
+            let Ok(Action::Nav(NavCommand::Orbit(o))) = decode(&cmd, &origin, &st) else {
+                panic!("{frame:?}: not an orbit");
+            };
+            let down = o.down_m.expect("an altitude");
+            assert!((down + 1.0).abs() < 1e-3, "{frame:?}: centre z {down} m");
+            let [n, e] = o.center_ne_m.expect("a centre");
+            assert!(
+                (n - 2.0).abs() < 0.02 && e.abs() < 0.02,
+                "{frame:?}: {n}, {e}"
+            );
+        }
+        // NaN keeps the altitude; the local frame (ours) reads z as NED.
+        let keep = int_at(
+            MavCmd::MAV_CMD_DO_ORBIT,
+            MavFrame::MAV_FRAME_GLOBAL_INT,
+            0.0,
+            f32::NAN,
+        );
+        let Ok(Action::Nav(NavCommand::Orbit(o))) = decode(&keep, &origin, &st) else {
+            panic!("not an orbit");
+        };
+        assert_eq!(o.down_m, None);
+    }
+
+    #[test]
+    fn do_reposition_reads_its_altitude_as_amsl_in_a_relative_frame_too() {
+        let st = stack();
+        let home = st.config().home;
+        let origin = LocalFrame::new(GeoPoint {
+            lat_deg: home.lat_deg,
+            lon_deg: home.lon_deg,
+            alt_amsl_m: home.alt_amsl_m,
+        });
+        let cmd = int_at(
+            MavCmd::MAV_CMD_DO_REPOSITION,
+            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            3.0,
+            (home.alt_amsl_m + 2.0) as f32,
+        );
+        let Ok(Action::Reposition { target, .. }) = decode(&cmd, &origin, &st) else {
+            panic!("not a reposition");
+        };
+        let t = target.expect("a target");
+        assert!((t.down_m.expect("an altitude") + 2.0).abs() < 1e-3, "{t:?}");
     }
 }
