@@ -290,7 +290,9 @@ fn run(args: &RunArgs) -> Result<()> {
             wait_for_signal().await;
             signal_token.cancel();
         });
-        let gcs_task = tokio::spawn(gcs::run(gcs, key, stack.clone(), shutdown.clone()));
+        // Before the lockstep loop starts: a link that cannot bind ends the run (exit 1).
+        let sockets = gcs::bind(&gcs).await?;
+        let gcs_task = tokio::spawn(gcs::run(gcs, sockets, key, stack.clone(), shutdown.clone()));
         let stack_for_report = stack.clone();
         let lockstep_token = shutdown.clone();
         let result = tokio::task::spawn_blocking(move || {

@@ -52,14 +52,9 @@ fn wall_timestamp() -> u64 {
     )
 }
 
-/// Run the links until `shutdown` (they keep answering after the lockstep loop has ended).
-/// With `key`, both links take only frames signed with it and sign all they send.
-pub async fn run(
-    config: ServiceConfig,
-    key: Option<SigningKey>,
-    stack: Arc<Mutex<FlightStack>>,
-    shutdown: CancellationToken,
-) -> anyhow::Result<()> {
+/// Bind every link's socket, in `config.links` order; an address already taken is an error
+/// naming the link and the address (the vehicle must not fly without its links).
+pub async fn bind(config: &ServiceConfig) -> anyhow::Result<Vec<UdpSocket>> {
     let mut sockets = Vec::new();
     for l in &config.links {
         let s = UdpSocket::bind(l.bind)
@@ -68,6 +63,19 @@ pub async fn run(
         tracing::info!(link = l.name, bind = %l.bind, remote = %l.remote, "link up");
         sockets.push(s);
     }
+    Ok(sockets)
+}
+
+/// Run the links on `sockets` (from [`bind`]) until `shutdown` (they keep answering after
+/// the lockstep loop has ended). With `key`, both links take only frames signed with it and
+/// sign all they send.
+pub async fn run(
+    config: ServiceConfig,
+    sockets: Vec<UdpSocket>,
+    key: Option<SigningKey>,
+    stack: Arc<Mutex<FlightStack>>,
+    shutdown: CancellationToken,
+) -> anyhow::Result<()> {
     let remotes: Vec<SocketAddr> = config.links.iter().map(|l| l.remote).collect();
     let mut signing = key.map(Signing::new);
     if signing.is_some() {
