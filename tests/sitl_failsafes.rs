@@ -26,51 +26,82 @@ fn int(v: i32) -> f32 {
     f32::from_bits(v as u32)
 }
 
-/// Poll until a STATUSTEXT containing `text` arrives (at most `cap`); the wall time it took
-/// and the worst HEARTBEAT system_status seen meanwhile.
-fn wait_text(gcs: &mut Gcs, text: &str, cap: Duration) -> (Duration, MavState) {
-    let start = Instant::now();
-    let mut worst = MavState::MAV_STATE_STANDBY;
-    if gcs.status_texts().iter().any(|t| t.contains(text)) {
-        return (Duration::ZERO, worst);
+/// The vehicle's simulated time stamped on a message (LOCAL_POSITION_NED, ATTITUDE), ms.
+fn stamp_ms(m: &MavMessage) -> Option<u32> {
+    match m {
+        MavMessage::LOCAL_POSITION_NED(p) => Some(p.time_boot_ms),
+        MavMessage::ATTITUDE(a) => Some(a.time_boot_ms),
+        _ => None,
     }
-    while start.elapsed() < cap {
-        let mut found = false;
+}
+
+/// When a STATUSTEXT arrived, in the vehicle's simulated time.
+struct TextSeen {
+    /// The newest time stamp received before the text, ms (at most the text's time).
+    before_ms: u32,
+    /// The first time stamp received after the text, ms (at least the text's time).
+    after_ms: u32,
+    /// The worst HEARTBEAT system_status seen up to the text.
+    worst: MavState,
+}
+
+/// Poll until a STATUSTEXT containing `text` arrives and a time-stamped message follows it.
+/// `wall_cap` only keeps a broken run from waiting forever; it measures nothing.
+fn wait_text(gcs: &mut Gcs, text: &str, wall_cap: Duration) -> TextSeen {
+    let deadline = Instant::now() + wall_cap;
+    let mut worst = MavState::MAV_STATE_STANDBY;
+    let mut latest_ms = gcs.telemetry().time_boot_ms.unwrap_or(0);
+    let mut before_ms = None;
+    while Instant::now() < deadline {
         for m in gcs.poll(Duration::from_millis(20)).unwrap() {
+            if let Some(ms) = stamp_ms(&m) {
+                if let Some(before_ms) = before_ms {
+                    return TextSeen {
+                        before_ms,
+                        after_ms: ms,
+                        worst,
+                    };
+                }
+                latest_ms = latest_ms.max(ms);
+            }
             match m {
-                MavMessage::HEARTBEAT(h) if (h.system_status as u8) > (worst as u8) => {
+                MavMessage::HEARTBEAT(h)
+                    if before_ms.is_none() && (h.system_status as u8) > (worst as u8) =>
+                {
                     worst = h.system_status;
                 }
-                MavMessage::STATUSTEXT(s) => {
-                    let t = String::from_utf8_lossy(&s.text.to_vec()).to_string();
-                    found |= t.contains(text);
+                MavMessage::STATUSTEXT(s)
+                    if before_ms.is_none()
+                        && String::from_utf8_lossy(&s.text.to_vec()).contains(text) =>
+                {
+                    before_ms = Some(latest_ms);
                 }
                 _ => {}
             }
         }
-        if found {
-            return (start.elapsed(), worst);
-        }
     }
     panic!(
-        "no STATUSTEXT {text:?} within {cap:?}: {:?}",
+        "no STATUSTEXT {text:?} followed by telemetry within {wall_cap:?} of wall time: {:?}",
         gcs.status_texts()
     );
 }
 
-/// Arm, take off to 1 m, sending a heartbeat every 100 ms until there.
-fn take_off(gcs: &mut Gcs) {
+/// Arm, take off to 1 m, sending a heartbeat every 100 ms until there; returns the vehicle's
+/// simulated time seen just before the last heartbeat was sent, ms (at most the time the
+/// vehicle received it).
+fn take_off(gcs: &mut Gcs) -> u32 {
     gcs.arm_when_ready(Duration::from_secs(30)).unwrap();
     gcs.command_accepted(MavCmd::MAV_CMD_NAV_TAKEOFF, takeoff_params(f32::NAN))
         .unwrap();
-    let start = Instant::now();
+    let deadline = Instant::now() + Duration::from_secs(60);
     loop {
+        let sent_at_ms = gcs.telemetry().time_boot_ms.unwrap_or(0);
         gcs.heartbeat().unwrap();
         gcs.poll(Duration::from_millis(100)).unwrap();
         if gcs.telemetry().pos_ned_m.is_some_and(|p| p[2] < -0.9) {
-            return;
+            return sent_at_ms;
         }
-        assert!(start.elapsed() < Duration::from_secs(60), "no take-off");
+        assert!(Instant::now() < deadline, "no take-off");
     }
 }
 
@@ -78,7 +109,8 @@ fn take_off(gcs: &mut Gcs) {
 fn the_link_loss_timer_counts_simulated_seconds_and_lands_the_vehicle() {
     let dir = out_dir("failsafe-link");
     let mut o = options(2, &dir);
-    // At 4x, COM_DL_LOSS_T = 5 simulated seconds pass in 1.25 s of wall time.
+    // At 4x the GCS's heartbeats, 100 ms of wall time apart, are 0.4 s simulated apart:
+    // well inside COM_DL_LOSS_T = 5 simulated seconds.
     o.speed = Speed::Factor(4.0);
     let mut gcs = gcs_for(&mut o);
     let sitl = start(o);
@@ -86,20 +118,33 @@ fn the_link_loss_timer_counts_simulated_seconds_and_lands_the_vehicle() {
     let t = MavParamType::MAV_PARAM_TYPE_INT32;
     assert_eq!(gcs.param_set("COM_DL_LOSS_T", int(5), t).unwrap().int(), 5);
     assert_eq!(gcs.param_set("NAV_DLL_ACT", int(3), t).unwrap().int(), 3);
-    take_off(&mut gcs);
+    let last_heartbeat_ms = take_off(&mut gcs);
     // No more heartbeats.
-    let (after, worst) = wait_text(
+    let lost = wait_text(
         &mut gcs,
         "ground station lost: Land",
-        Duration::from_secs(20),
+        Duration::from_secs(60),
+    );
+    let (earliest_s, latest_s) = (
+        f64::from(lost.before_ms - last_heartbeat_ms) * 1e-3,
+        f64::from(lost.after_ms - last_heartbeat_ms) * 1e-3,
+    );
+    eprintln!(
+        "link loss reported between {earliest_s:.3} and {latest_s:.3} s (simulated) after the last heartbeat"
+    );
+    // The text cannot come before 5 s have passed on the vehicle's clock since the heartbeat
+    // arrived (no earlier than `last_heartbeat_ms`), nor much later: the newest time stamp
+    // before it trails it by one telemetry period (about 0.13 s simulated at 4x).
+    assert!(
+        latest_s >= 5.0,
+        "lost {latest_s} s (simulated) after the heartbeat"
     );
     assert!(
-        after > Duration::from_millis(900) && after < Duration::from_millis(3000),
-        "lost after {after:?} of wall time (5 s simulated at 4x is 1.25 s)"
+        earliest_s <= 5.6,
+        "lost {earliest_s} s (simulated) after the heartbeat, COM_DL_LOSS_T = 5"
     );
-    eprintln!("link loss reported {after:?} (wall) after the last heartbeat at 4x");
     // The heartbeat sent at once on the change, just before the text.
-    assert_eq!(worst, MavState::MAV_STATE_CRITICAL);
+    assert_eq!(lost.worst, MavState::MAV_STATE_CRITICAL);
     gcs.wait_until("the failsafe landing", Duration::from_secs(30), |t| {
         t.armed == Some(false)
     })
@@ -143,7 +188,9 @@ fn failure_injection_is_refused_until_enabled_and_a_lost_imu_stops_the_motors() 
     );
     // (The EMERGENCY heartbeat sent with the text may already have been read while waiting
     // for the COMMAND_ACK: the heartbeats after it are checked below.)
-    wait_text(&mut gcs, "IMU lost", Duration::from_secs(10));
+    if !gcs.status_texts().iter().any(|t| t.contains("IMU lost")) {
+        wait_text(&mut gcs, "IMU lost", Duration::from_secs(60));
+    }
     gcs.wait_until("motors off", Duration::from_secs(10), |t| {
         t.armed == Some(false)
     })

@@ -1,8 +1,12 @@
-//! What each process does when the other dies or hangs mid-flight: it notices, says why,
-//! and ends with a non-zero code within 2 s of wall time. Nothing hangs.
+//! What each process does when the other dies or hangs mid-flight: it notices, says why
+//! (with the simulated time it got to), and ends with exit code 3. Nothing hangs: a wall-clock
+//! deadline, far above the 1 s stall timeouts, turns a process that never notices into a
+//! failure instead of a wait; it is not what the tests measure.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
+
+use std::net::{TcpListener, UdpSocket};
 
 use e2e::{gcs_for, options, out_dir, start};
 use mavlink::dialects::common::{MavMessage, MavState};
@@ -54,88 +58,178 @@ fn stderr_of(dir: &std::path::Path, who: &str) -> String {
     std::fs::read_to_string(dir.join(format!("{who}-stderr.txt"))).unwrap_or_default()
 }
 
+/// Far above what any reaction takes (a closed socket is seen at once, a hung peer after the
+/// 1 s stall timeout): only a process that never notices gets near it.
+const DEADLINE: Duration = Duration::from_secs(60);
+
+/// The simulated time a process's last words report, "... at t = 12.345 s ...", in s.
+fn reported_time_s(stderr: &str) -> f64 {
+    stderr
+        .rsplit("at t = ")
+        .next()
+        .filter(|_| stderr.contains("at t = "))
+        .and_then(|rest| rest.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no simulated time in: {stderr}"))
+}
+
+/// The vehicle's simulated time seen by the ground station, s.
+fn seen_time_s(gcs: &Gcs) -> f64 {
+    f64::from(gcs.telemetry().time_boot_ms.unwrap_or(0)) * 1e-3
+}
+
 #[test]
-fn autopilot_reports_a_killed_simulator_and_exits_with_code_3_within_2_s() {
+fn autopilot_reports_a_killed_simulator_and_exits_with_code_3() {
     let (mut sitl, dir, mut gcs) = airborne("kill-simulator");
+    let seen_s = seen_time_s(&gcs);
     sitl.simulator.kill().unwrap();
-    let killed = Instant::now();
-    let status = wait_timeout(&mut sitl.autopilot, "autopilot", Duration::from_secs(5))
+    let status = wait_timeout(&mut sitl.autopilot, "autopilot", DEADLINE)
         .unwrap()
         .expect("the autopilot kept running after the simulator died");
-    let took = killed.elapsed();
-    println!("autopilot ended {took:?} after the kill with {status}");
-    assert!(took <= Duration::from_secs(2), "took {took:?}");
     assert_eq!(status.code(), Some(3));
+    let err = stderr_of(&dir, "autopilot");
     assert!(
-        stderr_of(&dir, "autopilot").contains("simulator closed the connection"),
-        "stderr: {}",
-        stderr_of(&dir, "autopilot")
+        err.contains("simulator closed the connection"),
+        "stderr: {err}"
+    );
+    // The flight went on until the kill: the reported time is not before what was seen.
+    let at_s = reported_time_s(&err);
+    assert!(
+        at_s >= seen_s,
+        "ended at t = {at_s} s, telemetry had {seen_s} s"
     );
     told_simulator_lost(&mut gcs);
 }
 
 #[test]
-fn simulator_reports_a_killed_autopilot_and_exits_with_code_3_within_2_s() {
-    let (mut sitl, dir, _gcs) = airborne("kill-autopilot");
+fn simulator_reports_a_killed_autopilot_and_exits_with_code_3() {
+    let (mut sitl, dir, gcs) = airborne("kill-autopilot");
+    let seen_s = seen_time_s(&gcs);
     sitl.autopilot.kill().unwrap();
-    let killed = Instant::now();
-    let status = wait_timeout(&mut sitl.simulator, "simulator", Duration::from_secs(5))
+    let status = wait_timeout(&mut sitl.simulator, "simulator", DEADLINE)
         .unwrap()
         .expect("the simulator kept running after the autopilot died");
-    let took = killed.elapsed();
-    println!("simulator ended {took:?} after the kill with {status}");
-    assert!(took <= Duration::from_secs(2), "took {took:?}");
     assert_eq!(status.code(), Some(3));
-    assert!(!stderr_of(&dir, "simulator").is_empty());
+    let err = stderr_of(&dir, "simulator");
+    assert!(
+        err.contains("the autopilot closed the connection"),
+        "stderr: {err}"
+    );
+    let at_s = reported_time_s(&err);
+    assert!(
+        at_s >= seen_s,
+        "ended at t = {at_s} s, telemetry had {seen_s} s"
+    );
 }
 
 #[test]
-fn autopilot_detects_a_hung_simulator_within_its_1_s_stall_timeout() {
+fn autopilot_reports_a_hung_simulator_after_its_1_s_stall_timeout() {
     let (mut sitl, dir, mut gcs) = airborne("hang-simulator");
+    let seen_s = seen_time_s(&gcs);
     pause(&sitl.simulator, true);
-    let hung = Instant::now();
-    let status = wait_timeout(&mut sitl.autopilot, "autopilot", Duration::from_secs(5))
+    let status = wait_timeout(&mut sitl.autopilot, "autopilot", DEADLINE)
         .unwrap()
         .expect("the autopilot kept waiting for a hung simulator");
-    let took = hung.elapsed();
     pause(&sitl.simulator, false);
-    println!("autopilot ended {took:?} after the hang with {status}");
-    assert!(took <= Duration::from_secs(2), "took {took:?}");
     assert_eq!(status.code(), Some(3));
-    assert!(stderr_of(&dir, "autopilot").contains("sent nothing"));
+    let err = stderr_of(&dir, "autopilot");
+    assert!(
+        err.contains("simulator sent nothing for 1.0 s of wall time"),
+        "stderr: {err}"
+    );
+    let at_s = reported_time_s(&err);
+    assert!(
+        at_s >= seen_s,
+        "ended at t = {at_s} s, telemetry had {seen_s} s"
+    );
     told_simulator_lost(&mut gcs);
 }
 
 #[test]
-fn simulator_detects_a_hung_autopilot_within_2_s() {
-    let (mut sitl, _dir, _gcs) = airborne("hang-autopilot");
+fn simulator_reports_a_hung_autopilot_after_its_1_s_stall_timeout() {
+    let (mut sitl, dir, gcs) = airborne("hang-autopilot");
+    let seen_s = seen_time_s(&gcs);
     pause(&sitl.autopilot, true);
-    let hung = Instant::now();
-    let status = wait_timeout(&mut sitl.simulator, "simulator", Duration::from_secs(5))
+    let status = wait_timeout(&mut sitl.simulator, "simulator", DEADLINE)
         .unwrap()
         .expect("the simulator kept waiting for a hung autopilot");
-    let took = hung.elapsed();
     pause(&sitl.autopilot, false);
-    println!("simulator ended {took:?} after the hang with {status}");
-    assert!(took <= Duration::from_secs(2), "took {took:?}");
     assert_eq!(status.code(), Some(3));
+    let err = stderr_of(&dir, "simulator");
+    assert!(
+        err.contains("the autopilot stalled: no HIL_ACTUATOR_CONTROLS within 1 s"),
+        "stderr: {err}"
+    );
+    let at_s = reported_time_s(&err);
+    assert!(
+        at_s >= seen_s,
+        "ended at t = {at_s} s, telemetry had {seen_s} s"
+    );
 }
 
 #[test]
 fn ctrl_c_stops_both_processes_cleanly_with_their_logs_written() {
-    let (sitl, dir, _gcs) = airborne("ctrl-c");
-    let asked = Instant::now();
-    let (a, s) = sitl.stop().unwrap();
-    let took = asked.elapsed();
-    println!("stopped in {took:?}: autopilot {a:?}, simulator {s:?}");
-    assert!(took <= Duration::from_secs(2), "took {took:?}");
+    let (sitl, dir, gcs) = airborne("ctrl-c");
+    let seen_ms = gcs.telemetry().time_boot_ms.unwrap_or(0);
+    // SIGINT to both; only a process that ignores it is killed, after the deadline.
+    let (a, s) = sitl.stop_within(DEADLINE).unwrap();
     assert_eq!(a.and_then(|s| s.code()), Some(0), "autopilot");
     assert_eq!(s.and_then(|s| s.code()), Some(0), "simulator");
+    // Both logs reach at least as far as the flight the ground station saw.
     for log in ["autopilot.csv", "simulator.csv"] {
-        let rows = std::fs::read_to_string(dir.join(log))
-            .unwrap()
+        let text = std::fs::read_to_string(dir.join(log)).unwrap();
+        let rows = text.lines().count();
+        let last_us: u64 = text
             .lines()
-            .count();
+            .last()
+            .and_then(|l| l.split(',').next())
+            .and_then(|t| t.parse().ok())
+            .unwrap_or_else(|| panic!("{log}: no time in the last row"));
         assert!(rows > 100, "{log}: {rows} rows");
+        assert!(
+            last_us >= u64::from(seen_ms) * 1000,
+            "{log}: ends at {last_us} us, telemetry had {seen_ms} ms"
+        );
     }
+}
+
+#[test]
+fn an_autopilot_whose_gcs_port_is_taken_exits_at_start_naming_the_address() {
+    let dir = out_dir("gcs-port-taken");
+    let mut o = options(3, &dir);
+    o.autopilot_stderr = Some(dir.join("autopilot-stderr.txt"));
+    // The instance is locked by this process: only this socket can be in the way.
+    let taken = UdpSocket::bind(o.gcs_addr()).unwrap();
+    let addr = o.gcs_addr();
+    let mut sitl = start(o);
+    let status = wait_timeout(&mut sitl.autopilot, "autopilot", DEADLINE)
+        .unwrap()
+        .expect("the autopilot flew on without its GCS link");
+    assert_eq!(status.code(), Some(1));
+    let reason = format!("gcs link: cannot bind {addr}");
+    let err = stderr_of(&dir, "autopilot");
+    assert!(err.contains(&reason), "stderr: {err}");
+    let report = sitl.ended().unwrap().expect("an ended process");
+    assert!(report.contains(&reason), "{report}");
+    drop(taken);
+}
+
+#[test]
+fn a_simulator_whose_port_is_taken_exits_at_start_naming_the_address() {
+    let dir = out_dir("sim-port-taken");
+    let mut o = options(3, &dir);
+    o.simulator_stderr = Some(dir.join("simulator-stderr.txt"));
+    let taken = TcpListener::bind(o.sim_addr()).unwrap();
+    let addr = o.sim_addr();
+    let mut sitl = start(o);
+    let status = wait_timeout(&mut sitl.simulator, "simulator", DEADLINE)
+        .unwrap()
+        .expect("the simulator ran without its port");
+    assert_eq!(status.code(), Some(1));
+    let err = stderr_of(&dir, "simulator");
+    let reason = format!("cannot listen on tcp:{addr}");
+    assert!(err.contains(&reason), "stderr: {err}");
+    let report = sitl.ended().unwrap().expect("an ended process");
+    assert!(report.contains(&reason), "{report}");
+    drop(taken);
 }

@@ -33,8 +33,18 @@ pub enum LaunchError {
         source: std::io::Error,
     },
     /// No free instance number was found.
-    #[error("no free instance number (TCP 4560+i, UDP 18570+i, 14580+i and 14540+i all taken)")]
+    #[error(
+        "no free instance number in 100..=139 (each locked by another process, or one of TCP 4560+i, UDP 18570+i, 14580+i and 14540+i taken)"
+    )]
     NoFreeInstance,
+    /// An instance's lock file could not be opened or locked.
+    #[error("instance lock {path}: {source}")]
+    Lock {
+        /// The lock file.
+        path: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
     /// Waiting on a process failed.
     #[error("waiting for {name}: {source}")]
     Wait {
@@ -69,24 +79,105 @@ pub fn binary(name: &str) -> Result<PathBuf, LaunchError> {
     })
 }
 
-/// An instance number whose ports (TCP 4560+i, UDP 18570+i) are free now. Each call in a
-/// process takes a new number (parallel tests in one process never share one), starting
-/// from a value derived from the process id so that parallel test processes rarely meet.
+/// The lock file of instance `i`: `<temp dir>/mambo-sitl/instance-<i>.lock`. Every picker
+/// of instances for tests (this launcher, `gcs-scripts/tests/conftest.py`) holds an
+/// exclusive `flock` on it while the instance is in use, so that no two processes ever start
+/// vehicles on one instance.
+pub fn instance_lock_path(instance: u16) -> PathBuf {
+    std::env::temp_dir()
+        .join("mambo-sitl")
+        .join(format!("instance-{instance}.lock"))
+}
+
+/// An exclusive lock on one instance number, released when dropped (or when the process
+/// ends, however it ends: the kernel drops `flock`s with the file).
+#[derive(Debug)]
+pub struct InstanceLock {
+    instance: u16,
+    #[cfg(unix)]
+    _file: nix::fcntl::Flock<std::fs::File>,
+}
+
+impl InstanceLock {
+    /// Lock `instance` without waiting: `Ok(None)` if another process holds it.
+    pub fn try_acquire(instance: u16) -> Result<Option<Self>, LaunchError> {
+        let path = instance_lock_path(instance);
+        let lock_err = |source| LaunchError::Lock {
+            path: path.display().to_string(),
+            source,
+        };
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).map_err(lock_err)?;
+        }
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .map_err(lock_err)?;
+        #[cfg(unix)]
+        {
+            use nix::fcntl::{Flock, FlockArg};
+            match Flock::lock(file, FlockArg::LockExclusiveNonblock) {
+                Ok(locked) => Ok(Some(Self {
+                    instance,
+                    _file: locked,
+                })),
+                Err((_, nix::errno::Errno::EWOULDBLOCK)) => Ok(None),
+                Err((_, errno)) => Err(lock_err(std::io::Error::from(errno))),
+            }
+        }
+        #[cfg(not(unix))]
+        {
+            drop(file);
+            Ok(Some(Self { instance }))
+        }
+    }
+
+    /// The locked instance number.
+    pub fn instance(&self) -> u16 {
+        self.instance
+    }
+}
+
+/// The instances this process picked with [`free_instance`]: locked until the process ends.
+static PICKED: std::sync::Mutex<Vec<InstanceLock>> = std::sync::Mutex::new(Vec::new());
+
+/// Whether nothing listens on instance `i`'s four ports now (TCP 4560+i, UDP 18570+i,
+/// 14580+i, 14540+i). Only asked while holding the instance's lock: it skips instances a
+/// program outside the lock scheme uses (a PX4 or a hand-started `sitl up`); such a program
+/// starting in between makes a binary's bind fail, loudly, at start.
+fn ports_free(i: u16) -> bool {
+    TcpListener::bind(("127.0.0.1", 4560 + i)).is_ok()
+        && UdpSocket::bind(("127.0.0.1", 18570 + i)).is_ok()
+        && UdpSocket::bind(("127.0.0.1", 14580 + i)).is_ok()
+        && UdpSocket::bind(("127.0.0.1", 14540 + i)).is_ok()
+}
+
+/// An instance number no other process uses: its lock ([`instance_lock_path`]) is taken and
+/// held until this process ends, and its ports are free. Each call in a process takes a new
+/// number, starting from a value derived from the process id so that parallel test processes
+/// rarely even try the same lock.
 pub fn free_instance() -> Result<u16, LaunchError> {
-    static CALLS: std::sync::atomic::AtomicU16 = std::sync::atomic::AtomicU16::new(0);
-    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let mut picked = PICKED
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let start = (std::process::id() % 1000) as u16;
+    let call = picked.len() as u16;
     // Instances 100..=139: the system id 1 + i stays clear of MAVSDK's own 245 and of the
     // ground stations' 255, and far from the instances people start by hand (0, 1, 2 …).
     // The API link binds 14580 + i and sends to 14540 + i, so instances 40 apart would
     // cross: a range 40 wide never holds two such.
     for k in 0..40u16 {
         let i = 100 + (start + call.wrapping_mul(13) + k * 7) % 40;
-        let tcp = TcpListener::bind(("127.0.0.1", 4560 + i));
-        let udp = UdpSocket::bind(("127.0.0.1", 18570 + i));
-        let api = UdpSocket::bind(("127.0.0.1", 14580 + i));
-        let api_remote = UdpSocket::bind(("127.0.0.1", 14540 + i));
-        if tcp.is_ok() && udp.is_ok() && api.is_ok() && api_remote.is_ok() {
+        if picked.iter().any(|l| l.instance == i) {
+            continue;
+        }
+        let Some(lock) = InstanceLock::try_acquire(i)? else {
+            continue;
+        };
+        if ports_free(i) {
+            picked.push(lock);
             return Ok(i);
         }
     }
@@ -292,6 +383,29 @@ impl Sitl {
         })
     }
 
+    /// If either process has ended by itself: which one, its exit status and the last line
+    /// of its stderr file (when [`SitlOptions`] gave one), e.g. the address a link could not
+    /// bind; None while both run.
+    pub fn ended(&mut self) -> Result<Option<String>, LaunchError> {
+        let files = [
+            ("autopilot", self.options.autopilot_stderr.clone()),
+            ("simulator", self.options.simulator_stderr.clone()),
+        ];
+        for ((name, file), child) in files
+            .into_iter()
+            .zip([&mut self.autopilot, &mut self.simulator])
+        {
+            if let Some(status) = try_wait(child, name)? {
+                let last_words = file
+                    .and_then(|f| std::fs::read_to_string(f).ok())
+                    .and_then(|t| t.lines().last().map(str::to_string))
+                    .unwrap_or_default();
+                return Ok(Some(format!("{name} ended ({status}): {last_words}")));
+            }
+        }
+        Ok(None)
+    }
+
     /// The options it was started with.
     pub fn options(&self) -> &SitlOptions {
         &self.options
@@ -316,10 +430,19 @@ impl Sitl {
 
     /// Stop gracefully, as Ctrl-C in a terminal does: SIGINT to both (each flushes its log,
     /// closes the link and exits 0), then kill whatever is left after 3 s.
-    pub fn stop(mut self) -> Result<(Option<ExitStatus>, Option<ExitStatus>), LaunchError> {
+    pub fn stop(self) -> Result<(Option<ExitStatus>, Option<ExitStatus>), LaunchError> {
+        self.stop_within(Duration::from_secs(3))
+    }
+
+    /// [`Sitl::stop`] with `grace` instead of 3 s before the kill (a test's generous
+    /// deadline: only a process that ignores SIGINT waits that long).
+    pub fn stop_within(
+        mut self,
+        grace: Duration,
+    ) -> Result<(Option<ExitStatus>, Option<ExitStatus>), LaunchError> {
         interrupt(&self.autopilot);
         interrupt(&self.simulator);
-        let r = self.wait_both(Duration::from_secs(3))?;
+        let r = self.wait_both(grace)?;
         self.kill_all();
         Ok(r)
     }
