@@ -515,14 +515,54 @@ fn the_default_toml_is_the_default_config_and_bad_keys_are_named() {
     assert!(err.to_string().contains("estimator.sonar_std_m"), "{err}");
 }
 
+/// What `docs/estimation.md` states for 20 flights at one flow noise: 3-D RMS quadratic
+/// mean, median, best and worst flight, flow-noise floor (m), and flights under 3 cm.
+struct StatedFigures {
+    flow_std: f64,
+    quadratic_mean_m: f64,
+    median_m: f64,
+    best_m: f64,
+    worst_m: f64,
+    floor_m: f64,
+    under_3cm: usize,
+}
+
 #[test]
-#[ignore = "prints the Monte Carlo figures of docs/estimation.md (about 2 s)"]
-fn monte_carlo_errors() {
+fn monte_carlo_over_20_flights_gives_the_figures_of_the_estimation_doc() {
+    let stated = [
+        StatedFigures {
+            flow_std: 0.05,
+            quadratic_mean_m: 0.0422,
+            median_m: 0.0348,
+            best_m: 0.0177,
+            worst_m: 0.0808,
+            floor_m: 0.0380,
+            under_3cm: 10,
+        },
+        StatedFigures {
+            flow_std: 0.02,
+            quadratic_mean_m: 0.0181,
+            median_m: 0.0131,
+            best_m: 0.0091,
+            worst_m: 0.0350,
+            floor_m: 0.0152,
+            under_3cm: 19,
+        },
+        StatedFigures {
+            flow_std: 0.01,
+            quadratic_mean_m: 0.0110,
+            median_m: 0.0090,
+            best_m: 0.0061,
+            worst_m: 0.0198,
+            floor_m: 0.0076,
+            under_3cm: 20,
+        },
+    ];
     let mut estimator_s = 0.0;
     let mut steps_run = 0usize;
-    for flow_std in [0.05, 0.02, 0.01] {
+    for doc in &stated {
         let noise = Noise {
-            flow_rate_std: flow_std,
+            flow_rate_std: doc.flow_std,
             ..Noise::default()
         };
         let mut full = Vec::new();
@@ -538,7 +578,7 @@ fn monte_carlo_errors() {
             full.push(rms(
                 window(&est, &steps, 0.0, END_S).map(|(e, s)| pos_error(e, &s.truth).norm())
             ));
-            floors.push(flow_floor_rms(&steps, flow_std));
+            floors.push(flow_floor_rms(&steps, doc.flow_std));
             z_hover.push(rms(window(&est, &steps, CLIMB_END_S, HOVER_END_S)
                 .map(|(e, s)| pos_error(e, &s.truth).z)));
             att.push(
@@ -550,17 +590,59 @@ fn monte_carlo_errors() {
         let mut sorted = full.clone();
         sorted.sort_by(f64::total_cmp);
         let under_3cm = full.iter().filter(|e| **e < 0.03).count();
-        println!(
-            "flow σ {flow_std} rad/s, 20 flights: 3-D RMS quadratic mean {:.1} mm, median {:.1} mm, best {:.1} mm, worst {:.1} mm, {under_3cm}/20 under 3 cm, flow floor {:.1} mm; hover altitude RMS {:.1} mm; worst attitude {:.2}°",
-            quadratic_mean(full.iter().copied()) * 1e3,
-            sorted[sorted.len() / 2] * 1e3,
-            sorted[0] * 1e3,
-            sorted[sorted.len() - 1] * 1e3,
-            quadratic_mean(floors.iter().copied()) * 1e3,
-            quadratic_mean(z_hover.iter().copied()) * 1e3,
-            att.iter().copied().fold(0.0, f64::max),
+        let quadratic = quadratic_mean(full.iter().copied());
+        let (median, best, worst) = (
+            sorted[sorted.len() / 2],
+            sorted[0],
+            sorted[sorted.len() - 1],
         );
+        let floor = quadratic_mean(floors.iter().copied());
+        let hover_z = quadratic_mean(z_hover.iter().copied());
+        let worst_att_deg = att.iter().copied().fold(0.0, f64::max);
+        println!(
+            "flow σ {} rad/s, 20 flights: 3-D RMS quadratic mean {:.1} mm, median {:.1} mm, best {:.1} mm, worst {:.1} mm, {under_3cm}/20 under 3 cm, flow floor {:.1} mm; hover altitude RMS {:.1} mm; worst attitude {:.2}°",
+            doc.flow_std,
+            quadratic * 1e3,
+            median * 1e3,
+            best * 1e3,
+            worst * 1e3,
+            floor * 1e3,
+            hover_z * 1e3,
+            worst_att_deg,
+        );
+        // The flights are seeded, so the figures repeat exactly; the margins (5 % on the
+        // errors, 1 % on the floor, which depends on the noise draws only, 2 flights on the
+        // count) let an estimator change that moves them a little pass, and catch one that
+        // makes the doc wrong.
+        for (what, got, want) in [
+            ("quadratic mean", quadratic, doc.quadratic_mean_m),
+            ("median", median, doc.median_m),
+            ("best", best, doc.best_m),
+            ("worst", worst, doc.worst_m),
+        ] {
+            assert!(
+                (got - want).abs() <= 0.05 * want,
+                "flow σ {}: {what} {got:.4} m, the doc says {want} m",
+                doc.flow_std
+            );
+        }
+        assert!(
+            (floor - doc.floor_m).abs() <= 0.01 * doc.floor_m,
+            "flow σ {}: floor {floor:.4} m, the doc says {} m",
+            doc.flow_std,
+            doc.floor_m
+        );
+        assert!(
+            under_3cm.abs_diff(doc.under_3cm) <= 2,
+            "flow σ {}: {under_3cm}/20 under 3 cm, the doc says {}",
+            doc.flow_std,
+            doc.under_3cm
+        );
+        // "Hover altitude RMS is 2.4 mm and the worst attitude error 0.79°".
+        assert!(hover_z < 0.003, "hover altitude RMS {hover_z} m");
+        assert!(worst_att_deg < 1.0, "worst attitude {worst_att_deg}°");
     }
+    // A cost figure, printed for the doc (wall time: never asserted).
     println!(
         "estimator: {:.1} µs per step",
         estimator_s / steps_run as f64 * 1e6
