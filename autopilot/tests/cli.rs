@@ -59,25 +59,16 @@ fn no_simulator_is_reported_after_the_connect_timeout() {
     // Port 1: nobody listens there (and, unlike a port of the ephemeral range, the
     // connecting socket can never be handed the same number and connect to itself).
     let port = 1;
-    let gcs_port = std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let api_port = std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
     let start = Instant::now();
     let (code, err) = run(&[
         "run",
         "--sim",
         &format!("tcp:127.0.0.1:{port}"),
+        // Port 0: the links bind whatever port the OS gives (nobody talks to them here).
         "--gcs-port",
-        &gcs_port.to_string(),
+        "0",
         "--api-port",
-        &api_port.to_string(),
+        "0",
         "--connect-timeout",
         "0.5",
     ]);
