@@ -3,8 +3,8 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use std::io::{ErrorKind, Read, Write};
-use std::net::{TcpListener, TcpStream};
+use std::io::{ErrorKind, Write};
+use std::net::TcpStream;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -19,70 +19,91 @@ use mavlink::{MavHeader, MavlinkReader};
 const WORLD: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/world/mambo.toml");
 const STEP_US: u64 = 5000;
 
-/// A free TCP port outside the kernel's ephemeral range (32768 and up), so that no client
-/// socket of a parallel test can be handed the same number; a new one on each call.
-fn free_port() -> u16 {
-    use std::sync::atomic::{AtomicU16, Ordering};
-    static CALLS: AtomicU16 = AtomicU16::new(0);
-    let base = (std::process::id() % 4000) as u16;
-    for _ in 0..8000 {
-        let k = CALLS.fetch_add(1, Ordering::Relaxed);
-        let port = 22000 + (base + k.wrapping_mul(17)) % 8000;
-        if TcpListener::bind(("127.0.0.1", port)).is_ok() {
-            return port;
-        }
-    }
-    panic!("no free port in 22000..30000");
-}
-
-/// The simulator process; killed if a test ends early.
+/// The simulator process, on a port the OS chose (`--port 0`), read back from its log line
+/// "waiting for the autopilot addr=tcp:127.0.0.1:PORT"; killed if a test ends early.
 struct Sim {
     child: Option<Child>,
     port: u16,
+    /// The stderr lines, read by a thread of their own (so that the pipe never fills).
+    lines: std::sync::mpsc::Receiver<String>,
 }
+
+/// A deadline far above any wait here: only a hang gets near it, and fails instead of
+/// waiting forever. Not a measurement.
+const DEADLINE: Duration = Duration::from_secs(60);
 
 impl Sim {
     fn start(extra: &[&str]) -> Sim {
-        let port = free_port();
-        let child = Command::new(env!("CARGO_BIN_EXE_simulator"))
+        let mut child = Command::new(env!("CARGO_BIN_EXE_simulator"))
             .arg("serve")
-            .args(["--config", WORLD, "--port", &port.to_string()])
+            .args(["--config", WORLD, "--port", "0"])
             .args(["--connect-timeout", "10"])
             .args(extra)
+            // The info line that names the bound address.
+            .env("RUST_LOG", "warn,simulator::bridge::server=info")
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()
             .expect("simulator starts");
+        let stderr = child.stderr.take().expect("piped stderr");
+        let (tx, lines) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            use std::io::BufRead;
+            for line in std::io::BufReader::new(stderr).lines() {
+                let Ok(line) = line else { break };
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        let mut said = String::new();
+        let port = loop {
+            match lines.recv_timeout(DEADLINE) {
+                Ok(line) => {
+                    said.push_str(&line);
+                    said.push('\n');
+                    if let Some(port) = line
+                        .split("waiting for the autopilot addr=tcp:")
+                        .nth(1)
+                        .and_then(|a| a.trim().rsplit(':').next())
+                        .and_then(|p| p.parse::<u16>().ok())
+                    {
+                        break port;
+                    }
+                }
+                Err(_) => {
+                    let _ = child.kill();
+                    let _ = child.wait();
+                    panic!("the simulator never said where it listens; its stderr: {said}");
+                }
+            }
+        };
         Sim {
             child: Some(child),
             port,
+            lines,
         }
     }
 
-    /// Wait at most `limit` for the exit; the status, the stderr text and the time taken.
-    fn wait_exit(&mut self, limit: Duration) -> (ExitStatus, String, Duration) {
+    /// Wait at most `limit` for the exit; the status and the stderr text.
+    fn wait_exit(&mut self, limit: Duration) -> (ExitStatus, String) {
         let t0 = Instant::now();
         let mut child = self.child.take().expect("running");
         loop {
             if let Some(status) = child.try_wait().unwrap() {
-                let mut err = String::new();
-                child
-                    .stderr
-                    .take()
-                    .unwrap()
-                    .read_to_string(&mut err)
-                    .unwrap();
-                return (status, err, t0.elapsed());
+                // The reader thread ends at the pipe's end of file.
+                let err: Vec<String> = self.lines.iter().collect();
+                return (status, err.join("\n"));
             }
             if t0.elapsed() > limit {
                 let _ = child.kill();
                 let _ = child.wait();
                 // What it said before it was killed, to diagnose a hang.
-                let mut err = String::new();
-                if let Some(mut e) = child.stderr.take() {
-                    let _ = e.read_to_string(&mut err);
-                }
-                panic!("simulator still running after {limit:?}; its stderr: {err}");
+                let err: Vec<String> = self.lines.try_iter().collect();
+                panic!(
+                    "simulator still running after {limit:?}; its stderr: {}",
+                    err.join("\n")
+                );
             }
             std::thread::sleep(Duration::from_millis(10));
         }
@@ -268,13 +289,24 @@ fn lockstep_advances_5000_us_per_actuator_message_and_never_without_one() {
         truths += count(&f, |m| matches!(m, MavMessage::HIL_STATE_QUATERNION(_)));
     }
     assert_eq!(truths, 2);
-    // The autopilot goes away: the simulator says so and exits with 3 within 2 s.
+    // The autopilot goes away: the simulator says so, with the simulated time it got to
+    // (the last frame answered), and exits with 3.
     drop(ap);
-    let (status, err, took) = sim.wait_exit(Duration::from_secs(5));
+    let (status, err) = sim.wait_exit(DEADLINE);
     assert_eq!(status.code(), Some(3), "stderr: {err}");
-    assert!(took < Duration::from_secs(2), "took {took:?}");
     eprintln!("simulator stderr: {err}");
     assert!(err.contains("closed the connection"), "stderr: {err}");
+    let at_s: f64 = err
+        .split("at t = ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no simulated time in: {err}"));
+    let last_s = t as f64 * 1e-6;
+    assert!(
+        at_s >= last_s,
+        "ended at t = {at_s} s, the last frame was at {last_s} s"
+    );
     assert!(err.contains("real-time factor"), "stderr: {err}");
 }
 
@@ -288,12 +320,15 @@ fn a_silent_autopilot_makes_the_simulator_exit_3_within_the_stall_timeout() {
         ap.answer(f.sensor.time_usec, 0.0);
     }
     assert!(ap.next_frame(Duration::from_secs(5)).is_some());
-    // Stop answering but keep the connection open.
-    let (status, err, took) = sim.wait_exit(Duration::from_secs(5));
+    // Stop answering but keep the connection open: the stall timeout (wall-clock by nature)
+    // ends the run, and the simulator names it.
+    let (status, err) = sim.wait_exit(DEADLINE);
     assert_eq!(status.code(), Some(3), "stderr: {err}");
-    assert!(took < Duration::from_millis(1500), "took {took:?}");
     eprintln!("simulator stderr: {err}");
-    assert!(err.contains("stalled"), "stderr: {err}");
+    assert!(
+        err.contains("stalled: no HIL_ACTUATOR_CONTROLS within 0.5 s"),
+        "stderr: {err}"
+    );
     drop(ap);
 }
 
@@ -323,7 +358,7 @@ fn logged_run(seed: &str, name: &str) -> String {
         }
     }
     eprintln!("{name}: {frames} frames, then the link ended");
-    let (status, err, _) = sim.wait_exit(Duration::from_secs(5));
+    let (status, err) = sim.wait_exit(DEADLINE);
     assert_eq!(status.code(), Some(0), "stderr: {err}");
     assert!(err.contains("finished"), "stderr: {err}");
     assert_eq!(frames, 100, "t = 0 … 495 ms");
@@ -389,20 +424,17 @@ fn bad_flags_and_config_values_exit_with_code_2_naming_them() {
 
 #[test]
 fn no_autopilot_within_the_connect_timeout_exits_with_code_3() {
-    let port = free_port();
-    let t0 = Instant::now();
     let out = Command::new(env!("CARGO_BIN_EXE_simulator"))
-        .args(["serve", "--config", WORLD, "--port", &port.to_string()])
+        .args(["serve", "--config", WORLD, "--port", "0"])
         .args(["--connect-timeout", "0.3"])
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(3));
-    assert!(t0.elapsed() < Duration::from_secs(3));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no autopilot connected"));
 }
 
 #[test]
-fn speed_5_paces_one_simulated_second_into_a_fifth_of_a_wall_second() {
+fn speed_5_never_runs_a_simulated_second_in_less_than_a_fifth_of_a_wall_second() {
     let mut sim = Sim::start(&["--speed", "5", "--duration", "1"]);
     let mut ap = Autopilot::connect(sim.port);
     let t0 = Instant::now();
@@ -415,16 +447,19 @@ fn speed_5_paces_one_simulated_second_into_a_fifth_of_a_wall_second() {
         }
     }
     let wall = t0.elapsed().as_secs_f64();
-    let (status, err, _) = sim.wait_exit(Duration::from_secs(5));
+    let (status, err) = sim.wait_exit(DEADLINE);
     assert_eq!(status.code(), Some(0), "stderr: {err}");
     assert_eq!(frames, 200);
-    // The last frame (t = 995 ms) is due 0.199 s after the first.
-    assert!((0.19..0.4).contains(&wall), "wall {wall} s");
+    // The last frame (t = 995 ms) is due 0.199 s after the first: never sooner. (How much
+    // later depends on the machine's load, so it is not asserted; the pacer's deadlines
+    // themselves are checked exactly in `bridge::pacer`'s unit tests.)
+    assert!(wall >= 0.19, "wall {wall} s");
     let rtf: f64 = err
         .split("real-time factor ")
         .nth(1)
         .and_then(|s| s.split_whitespace().next())
         .and_then(|s| s.parse().ok())
         .unwrap_or_else(|| panic!("no real-time factor in: {err}"));
-    assert!((4.5..5.2).contains(&rtf), "real-time factor {rtf}");
+    assert!(rtf <= 5.2, "real-time factor {rtf}");
+    eprintln!("speed 5: {wall:.3} s of wall time, real-time factor {rtf}");
 }

@@ -539,7 +539,9 @@ pub fn serve_on(
 /// Bind, then [`serve_on`].
 pub fn serve(world: World, options: &ServeOptions) -> Result<ServeReport, BridgeError> {
     let listener = bind(options)?;
-    tracing::info!(addr = %options.endpoint(), "waiting for the autopilot");
+    // The bound address: with port 0, the one the OS chose.
+    let addr = listener.endpoint().unwrap_or_else(|_| options.endpoint());
+    tracing::info!(%addr, "waiting for the autopilot");
     serve_on(&listener, world, options)
 }
 
