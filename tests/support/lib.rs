@@ -32,7 +32,10 @@ pub fn out_dir(test: &str) -> PathBuf {
     dir
 }
 
-/// Options for a pair at a free instance, `--speed max`, seed `seed`, logs in `dir`.
+/// Options for a pair at a free instance, `--speed max`, seed `seed`, logs in `dir`. The
+/// instance is locked for this test process ([`free_instance`]): parallel test processes, and
+/// the Python tests, never start a pair on it; a port that a program outside the lock holds
+/// makes the binary that needs it exit at start, naming the address.
 pub fn options(seed: u64, dir: &std::path::Path) -> SitlOptions {
     let mut o = SitlOptions::new(&config_dir());
     o.instance = free_instance().unwrap_or_else(|e| panic!("{e}"));
@@ -43,7 +46,8 @@ pub fn options(seed: u64, dir: &std::path::Path) -> SitlOptions {
     o
 }
 
-/// A ground station for `o`, with the autopilot told to send to it.
+/// A ground station for `o` on a port the OS chose (bound, and held, before the autopilot
+/// starts), with the autopilot told to send to it.
 pub fn gcs_for(o: &mut SitlOptions) -> Gcs {
     let gcs = Gcs::bind(0, o.gcs_addr()).unwrap_or_else(|e| panic!("{e}"));
     o.gcs_remote = Some(gcs.local_addr().unwrap_or_else(|e| panic!("{e}")));
