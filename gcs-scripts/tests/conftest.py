@@ -1,12 +1,19 @@
 """A `sitl up` per test: its own instance, its own GCS port, SIGINT at teardown (exit 0).
 
 $SITL_BIN is the sitl binary (tests/run-all.sh sets it; default target/release/sitl).
-Instances start at 40 + 10 * (pytest-xdist worker number) and skip any whose ports are taken
-(TCP 4560+I, UDP 18570+I, 14580+I, 14540+I).
+Instances start at 40 + 10 * (pytest-xdist worker number). An instance is only used under an
+exclusive flock on $TMPDIR/mambo-sitl/instance-I.lock, the lock the Rust launcher
+(`sitl::launcher::free_instance`) takes too, held until the test's sitl has stopped: no two
+test processes ever run on one instance. Under that lock, instances whose ports (TCP 4560+I,
+UDP 18570+I, 14580+I, 14540+I) a program outside the scheme holds are skipped; one that binds
+them later makes the binaries fail at start, naming the address. The ground station's port is
+GCS_PORT_BASE + I: covered by the same lock, and below the kernel's ephemeral range, so no
+socket bound to port 0 is ever given it.
 """
 
 from __future__ import annotations
 
+import fcntl
 import os
 import signal
 import socket
@@ -31,7 +38,31 @@ def sitl_bin() -> str:
     return os.environ.get("SITL_BIN", os.path.join(ROOT, "target", "release", "sitl"))
 
 
-def _free(kind: int, port: int) -> bool:
+# The ground-station port of instance I is GCS_PORT_BASE + I (24590 .. for the instances
+# used here): not one of PX4's (4560+I, 18570+I, 14580+I, 14540+I, 14550).
+GCS_PORT_BASE = 24550
+
+
+def _lock_path(i: int) -> str:
+    # As Rust's std::env::temp_dir(): $TMPDIR, else /tmp.
+    return os.path.join(os.environ.get("TMPDIR") or "/tmp", "mambo-sitl", f"instance-{i}.lock")
+
+
+def _try_lock(i: int):
+    """The open lock file of instance `i`, flocked; None if another process holds it."""
+    path = _lock_path(i)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    fh = open(path, "a")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        fh.close()
+        return None
+    return fh
+
+
+def _bindable(kind: int, port: int) -> bool:
+    """Nothing is bound to 127.0.0.1:`port` now (asked only under the instance's lock)."""
     s = socket.socket(socket.AF_INET, kind)
     try:
         s.bind(("127.0.0.1", port))
@@ -42,30 +73,51 @@ def _free(kind: int, port: int) -> bool:
         s.close()
 
 
-def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
+def _ports_free(i: int) -> bool:
+    return (_bindable(socket.SOCK_STREAM, 4560 + i) and _bindable(socket.SOCK_DGRAM, 18570 + i)
+            and _bindable(socket.SOCK_DGRAM, 14580 + i)
+            and _bindable(socket.SOCK_DGRAM, 14540 + i)
+            and _bindable(socket.SOCK_DGRAM, GCS_PORT_BASE + i))
+
+
+def _ephemeral_range() -> tuple[int, int]:
+    try:
+        with open("/proc/sys/net/ipv4/ip_local_port_range", encoding="ascii") as fh:
+            lo, hi = fh.read().split()
+            return int(lo), int(hi)
+    except (OSError, ValueError):
+        return 32768, 60999
+
+
+def gcs_port(instance: int) -> int:
+    """The ground station's UDP port for `instance` (held by its lock)."""
+    port = GCS_PORT_BASE + instance
+    lo, hi = _ephemeral_range()
+    if lo <= port <= hi:
+        raise RuntimeError(f"GCS port {port} lies in the ephemeral range {lo}-{hi}")
     return port
 
 
-def _instance_free(i: int) -> bool:
-    return (_free(socket.SOCK_STREAM, 4560 + i) and _free(socket.SOCK_DGRAM, 18570 + i)
-            and _free(socket.SOCK_DGRAM, 14580 + i) and _free(socket.SOCK_DGRAM, 14540 + i))
-
-
-def pick_instance(count: int = 1) -> int:
-    """The first of `count` consecutive instances whose ports are all free now."""
+def claim_instances(count: int = 1):
+    """The first of `count` consecutive instances locked for this process, and their locks
+    (close them to release). Each call moves on past the instances it tried."""
     if _next_instance[0] is None:
         worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
         _next_instance[0] = 40 + 10 * int(worker.lstrip("gw") or 0)
     for _ in range(200):
         i = _next_instance[0]
         _next_instance[0] += count
-        if all(_instance_free(i + j) for j in range(count)):
-            return i
-    raise RuntimeError(f"no {count} free consecutive sitl instances")
+        locks = []
+        for j in range(count):
+            fh = _try_lock(i + j)
+            if fh is None:
+                break
+            locks.append(fh)
+        if len(locks) == count and all(_ports_free(i + j) for j in range(count)):
+            return i, locks
+        for fh in locks:
+            fh.close()
+    raise RuntimeError(f"no {count} consecutive sitl instances free and unlocked")
 
 
 class Sitl:
@@ -76,10 +128,11 @@ class Sitl:
         if not os.path.exists(self.bin):
             pytest.fail(f"build the release binaries first: {self.bin} is missing")
         # With vehicles > 1: `sitl up --vehicles N`, instances self.instance .. + N - 1.
-        self.instance = pick_instance(vehicles)
+        # Held until stop(): the instances, their ports and the GCS port are this test's.
+        self.instance, self._locks = claim_instances(vehicles)
         if vehicles > 1:
             extra_args = ("--vehicles", str(vehicles), *extra_args)
-        self.gcs_port = free_udp_port()
+        self.gcs_port = gcs_port(self.instance)
         self.api_port = 14540 + self.instance
         self.gcs_url = f"udpin:127.0.0.1:{self.gcs_port}"
         self.api_url = f"udpin://127.0.0.1:{self.api_port}"
@@ -125,9 +178,16 @@ class Sitl:
                 os.killpg(self.proc.pid, signal.SIGKILL)
                 self.proc.wait(5)
                 self._log.close()
+                self._release()
                 pytest.fail(f"sitl did not stop within {timeout} s of SIGINT:\n{self.log()}")
         self._log.close()
+        self._release()
         return self.proc.returncode
+
+    def _release(self):
+        for fh in self._locks:
+            fh.close()
+        self._locks = []
 
 
 @pytest.fixture
