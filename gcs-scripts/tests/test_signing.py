@@ -31,6 +31,8 @@ REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
 # Signing timestamps: 10 us units since 2015-01-01 (pymavlink's setup_signing default).
 EPOCH_2015 = 1420070400
 LOG_FILTER = "warn,autopilot::link::gcs=debug"
+# A parameter no test changes, read (signed) to show that earlier frames were handled.
+MARKER_PARAM = "NAV_DLL_ACT"
 
 
 def _write_key(tmp_path, mode=0o600) -> str:
@@ -106,6 +108,32 @@ def _wait(mav, kind, pred=lambda m: True, timeout=5.0):
     return None
 
 
+def _until(mav, kind, pred, timeout=5.0):
+    """Every message from the vehicle up to and including the first `kind` that satisfies
+    `pred`: the vehicle handles one link's datagrams in order, so once the answer to a later
+    request is here, whatever it would have said to the earlier ones is here too. Fails after
+    `timeout` s of wall time without that answer (a deadline, not a measurement)."""
+    end = time.monotonic() + timeout
+    out = []
+    while (left := end - time.monotonic()) > 0:
+        m = mav.recv_match(blocking=True, timeout=min(left, 0.2))
+        if m is None or (m.get_type() != "BAD_DATA" and m.get_srcSystem() != mav.target_system):
+            continue
+        out.append(m)
+        if m.get_type() == kind and pred(m):
+            return out
+    pytest.fail(f"no {kind} answer within {timeout} s; seen {[m.get_type() for m in out]}")
+
+
+def _after_marker(mav):
+    """Everything the vehicle sent before it answered a signed read of MARKER_PARAM (sent
+    now, with the key on link id 2): the answers to every frame sent before it, if any."""
+    _sign(mav, KEY, link_id=2)
+    mav.mav.param_request_read_send(mav.target_system, 1, MARKER_PARAM.encode(), -1)
+    seen = _until(mav, "PARAM_VALUE", lambda m: m.param_id == MARKER_PARAM)
+    return seen[:-1]
+
+
 def _param_set(mav, name, value):
     """Send a PARAM_SET; return the datagram as sent (signed if signing is set up)."""
     msg = mav.mav.param_set_encode(mav.target_system, 1, name.encode(), value, REAL32)
@@ -149,9 +177,10 @@ def test_a_signed_client_is_served_and_every_reply_is_signed_with_the_key(signed
     signing = mav.mav.signing
     assert signing.goodsig_count > 20 and signing.badsig_count == 0
     # SETUP_SIGNING (signed, addressed to us) is ignored: the key stays the file's.
+    # (The read after it is handled after it: its answer, verified with the file's key,
+    # shows the key did not change.)
     now = int((time.time() - EPOCH_2015) * 100_000)
     mav.mav.setup_signing_send(mav.target_system, 1, list(WRONG_KEY), now)
-    time.sleep(0.5)
     assert _param_read(mav, "MIS_TAKEOFF_ALT") == pytest.approx(1.5)
     assert mav.mav.signing.badsig_count == 0
 
@@ -162,13 +191,12 @@ def test_an_unsigned_client_hears_heartbeats_but_is_not_served(signed_sitl):
     _param_set(mav, "MIS_TAKEOFF_ALT", 2.5)
     _request_version(mav)
     mav.mav.mission_count_send(mav.target_system, 1, 3, 0)
-    seen = _messages(mav, 2.5)
-    kinds = {m.get_type() for m in seen}
-    assert "HEARTBEAT" in kinds, kinds
+    # No answer to any of them came before the answer to a signed request sent after them.
+    assert _wait(mav, "HEARTBEAT", lambda m: m.type != mavlink.MAV_TYPE_GCS) is not None
+    kinds = {m.get_type() for m in _after_marker(mav)}
     assert not kinds & {"PARAM_VALUE", "COMMAND_ACK", "AUTOPILOT_VERSION", "MISSION_REQUEST",
                         "MISSION_REQUEST_INT", "MISSION_ACK"}, kinds
     # The refused PARAM_SET changed nothing (read back by a signed client).
-    _sign(mav, KEY, link_id=2)
     assert _param_read(mav, "MIS_TAKEOFF_ALT") == pytest.approx(1.0)
     # The drops were counted and logged (debug, rate-limited, by reason).
     end = time.monotonic() + 3.0
@@ -176,7 +204,7 @@ def test_an_unsigned_client_hears_heartbeats_but_is_not_served(signed_sitl):
         time.sleep(0.1)
     assert "signing: dropped frames" in signed_sitl.log()
     c = _final_counts(signed_sitl)
-    assert (c["unsigned"], c["rejected"], c["signed"]) == (4, 4, 1), c
+    assert (c["unsigned"], c["rejected"], c["signed"]) == (4, 4, 2), c
 
 
 def test_a_client_with_another_key_hears_heartbeats_but_is_not_served(signed_sitl):
@@ -187,15 +215,14 @@ def test_a_client_with_another_key_hears_heartbeats_but_is_not_served(signed_sit
     mav.mav.param_request_read_send(mav.target_system, 1, b"MIS_TAKEOFF_ALT", -1)
     _param_set(mav, "MIS_TAKEOFF_ALT", 2.5)
     _request_version(mav)
-    seen = _messages(mav, 2.5)
-    kinds = {m.get_type() for m in seen}
-    assert "HEARTBEAT" in kinds, kinds
-    assert not kinds & {"PARAM_VALUE", "COMMAND_ACK", "AUTOPILOT_VERSION"}, kinds
+    assert _wait(mav, "HEARTBEAT", lambda m: m.type != mavlink.MAV_TYPE_GCS) is not None
     assert mav.mav.signing.goodsig_count == 0 and mav.mav.signing.badsig_count > 0
-    _sign(mav, KEY, link_id=2)
+    # No answer to any of them came before the answer to a request signed with the key.
+    kinds = {m.get_type() for m in _after_marker(mav)}
+    assert not kinds & {"PARAM_VALUE", "COMMAND_ACK", "AUTOPILOT_VERSION"}, kinds
     assert _param_read(mav, "MIS_TAKEOFF_ALT") == pytest.approx(1.0)
     c = _final_counts(signed_sitl)
-    assert (c["bad_signature"], c["rejected"], c["signed"]) == (3, 3, 1), c
+    assert (c["bad_signature"], c["rejected"], c["signed"]) == (3, 3, 2), c
 
 
 def test_a_replayed_signed_frame_and_a_stale_new_stream_are_refused(signed_sitl):
@@ -221,13 +248,20 @@ def test_a_replayed_signed_frame_and_a_stale_new_stream_are_refused(signed_sitl)
     mav.mav.command_long_send(mav.target_system, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0,
                               0, 0, 0, 0, 0, 0, 0)
     assert _wait(mav, "HEARTBEAT", lambda m: m.type != mavlink.MAV_TYPE_GCS and not _armed(m))
-    # Past the service's 3 s duplicate window: without signing this arm would run again.
-    time.sleep(3.5)
+    # Replayed: without signing the service would act on it again, or (inside its 3 s
+    # duplicate window) send its ACK again; signing drops it before the service (counted as
+    # a replay below). A fresh signed command sent after it is answered, and nothing for the
+    # arm came before that answer; the next heartbeat is disarmed.
     mav.write(arm)
-    seen = _messages(mav, 2.5)
-    hbs = [m for m in seen if m.get_type() == "HEARTBEAT"]
-    assert hbs and not any(_armed(h) for h in hbs), "the replayed arm armed the vehicle"
-    assert not [m for m in seen if m.get_type() == "COMMAND_ACK"], seen
+    _request_version(mav)
+    seen = _until(mav, "COMMAND_ACK", lambda m: m.command == mavlink.MAV_CMD_REQUEST_MESSAGE)
+    acks = [m for m in seen if m.get_type() == "COMMAND_ACK"
+            and m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM]
+    assert not acks, acks
+    assert not any(_armed(m) for m in seen if m.get_type() == "HEARTBEAT"
+                   and m.type != mavlink.MAV_TYPE_GCS), "the replayed arm armed the vehicle"
+    hb = _wait(mav, "HEARTBEAT", lambda m: m.type != mavlink.MAV_TYPE_GCS)
+    assert hb is not None and not _armed(hb), "the replayed arm armed the vehicle"
 
     # A parameter set, changed again, then the first one replayed (on both links).
     first = _param_set(mav, "MIS_TAKEOFF_ALT", 2.0)
@@ -240,8 +274,11 @@ def test_a_replayed_signed_frame_and_a_stale_new_stream_are_refused(signed_sitl)
         api.sendto(first, ("127.0.0.1", 14580 + signed_sitl.instance))
     finally:
         api.close()
-    replies = [m for m in _messages(mav, 1.5) if m.get_type() == "PARAM_VALUE"]
+    # The API link answers its own peer (closed here); on this link, nothing came before the
+    # answer to a signed request sent after the replay, and the value stayed.
+    replies = [m for m in _after_marker(mav) if m.get_type() == "PARAM_VALUE"]
     assert not replies, replies
+    _sign(mav, KEY, link_id=1)
     assert _param_read(mav, "MIS_TAKEOFF_ALT") == pytest.approx(1.5)
 
     # A new stream (link id 9) whose timestamps start two minutes ago: refused.
@@ -328,10 +365,8 @@ def test_a_bad_key_file_stops_sitl_up_with_its_name_and_a_readable_one_is_warned
     # The autopilot alone: a key file others can read is used, with a warning. No simulator
     # answers, so it gives up after the connect timeout (exit 3).
     autopilot = os.path.join(os.path.dirname(sitl_bin()), "autopilot")
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        dead = s.getsockname()[1]
-    r = subprocess.run([autopilot, "run", "--sim", f"tcp:127.0.0.1:{dead}",
+    # Port 1: nobody listens there, and no socket is ever handed it as an ephemeral port.
+    r = subprocess.run([autopilot, "run", "--sim", "tcp:127.0.0.1:1",
                         "--connect-timeout", "0.5", "--gcs-port", "0", "--api-port", "0",
                         "--gcs-remote", "127.0.0.1:9", "--api-remote", "127.0.0.1:9",
                         "--signing-key", _write_key(tmp_path, 0o644)],
