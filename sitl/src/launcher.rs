@@ -89,19 +89,20 @@ pub fn instance_lock_path(instance: u16) -> PathBuf {
         .join(format!("instance-{instance}.lock"))
 }
 
-/// An exclusive lock on one instance number, released when dropped (or when the process
-/// ends, however it ends: the kernel drops `flock`s with the file).
+/// An exclusive `flock` on a file, released when dropped (or when the process ends,
+/// however it ends: the kernel drops it with the file).
 #[derive(Debug)]
-pub struct InstanceLock {
-    instance: u16,
+pub struct FileLock {
     #[cfg(unix)]
     _file: nix::fcntl::Flock<std::fs::File>,
+    #[cfg(not(unix))]
+    _file: std::fs::File,
 }
 
-impl InstanceLock {
-    /// Lock `instance` without waiting: `Ok(None)` if another process holds it.
-    pub fn try_acquire(instance: u16) -> Result<Option<Self>, LaunchError> {
-        let path = instance_lock_path(instance);
+impl FileLock {
+    /// Lock `path` (created, with its folder, if missing) without waiting: `Ok(None)` if
+    /// another open file holds it.
+    pub fn try_acquire(path: &Path) -> Result<Option<Self>, LaunchError> {
         let lock_err = |source| LaunchError::Lock {
             path: path.display().to_string(),
             source,
@@ -113,25 +114,40 @@ impl InstanceLock {
             .create(true)
             .truncate(false)
             .write(true)
-            .open(&path)
+            .open(path)
             .map_err(lock_err)?;
         #[cfg(unix)]
         {
             use nix::fcntl::{Flock, FlockArg};
             match Flock::lock(file, FlockArg::LockExclusiveNonblock) {
-                Ok(locked) => Ok(Some(Self {
-                    instance,
-                    _file: locked,
-                })),
+                Ok(locked) => Ok(Some(Self { _file: locked })),
                 Err((_, nix::errno::Errno::EWOULDBLOCK)) => Ok(None),
                 Err((_, errno)) => Err(lock_err(std::io::Error::from(errno))),
             }
         }
         #[cfg(not(unix))]
         {
-            drop(file);
-            Ok(Some(Self { instance }))
+            Ok(Some(Self { _file: file }))
         }
+    }
+}
+
+/// An exclusive lock on one instance number ([`instance_lock_path`]), released when dropped.
+#[derive(Debug)]
+pub struct InstanceLock {
+    instance: u16,
+    _lock: FileLock,
+}
+
+impl InstanceLock {
+    /// Lock `instance` without waiting: `Ok(None)` if another process holds it.
+    pub fn try_acquire(instance: u16) -> Result<Option<Self>, LaunchError> {
+        Ok(
+            FileLock::try_acquire(&instance_lock_path(instance))?.map(|lock| Self {
+                instance,
+                _lock: lock,
+            }),
+        )
     }
 
     /// The locked instance number.

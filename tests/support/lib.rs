@@ -10,7 +10,7 @@
 use std::path::PathBuf;
 
 use sitl::gcs::Gcs;
-use sitl::launcher::{Sitl, SitlOptions, Speed, free_instance};
+use sitl::launcher::{FileLock, Sitl, SitlOptions, Speed, free_instance};
 
 /// The repository's `config/` folder.
 pub fn config_dir() -> PathBuf {
@@ -19,13 +19,38 @@ pub fn config_dir() -> PathBuf {
         .join("config")
 }
 
-/// An empty folder for one test's files.
+/// An empty folder for one test's files: `target/e2e/<test>`, or, while another test
+/// process (a parallel `cargo test`) holds that one, `target/e2e/<test>-<pid>`. The folder is
+/// locked (`<folder>.lock`) until this process ends.
 pub fn out_dir(test: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("..")
-        .join("target")
-        .join("e2e")
-        .join(test);
+    type Held = Vec<(String, PathBuf, FileLock)>;
+    static HELD: std::sync::Mutex<Held> = std::sync::Mutex::new(Vec::new());
+    let mut held = HELD
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let dir = match held.iter().find(|(t, _, _)| t == test) {
+        // Asked again by this process: the same folder, emptied again.
+        Some((_, dir, _)) => dir.clone(),
+        None => {
+            let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+                .join("..")
+                .join("target")
+                .join("e2e");
+            let lock = |d: &std::path::Path| {
+                FileLock::try_acquire(&d.with_extension("lock")).unwrap_or_else(|e| panic!("{e}"))
+            };
+            let mut dir = root.join(test);
+            let l = match lock(&dir) {
+                Some(l) => l,
+                None => {
+                    dir = root.join(format!("{test}-{}", std::process::id()));
+                    lock(&dir).unwrap_or_else(|| panic!("{} is locked", dir.display()))
+                }
+            };
+            held.push((test.to_string(), dir.clone(), l));
+            dir
+        }
+    };
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir)
         .unwrap_or_else(|e| panic!("cannot create {}: {e}", dir.display()));
