@@ -540,3 +540,33 @@ pub fn interrupt(child: &Child) {
         let _ = child;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+
+    #[test]
+    fn a_locked_instance_is_refused_to_a_second_holder_until_the_first_lets_go() {
+        // Far above any instance a picker uses, and one per process (parallel runs of this test).
+        let i = 60_000 + (std::process::id() % 5000) as u16;
+        let first = InstanceLock::try_acquire(i).unwrap().expect("a free lock");
+        assert_eq!(first.instance(), i);
+        // Another open file of the same lock (as another process would open it) is refused.
+        assert!(InstanceLock::try_acquire(i).unwrap().is_none());
+        drop(first);
+        assert!(InstanceLock::try_acquire(i).unwrap().is_some());
+    }
+
+    #[test]
+    fn picked_instances_are_distinct_locked_and_in_100_to_139() {
+        let a = free_instance().unwrap();
+        let b = free_instance().unwrap();
+        assert_ne!(a, b);
+        for i in [a, b] {
+            assert!((100..=139).contains(&i), "{i}");
+            // Held by this process until it ends: nobody else can take it.
+            assert!(InstanceLock::try_acquire(i).unwrap().is_none(), "{i}");
+        }
+    }
+}
