@@ -7,6 +7,7 @@
 use std::time::Duration;
 
 use std::net::{TcpListener, UdpSocket};
+use std::path::Path;
 
 use e2e::{gcs_for, options, out_dir, start};
 use mavlink::dialects::common::{MavMessage, MavState};
@@ -78,26 +79,40 @@ fn seen_time_s(gcs: &Gcs) -> f64 {
     f64::from(gcs.telemetry().time_boot_ms.unwrap_or(0)) * 1e-3
 }
 
-#[test]
-fn autopilot_reports_a_killed_simulator_and_exits_with_code_3() {
-    let (mut sitl, dir, mut gcs) = airborne("kill-simulator");
-    let seen_s = seen_time_s(&gcs);
-    sitl.simulator.kill().unwrap();
-    let status = wait_timeout(&mut sitl.autopilot, "autopilot", DEADLINE)
+/// The process left to notice its peer's failure.
+#[derive(Debug, Clone, Copy)]
+enum Survivor {
+    Autopilot,
+    Simulator,
+}
+
+/// The survivor ends by itself with exit code 3, its last words name `cause`, and the
+/// simulated time they report is not before `seen_s` (the flight went on until the failure).
+fn ends_with_code_3(sitl: &mut Sitl, dir: &Path, survivor: Survivor, cause: &str, seen_s: f64) {
+    let (child, name) = match survivor {
+        Survivor::Autopilot => (&mut sitl.autopilot, "autopilot"),
+        Survivor::Simulator => (&mut sitl.simulator, "simulator"),
+    };
+    let status = wait_timeout(child, name, DEADLINE)
         .unwrap()
-        .expect("the autopilot kept running after the simulator died");
-    assert_eq!(status.code(), Some(3));
-    let err = stderr_of(&dir, "autopilot");
-    assert!(
-        err.contains("simulator closed the connection"),
-        "stderr: {err}"
-    );
-    // The flight went on until the kill: the reported time is not before what was seen.
+        .unwrap_or_else(|| panic!("the {name} kept running after its peer failed"));
+    assert_eq!(status.code(), Some(3), "{name}: {status}");
+    let err = stderr_of(dir, name);
+    assert!(err.contains(cause), "stderr: {err}");
     let at_s = reported_time_s(&err);
     assert!(
         at_s >= seen_s,
         "ended at t = {at_s} s, telemetry had {seen_s} s"
     );
+}
+
+#[test]
+fn autopilot_reports_a_killed_simulator_and_exits_with_code_3() {
+    let (mut sitl, dir, mut gcs) = airborne("kill-simulator");
+    let seen_s = seen_time_s(&gcs);
+    sitl.simulator.kill().unwrap();
+    let cause = "simulator closed the connection";
+    ends_with_code_3(&mut sitl, &dir, Survivor::Autopilot, cause, seen_s);
     told_simulator_lost(&mut gcs);
 }
 
@@ -106,20 +121,8 @@ fn simulator_reports_a_killed_autopilot_and_exits_with_code_3() {
     let (mut sitl, dir, gcs) = airborne("kill-autopilot");
     let seen_s = seen_time_s(&gcs);
     sitl.autopilot.kill().unwrap();
-    let status = wait_timeout(&mut sitl.simulator, "simulator", DEADLINE)
-        .unwrap()
-        .expect("the simulator kept running after the autopilot died");
-    assert_eq!(status.code(), Some(3));
-    let err = stderr_of(&dir, "simulator");
-    assert!(
-        err.contains("the autopilot closed the connection"),
-        "stderr: {err}"
-    );
-    let at_s = reported_time_s(&err);
-    assert!(
-        at_s >= seen_s,
-        "ended at t = {at_s} s, telemetry had {seen_s} s"
-    );
+    let cause = "the autopilot closed the connection";
+    ends_with_code_3(&mut sitl, &dir, Survivor::Simulator, cause, seen_s);
 }
 
 #[test]
@@ -127,21 +130,9 @@ fn autopilot_reports_a_hung_simulator_after_its_1_s_stall_timeout() {
     let (mut sitl, dir, mut gcs) = airborne("hang-simulator");
     let seen_s = seen_time_s(&gcs);
     pause(&sitl.simulator, true);
-    let status = wait_timeout(&mut sitl.autopilot, "autopilot", DEADLINE)
-        .unwrap()
-        .expect("the autopilot kept waiting for a hung simulator");
+    let cause = "simulator sent nothing for 1.0 s of wall time";
+    ends_with_code_3(&mut sitl, &dir, Survivor::Autopilot, cause, seen_s);
     pause(&sitl.simulator, false);
-    assert_eq!(status.code(), Some(3));
-    let err = stderr_of(&dir, "autopilot");
-    assert!(
-        err.contains("simulator sent nothing for 1.0 s of wall time"),
-        "stderr: {err}"
-    );
-    let at_s = reported_time_s(&err);
-    assert!(
-        at_s >= seen_s,
-        "ended at t = {at_s} s, telemetry had {seen_s} s"
-    );
     told_simulator_lost(&mut gcs);
 }
 
@@ -150,21 +141,9 @@ fn simulator_reports_a_hung_autopilot_after_its_1_s_stall_timeout() {
     let (mut sitl, dir, gcs) = airborne("hang-autopilot");
     let seen_s = seen_time_s(&gcs);
     pause(&sitl.autopilot, true);
-    let status = wait_timeout(&mut sitl.simulator, "simulator", DEADLINE)
-        .unwrap()
-        .expect("the simulator kept waiting for a hung autopilot");
+    let cause = "the autopilot stalled: no HIL_ACTUATOR_CONTROLS within 1 s";
+    ends_with_code_3(&mut sitl, &dir, Survivor::Simulator, cause, seen_s);
     pause(&sitl.autopilot, false);
-    assert_eq!(status.code(), Some(3));
-    let err = stderr_of(&dir, "simulator");
-    assert!(
-        err.contains("the autopilot stalled: no HIL_ACTUATOR_CONTROLS within 1 s"),
-        "stderr: {err}"
-    );
-    let at_s = reported_time_s(&err);
-    assert!(
-        at_s >= seen_s,
-        "ended at t = {at_s} s, telemetry had {seen_s} s"
-    );
 }
 
 #[test]
