@@ -10,7 +10,7 @@
 use std::path::PathBuf;
 
 use sitl::gcs::Gcs;
-use sitl::launcher::{Sitl, SitlOptions, Speed, free_instance};
+use sitl::launcher::{FileLock, Sitl, SitlOptions, Speed, free_instance};
 
 /// The repository's `config/` folder.
 pub fn config_dir() -> PathBuf {
@@ -19,20 +19,48 @@ pub fn config_dir() -> PathBuf {
         .join("config")
 }
 
-/// An empty folder for one test's files.
+/// An empty folder for one test's files: `target/e2e/<test>`, or, while another test
+/// process (a parallel `cargo test`) holds that one, `target/e2e/<test>-<pid>`. The folder is
+/// locked (`<folder>.lock`) until this process ends.
 pub fn out_dir(test: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("..")
-        .join("target")
-        .join("e2e")
-        .join(test);
+    type Held = Vec<(String, PathBuf, FileLock)>;
+    static HELD: std::sync::Mutex<Held> = std::sync::Mutex::new(Vec::new());
+    let mut held = HELD
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let dir = match held.iter().find(|(t, _, _)| t == test) {
+        // Asked again by this process: the same folder, emptied again.
+        Some((_, dir, _)) => dir.clone(),
+        None => {
+            let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+                .join("..")
+                .join("target")
+                .join("e2e");
+            let lock = |d: &std::path::Path| {
+                FileLock::try_acquire(&d.with_extension("lock")).unwrap_or_else(|e| panic!("{e}"))
+            };
+            let mut dir = root.join(test);
+            let l = match lock(&dir) {
+                Some(l) => l,
+                None => {
+                    dir = root.join(format!("{test}-{}", std::process::id()));
+                    lock(&dir).unwrap_or_else(|| panic!("{} is locked", dir.display()))
+                }
+            };
+            held.push((test.to_string(), dir.clone(), l));
+            dir
+        }
+    };
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir)
         .unwrap_or_else(|e| panic!("cannot create {}: {e}", dir.display()));
     dir
 }
 
-/// Options for a pair at a free instance, `--speed max`, seed `seed`, logs in `dir`.
+/// Options for a pair at a free instance, `--speed max`, seed `seed`, logs in `dir`. The
+/// instance is locked for this test process ([`free_instance`]): parallel test processes, and
+/// the Python tests, never start a pair on it; a port that a program outside the lock holds
+/// makes the binary that needs it exit at start, naming the address.
 pub fn options(seed: u64, dir: &std::path::Path) -> SitlOptions {
     let mut o = SitlOptions::new(&config_dir());
     o.instance = free_instance().unwrap_or_else(|e| panic!("{e}"));
@@ -43,7 +71,8 @@ pub fn options(seed: u64, dir: &std::path::Path) -> SitlOptions {
     o
 }
 
-/// A ground station for `o`, with the autopilot told to send to it.
+/// A ground station for `o` on a port the OS chose (bound, and held, before the autopilot
+/// starts), with the autopilot told to send to it.
 pub fn gcs_for(o: &mut SitlOptions) -> Gcs {
     let gcs = Gcs::bind(0, o.gcs_addr()).unwrap_or_else(|e| panic!("{e}"));
     o.gcs_remote = Some(gcs.local_addr().unwrap_or_else(|e| panic!("{e}")));
