@@ -17,15 +17,12 @@ The function fly(master, items, timeout) is importable; it returns what it saw.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from mambo_gcs import mission as um
+from mambo_gcs.pymavlink_link import LinkError, connect, mavlink
 
-import upload_mission as um  # noqa: E402
-
-mavlink = um.mavlink
 MISSION_STATE_COMPLETE = 5
 
 
@@ -82,9 +79,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     try:
         items = um.load_mission(args.file)
-        master = um.connect(args.connect, min(args.timeout, 30.0))
-        fly(master, items, args.timeout)
-    except (OSError, ValueError, um.MissionError) as e:
+        with connect(args.connect, min(args.timeout, 30.0)) as master:
+            fly(master, items, args.timeout)
+    except (OSError, ValueError, LinkError, um.MissionError) as e:
         print(f"fly_mission: {e}", file=sys.stderr)
         return 1
     return 0

@@ -21,45 +21,26 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from mavsdk.plugins.action import Action
+from mavsdk.plugins.mission_raw import MissionItem, MissionRaw
+from mavsdk.plugins.telemetry import Telemetry
 
-from mavsdk.plugins.action import Action  # noqa: E402
-from mavsdk.plugins.mission_raw import MissionItem, MissionRaw  # noqa: E402
-from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
+from mambo_gcs import mavsdk_link
+from mambo_gcs.paper_flights import (ALT_M, ORBIT_CENTRE_NE_M, ORBIT_RADIUS_M,
+                                     mission_raw_orbit)
 
-import mavsdk_link  # noqa: E402
-from geo import ned_to_global  # noqa: E402
-
-NAV_LOITER_TURNS, NAV_LAND, NAV_TAKEOFF = 18, 21, 22
-FRAME_GLOBAL_RELATIVE_ALT_INT = 6
-NAN = float("nan")
-CENTRE_NORTH_M = 0.5
-RADIUS_M = 0.5
-ALT_M = 1.0
-
-
-def _item(seq, command, north, east, z, p1=0.0, p2=0.0, p3=0.0, p4=NAN):
-    lat, lon = ned_to_global(north, east)
-    return MissionItem(seq=seq, frame=FRAME_GLOBAL_RELATIVE_ALT_INT, command=command,
-                       current=1 if seq == 0 else 0, autocontinue=1, param1=p1, param2=p2,
-                       param3=p3, param4=p4, x=int(round(lat * 1e7)), y=int(round(lon * 1e7)),
-                       z=z, mission_type=0)
+CENTRE_NORTH_M = ORBIT_CENTRE_NE_M[0]
+RADIUS_M = ORBIT_RADIUS_M
 
 
 def orbit_items(turns: float = 6, radius: float = RADIUS_M, alt: float = ALT_M,
-                centre: tuple[float, float] = (CENTRE_NORTH_M, 0.0)):
+                centre: tuple[float, float] = ORBIT_CENTRE_NE_M) -> list[MissionItem]:
     """TAKEOFF, LOITER_TURNS (p1 turns, p3 +radius = clockwise, -radius = anticlockwise)
     about `centre` (north, east metres from home), LAND at home."""
-    north, east = centre
-    return [
-        _item(0, NAV_TAKEOFF, 0.0, 0.0, alt),
-        _item(1, NAV_LOITER_TURNS, north, east, alt, p1=float(turns), p3=radius, p4=0.0),
-        _item(2, NAV_LAND, 0.0, 0.0, 0.0),
-    ]
+    return [MissionItem(**fields) for fields in mission_raw_orbit(turns, radius, alt, centre)]
 
 
 def fly(system, items, timeout: float = 600.0, log=print) -> dict:
@@ -116,17 +97,16 @@ def main(argv=None) -> int:
     if not args.verbose:
         mavsdk_link.quiet_mavsdk_logs()
     try:
-        mavsdk, system = mavsdk_link.connect(args.connect, min(args.timeout, 30.0))
+        connection = mavsdk_link.connect(args.connect, min(args.timeout, 30.0))
     except mavsdk_link.FlightError as e:
         print(f"fly_orbit: {e}", file=sys.stderr)
         return 1
     try:
-        fly(system, orbit_items(args.turns), args.timeout)
+        with connection as system:
+            fly(system, orbit_items(args.turns), args.timeout)
     except Exception as e:  # MissionRawError, ActionError, FlightError
         print(f"fly_orbit: {type(e).__name__}: {e}", file=sys.stderr)
         return 1
-    finally:
-        mavsdk.destroy()
     return 0
 
 

@@ -22,38 +22,23 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from mavsdk.plugins.action import Action
+from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan
+from mavsdk.plugins.telemetry import Telemetry
 
-from mavsdk.plugins.action import Action  # noqa: E402
-from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan  # noqa: E402
-from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
-
-import mavsdk_link  # noqa: E402
-from geo import ned_to_global  # noqa: E402
-
-NAN = float("nan")
-
-
-def square_ne(side: float = 1.5) -> list[tuple[float, float]]:
-    return [(0.0, 0.0), (side, 0.0), (side, side), (0.0, side), (0.0, 0.0)]
+from mambo_gcs import mavsdk_link
+from mambo_gcs.paper_flights import square_mission_fields
 
 
 def square_plan(side: float = 1.5, alt: float = 1.0, accept: float = 0.2) -> MissionPlan:
     """The square as a MAVSDK MissionPlan (5 NAV_WAYPOINTs in GLOBAL_RELATIVE_ALT)."""
-    items = []
-    for north, east in square_ne(side):
-        lat, lon = ned_to_global(north, east)
-        items.append(MissionItem(
-            latitude_deg=lat, longitude_deg=lon, relative_altitude_m=alt, speed_m_s=NAN,
-            is_fly_through=False, gimbal_pitch_deg=NAN, gimbal_yaw_deg=NAN,
-            camera_action=MissionItem.CameraAction.NONE, loiter_time_s=NAN,
-            camera_photo_interval_s=NAN, acceptance_radius_m=accept, yaw_deg=NAN,
-            camera_photo_distance_m=NAN, vehicle_action=MissionItem.VehicleAction.NONE))
-    return MissionPlan(items)
+    return MissionPlan([
+        MissionItem(**fields, camera_action=MissionItem.CameraAction.NONE,
+                    vehicle_action=MissionItem.VehicleAction.NONE)
+        for fields in square_mission_fields(side, alt, accept)])
 
 
 def fly(system, plan: MissionPlan, timeout: float = 300.0, log=print) -> dict:
@@ -122,17 +107,16 @@ def main(argv=None) -> int:
     if not args.verbose:
         mavsdk_link.quiet_mavsdk_logs()
     try:
-        mavsdk, system = mavsdk_link.connect(args.connect, min(args.timeout, 30.0))
+        connection = mavsdk_link.connect(args.connect, min(args.timeout, 30.0))
     except mavsdk_link.FlightError as e:
         print(f"fly_square: {e}", file=sys.stderr)
         return 1
     try:
-        fly(system, square_plan(args.side, args.alt), args.timeout)
+        with connection as system:
+            fly(system, square_plan(args.side, args.alt), args.timeout)
     except Exception as e:  # MissionError, ActionError, FlightError
         print(f"fly_square: {type(e).__name__}: {e}", file=sys.stderr)
         return 1
-    finally:
-        mavsdk.destroy()
     return 0
 
 

@@ -14,7 +14,8 @@ Usage:
 - hundred.waypoints: NAV_TAKEOFF, 98 NAV_WAYPOINTs on a 5 m spiral, NAV_LAND (100 items),
                     for the download-equals-upload test.
 
-All positions use frame 3 (GLOBAL_RELATIVE_ALT) with lat/lon from geo.ned_to_global; the
+All positions use frame 3 (GLOBAL_RELATIVE_ALT) with lat/lon from mambo_gcs.geo; the orbit
+and the square are mambo_gcs.paper_flights' (as flown by fly_orbit.py and fly_square.py); the
 first line is a real item (NAV_TAKEOFF): seq 0 is the first mission item (PX4 convention),
 not ArduPilot's home placeholder. --check compares instead of writing (exit 1 if stale).
 """
@@ -26,21 +27,14 @@ import json
 import math
 import os
 import sys
+from dataclasses import replace
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from mambo_gcs.geo import HOME_ALT_AMSL_M, HOME_LAT_DEG, HOME_LON_DEG, ned_to_global
+from mambo_gcs.mission import Item, format_wpl
+from mambo_gcs.paper_flights import (ALT_M, NAV_LAND, NAV_TAKEOFF, NAV_WAYPOINT, Leg,
+                                     orbit_legs, square_legs)
 
-from geo import HOME_ALT_AMSL_M, HOME_LAT_DEG, HOME_LON_DEG, ned_to_global  # noqa: E402
-from upload_mission import Item, format_wpl  # noqa: E402
-
-NAV_WAYPOINT, NAV_LOITER_TURNS, NAV_LAND, NAV_TAKEOFF = 16, 18, 21, 22
 REL = 3  # MAV_FRAME_GLOBAL_RELATIVE_ALT
-ALT = 1.0
-SQUARE_NE = [(0.0, 0.0), (1.5, 0.0), (1.5, 1.5), (0.0, 1.5), (0.0, 0.0)]
-SQUARE_ACCEPT_M = 0.2
-SQUARE_HOLD_S = 0.5
-ORBIT_CENTRE_NE = (0.5, 0.0)
-ORBIT_RADIUS_M = 0.5
-ORBIT_TURNS = 6
 
 
 def _item(seq, command, north, east, z, p1=0.0, p2=0.0, p3=0.0, p4=float("nan")):
@@ -50,30 +44,25 @@ def _item(seq, command, north, east, z, p1=0.0, p2=0.0, p3=0.0, p4=float("nan"))
                 x=round(lat, 7), y=round(lon, 7), z=z)
 
 
+def _from_legs(legs: list[Leg]) -> list[Item]:
+    return [_item(seq, leg.command, leg.north_m, leg.east_m, leg.z_m, leg.param1, leg.param2,
+                  leg.param3, leg.param4) for seq, leg in enumerate(legs)]
+
+
 def _renumber(items):
-    from dataclasses import replace
     return [replace(it, seq=i, current=1 if i == 0 else 0) for i, it in enumerate(items)]
 
 
-def orbit_items(turns: float = ORBIT_TURNS) -> list[Item]:
-    n, e = ORBIT_CENTRE_NE
-    return _renumber([
-        _item(0, NAV_TAKEOFF, 0.0, 0.0, ALT),
-        _item(0, NAV_LOITER_TURNS, n, e, ALT, p1=float(turns), p3=ORBIT_RADIUS_M, p4=0.0),
-        _item(0, NAV_LAND, 0.0, 0.0, 0.0),
-    ])
+def orbit_items() -> list[Item]:
+    return _from_legs(orbit_legs())
 
 
 def square_items() -> list[Item]:
-    items = [_item(0, NAV_TAKEOFF, 0.0, 0.0, ALT)]
-    items += [_item(0, NAV_WAYPOINT, n, e, ALT, p1=SQUARE_HOLD_S, p2=SQUARE_ACCEPT_M)
-              for n, e in SQUARE_NE]
-    items.append(_item(0, NAV_LAND, 0.0, 0.0, 0.0))
-    return _renumber(items)
+    return _from_legs(square_legs())
 
 
 def hundred_items() -> list[Item]:
-    items = [_item(0, NAV_TAKEOFF, 0.0, 0.0, ALT)]
+    items = [_item(0, NAV_TAKEOFF, 0.0, 0.0, ALT_M)]
     for k in range(98):
         a = k * 0.7
         r = 0.5 + 4.5 * k / 97

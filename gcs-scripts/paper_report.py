@@ -5,53 +5,16 @@ Usage:
     python gcs-scripts/paper_report.py [--sitl PATH] [--plant paper|mambo] [--seed N]
 
 Prints, for every controller and perturbation state, the ratio of our ISE to the paper's
-per axis, and exits non-zero if any run diverged. The same functions are importable
-(`load_report`, `ratios`) for notebooks and campaign scripts.
+per axis, and exits non-zero if any run diverged. The functions (`load_report`, `ratios`)
+are mambo_gcs.paper_report's, for notebooks and campaign scripts.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import math
-import os
-import subprocess
 import sys
-from typing import Any
 
-AXES = ("x", "y", "z", "roll", "pitch", "yaw")
-
-
-def default_sitl() -> str:
-    """The release `sitl` binary of this checkout, or $SITL_BIN."""
-    here = os.path.dirname(os.path.abspath(__file__))
-    return os.environ.get("SITL_BIN", os.path.join(here, "..", "target", "release", "sitl"))
-
-
-def load_report(sitl: str, plant: str = "paper", seed: int | None = None,
-                config_dir: str | None = None) -> dict[str, Any]:
-    """Run the reproduction and return the parsed JSON report."""
-    cmd = [sitl]
-    if config_dir:
-        cmd += ["--config-dir", config_dir]
-    cmd += ["paper", "--json", "--no-files", "--plant", plant]
-    if seed is not None:
-        cmd += ["--seed", str(seed)]
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
-    if done.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed ({done.returncode}): {done.stderr.strip()}")
-    return json.loads(done.stdout)
-
-
-def ratios(report: dict[str, Any]) -> dict[tuple[str, bool], dict[str, float]]:
-    """Our ISE divided by the paper's, per (controller, perturbed) and axis."""
-    paper = {(r["controller"], r["perturbed"]): r["ise"] for r in report["paper_table2"]["runs"]}
-    out: dict[tuple[str, bool], dict[str, float]] = {}
-    for run in report["runs"]:
-        key = (run["controller"], run["perturbed"])
-        ref = paper[key]
-        out[key] = {a: (run["ise"][a] / ref[a] if ref[a] > 0 else math.inf) for a in AXES}
-    return out
+from mambo_gcs.paper_report import AXES, default_sitl, load_report, ratios
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -20,336 +20,26 @@ A refused upload exits 1 and prints the MAV_MISSION_RESULT name. --readback down
 mission again (MISSION_REQUEST_LIST, with the same int/legacy item form) and compares
 every field; a difference exits 2.
 
-The functions load_mission, upload and download are importable.
+The protocol and the file formats live in the mambo_gcs package (mambo_gcs.mission,
+mambo_gcs.pymavlink_link); this module re-exports them under their old names.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import math
-import struct
 import sys
-import time
-from dataclasses import dataclass, replace
-from typing import Iterable
 
-from pymavlink import mavutil
+from mambo_gcs.mission import (
+    GLOBAL_FRAMES, MISSION_FRAME, Item, MissionError, MissionRefused, as_sent, differences,
+    download, f32, format_wpl, item_from_msg, load_mission, load_plan, load_wpl, result_name,
+    send_item, upload)
+from mambo_gcs.pymavlink_link import LinkError, connect, mavlink
 
-mavlink = mavutil.mavlink
-
-# Frames whose x/y are latitude/longitude (deg * 1e7 in MISSION_ITEM_INT).
-GLOBAL_FRAMES = {0, 3, 5, 6, 10, 11}
-# MAV_FRAME_MISSION: x/y are plain params 5/6, unscaled in MISSION_ITEM_INT.
-MISSION_FRAME = 2
-
-
-class MissionError(Exception):
-    """The autopilot refused the upload or a transfer timed out."""
-
-
-class MissionRefused(MissionError):
-    """A MISSION_ACK with an error result."""
-
-    def __init__(self, result: int, during: str):
-        self.result = result
-        self.name = result_name(result)
-        super().__init__(f"{during}: autopilot answered MISSION_ACK {self.name} ({result})")
-
-
-def result_name(result: int) -> str:
-    """MAV_MISSION_RESULT name of a numeric result."""
-    entry = mavlink.enums["MAV_MISSION_RESULT"].get(result)
-    return entry.name if entry else f"MAV_MISSION_RESULT_{result}"
-
-
-@dataclass(frozen=True)
-class Item:
-    """One mission item as in the file: x/y are degrees in global frames, metres in local."""
-    seq: int
-    frame: int
-    command: int
-    current: int
-    autocontinue: int
-    param1: float
-    param2: float
-    param3: float
-    param4: float
-    x: float
-    y: float
-    z: float
-
-    def int_xy(self) -> tuple[int, int]:
-        """x/y as MISSION_ITEM_INT carries them."""
-        if self.frame in GLOBAL_FRAMES:
-            scale = 1e7
-        elif self.frame == MISSION_FRAME:
-            scale = 1.0
-        else:
-            scale = 1e4
-        return _to_i32(self.x * scale), _to_i32(self.y * scale)
-
-
-def _to_i32(v: float) -> int:
-    if not math.isfinite(v):
-        return 0
-    return max(-2**31, min(2**31 - 1, int(round(v))))
-
-
-def f32(v: float) -> bytes:
-    """The float32 bit pattern of v (what goes over the wire); NaN compares by bits."""
-    return struct.pack("<f", v)
-
-
-# ---------------------------------------------------------------- files
-
-def _num(v) -> float:
-    return float("nan") if v is None else float(v)
-
-
-def load_wpl(text: str) -> list[Item]:
-    """Parse a QGC WPL 110 file (tab or space separated, 12 columns)."""
-    lines = [ln.strip() for ln in text.splitlines()]
-    lines = [ln for ln in lines if ln and not ln.startswith("#")]
-    if not lines or not lines[0].startswith("QGC WPL"):
-        raise ValueError("not a QGC WPL file: the first line must be 'QGC WPL 110'")
-    if lines[0].split()[2:3] != ["110"]:
-        raise ValueError(f"unsupported QGC WPL version: {lines[0]!r}")
-    items = []
-    for n, ln in enumerate(lines[1:], start=1):
-        f = ln.split()
-        if len(f) != 12:
-            raise ValueError(f"line {n + 1}: expected 12 columns, got {len(f)}: {ln!r}")
-        items.append(Item(seq=int(f[0]), current=int(f[1]), frame=int(f[2]),
-                          command=int(f[3]), param1=float(f[4]), param2=float(f[5]),
-                          param3=float(f[6]), param4=float(f[7]), x=float(f[8]),
-                          y=float(f[9]), z=float(f[10]), autocontinue=int(float(f[11]))))
-    for i, it in enumerate(items):
-        if it.seq != i:
-            raise ValueError(f"item {i} has seq {it.seq}: sequence numbers must be 0..n-1")
-    return items
-
-
-def load_plan(text: str) -> list[Item]:
-    """Parse a QGroundControl .plan JSON file (mission.items, SimpleItem only)."""
-    doc = json.loads(text)
-    if doc.get("fileType") != "Plan":
-        raise ValueError("not a QGroundControl plan: fileType must be 'Plan'")
-    items = []
-    for n, raw in enumerate(doc["mission"]["items"]):
-        if raw.get("type") != "SimpleItem":
-            raise ValueError(f"mission item {n}: only SimpleItem is supported, got {raw.get('type')}")
-        p = [_num(v) for v in raw["params"]]
-        if len(p) != 7:
-            raise ValueError(f"mission item {n}: params must have 7 entries")
-        items.append(Item(seq=n, frame=int(raw["frame"]), command=int(raw["command"]),
-                          current=1 if n == 0 else 0,
-                          autocontinue=1 if raw.get("autoContinue", True) else 0,
-                          param1=p[0], param2=p[1], param3=p[2], param4=p[3],
-                          x=p[4], y=p[5], z=p[6]))
-    return items
-
-
-def load_mission(path: str) -> list[Item]:
-    """Items of a .plan (JSON) or QGC WPL 110 file, by content."""
-    with open(path, encoding="utf-8") as fh:
-        text = fh.read()
-    if text.lstrip().startswith("{"):
-        return load_plan(text)
-    return load_wpl(text)
-
-
-def format_wpl(items: Iterable[Item]) -> str:
-    """QGC WPL 110 text of items (round-trips through load_wpl)."""
-    out = ["QGC WPL 110"]
-    for it in items:
-        cols = [it.seq, it.current, it.frame, it.command, it.param1, it.param2, it.param3,
-                it.param4, it.x, it.y, it.z, it.autocontinue]
-        out.append("\t".join(_fmt(c) for c in cols))
-    return "\n".join(out) + "\n"
-
-
-def _fmt(v) -> str:
-    if isinstance(v, int):
-        return str(v)
-    if math.isnan(v):
-        return "nan"
-    return repr(float(v)) if v != int(v) else f"{v:.1f}"
-
-
-# ---------------------------------------------------------------- link
-
-def connect(url: str, timeout: float = 10.0, source_system: int = 255):
-    """Open `url` and wait for the autopilot's heartbeat (component 1)."""
-    master = mavutil.mavlink_connection(url, source_system=source_system, source_component=190)
-    deadline = time.monotonic() + timeout
-    while True:
-        left = deadline - time.monotonic()
-        if left <= 0:
-            master.close()
-            raise MissionError(f"no HEARTBEAT on {url} within {timeout} s")
-        hb = master.recv_match(type="HEARTBEAT", blocking=True, timeout=min(left, 1.0))
-        if hb is not None and hb.get_srcComponent() == 1 and hb.type != mavlink.MAV_TYPE_GCS:
-            master.target_system = hb.get_srcSystem()
-            master.target_component = 1
-            return master
-
-
-def _recv(master, types, deadline: float, wait: float):
-    """Next message of `types` from the target system, waiting at most `wait` s."""
-    end = min(deadline, time.monotonic() + wait)
-    while True:
-        left = end - time.monotonic()
-        if left <= 0:
-            return None
-        m = master.recv_match(type=types, blocking=True, timeout=left)
-        if m is not None and m.get_srcSystem() == master.target_system:
-            return m
-
-
-def send_item(master, it: Item, legacy: bool, mission_type: int = 0) -> None:
-    """Send one item as MISSION_ITEM (float, legacy) or MISSION_ITEM_INT."""
-    ts, tc = master.target_system, master.target_component
-    if legacy:
-        master.mav.mission_item_send(ts, tc, it.seq, it.frame, it.command, it.current,
-                                     it.autocontinue, it.param1, it.param2, it.param3,
-                                     it.param4, it.x, it.y, it.z, mission_type)
-    else:
-        x, y = it.int_xy()
-        master.mav.mission_item_int_send(ts, tc, it.seq, it.frame, it.command, it.current,
-                                         it.autocontinue, it.param1, it.param2, it.param3,
-                                         it.param4, x, y, it.z, mission_type)
-
-
-def upload(master, items: list[Item], legacy: bool = False, timeout: float = 30.0,
-           mission_type: int = 0, progress=None) -> None:
-    """Upload items; return on MISSION_ACK ACCEPTED, raise MissionRefused on an error ACK
-    and MissionError on timeout."""
-    ts, tc = master.target_system, master.target_component
-    deadline = time.monotonic() + timeout
-    master.mav.mission_count_send(ts, tc, len(items), mission_type)
-    count_sends, sent = 1, set()
-    while time.monotonic() < deadline:
-        m = _recv(master, ["MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"],
-                  deadline, 1.5)
-        if m is None:
-            if sent or count_sends >= 5:
-                raise MissionError("upload: the autopilot stopped requesting items "
-                                   f"({len(sent)} of {len(items)} sent)")
-            master.mav.mission_count_send(ts, tc, len(items), mission_type)
-            count_sends += 1
-            continue
-        if getattr(m, "mission_type", 0) != mission_type:
-            continue
-        if m.get_type() == "MISSION_ACK":
-            if m.type != mavlink.MAV_MISSION_ACCEPTED:
-                raise MissionRefused(m.type, "upload")
-            if len(sent) < len(items):
-                raise MissionError(f"upload: ACCEPTED after only {len(sent)} of {len(items)} items")
-            return
-        if not 0 <= m.seq < len(items):
-            raise MissionError(f"upload: the autopilot requested seq {m.seq} of {len(items)}")
-        send_item(master, items[m.seq], legacy, mission_type)
-        sent.add(m.seq)
-        if progress:
-            progress(m.seq, len(items))
-    raise MissionError(f"upload: no MISSION_ACK within {timeout} s")
-
-
-def download(master, legacy: bool = False, timeout: float = 30.0,
-             mission_type: int = 0) -> list[Item]:
-    """Download the stored mission. With legacy=True the items are requested with
-    MISSION_REQUEST (and arrive as float MISSION_ITEM), else with MISSION_REQUEST_INT.
-    Returned items carry x/y as on the wire: degrees (float32 for legacy, int/1e7 for int)."""
-    ts, tc = master.target_system, master.target_component
-    deadline = time.monotonic() + timeout
-    count = None
-    for _ in range(5):
-        master.mav.mission_request_list_send(ts, tc, mission_type)
-        m = _recv(master, ["MISSION_COUNT"], deadline, 1.0)
-        if m is not None and getattr(m, "mission_type", 0) == mission_type:
-            count = m.count
-            break
-    if count is None:
-        raise MissionError("download: no MISSION_COUNT")
-    items: list[Item] = []
-    want = "MISSION_ITEM" if legacy else "MISSION_ITEM_INT"
-    for seq in range(count):
-        got = None
-        for _ in range(5):
-            if legacy:
-                master.mav.mission_request_send(ts, tc, seq, mission_type)
-            else:
-                master.mav.mission_request_int_send(ts, tc, seq, mission_type)
-            end = time.monotonic() + 0.5
-            while time.monotonic() < end:
-                m = _recv(master, [want, "MISSION_ACK"], deadline, end - time.monotonic())
-                if m is None:
-                    break
-                if m.get_type() == "MISSION_ACK":
-                    raise MissionRefused(m.type, f"download of seq {seq}")
-                if m.seq == seq:
-                    got = m
-                    break
-            if got is not None:
-                break
-        if got is None:
-            raise MissionError(f"download: no {want} for seq {seq}")
-        items.append(item_from_msg(got))
-    master.mav.mission_ack_send(ts, tc, mavlink.MAV_MISSION_ACCEPTED, mission_type)
-    return items
-
-
-def item_from_msg(m) -> Item:
-    """An Item from a received MISSION_ITEM or MISSION_ITEM_INT."""
-    x, y = float(m.x), float(m.y)
-    if m.get_type() == "MISSION_ITEM_INT":
-        if m.frame in GLOBAL_FRAMES:
-            x, y = x / 1e7, y / 1e7
-        elif m.frame != MISSION_FRAME:
-            x, y = x / 1e4, y / 1e4
-    return Item(seq=m.seq, frame=m.frame, command=m.command, current=m.current,
-                autocontinue=m.autocontinue, param1=m.param1, param2=m.param2,
-                param3=m.param3, param4=m.param4, x=x, y=y, z=m.z)
-
-
-def differences(sent: list[Item], got: list[Item], legacy: bool) -> list[str]:
-    """Field-by-field differences between what was uploaded and what came back, compared in
-    the wire representation (float32 bits; int32 x/y for MISSION_ITEM_INT)."""
-    out = []
-    if len(sent) != len(got):
-        out.append(f"count: sent {len(sent)}, got {len(got)}")
-    for a, b in zip(sent, got):
-        pairs = [("seq", a.seq, b.seq), ("frame", a.frame, b.frame),
-                 ("command", a.command, b.command), ("autocontinue", a.autocontinue, b.autocontinue)]
-        for name in ("param1", "param2", "param3", "param4", "z"):
-            pairs.append((name, f32(getattr(a, name)), f32(getattr(b, name))))
-        if legacy:
-            pairs += [("x", f32(a.x), f32(b.x)), ("y", f32(a.y), f32(b.y))]
-        else:
-            pairs += [("x,y", a.int_xy(), b.int_xy())]
-        for name, va, vb in pairs:
-            if va != vb:
-                out.append(f"seq {a.seq} {name}: sent {_show(va)}, got {_show(vb)}")
-    return out
-
-
-def _show(v):
-    if isinstance(v, bytes):
-        return f"{struct.unpack('<f', v)[0]!r} (0x{v[::-1].hex()})"
-    return repr(v)
-
-
-def as_sent(items: list[Item], legacy: bool) -> list[Item]:
-    """Items as the autopilot receives them (float32 x/y for legacy, int32 for ITEM_INT)."""
-    out = []
-    for it in items:
-        if legacy:
-            x, y = struct.unpack("<ff", struct.pack("<ff", it.x, it.y))
-            out.append(replace(it, x=x, y=y))
-        else:
-            out.append(it)
-    return out
+# Re-exported under the names this module had before mambo_gcs, for scripts importing them.
+__all__ = ["GLOBAL_FRAMES", "MISSION_FRAME", "Item", "LinkError", "MissionError",
+           "MissionRefused", "as_sent", "connect", "differences", "download", "f32",
+           "format_wpl", "item_from_msg", "load_mission", "load_plan", "load_wpl", "main",
+           "mavlink", "result_name", "send_item", "upload"]
 
 
 def main(argv=None) -> int:
@@ -370,22 +60,22 @@ def main(argv=None) -> int:
         print(f"upload_mission: cannot read {args.file}: {e}", file=sys.stderr)
         return 2
     try:
-        master = connect(args.connect, args.timeout)
-        print(f"vehicle: system {master.target_system}; uploading {len(items)} items "
-              f"({'MISSION_ITEM' if args.legacy else 'MISSION_ITEM_INT'})")
-        upload(master, items, legacy=args.legacy, timeout=args.timeout)
-        print("upload accepted (MAV_MISSION_ACCEPTED)")
-        if args.readback:
-            got = download(master, legacy=args.legacy, timeout=args.timeout)
-            diff = differences(items, got, args.legacy)
-            if diff:
-                print("readback differs:\n  " + "\n  ".join(diff), file=sys.stderr)
-                return 2
-            print(f"readback: {len(got)} items, identical")
+        with connect(args.connect, args.timeout) as master:
+            print(f"vehicle: system {master.target_system}; uploading {len(items)} items "
+                  f"({'MISSION_ITEM' if args.legacy else 'MISSION_ITEM_INT'})")
+            upload(master, items, legacy=args.legacy, timeout=args.timeout)
+            print("upload accepted (MAV_MISSION_ACCEPTED)")
+            if args.readback:
+                got = download(master, legacy=args.legacy, timeout=args.timeout)
+                diff = differences(items, got, args.legacy)
+                if diff:
+                    print("readback differs:\n  " + "\n  ".join(diff), file=sys.stderr)
+                    return 2
+                print(f"readback: {len(got)} items, identical")
     except MissionRefused as e:
         print(f"upload_mission: refused: {e.name}", file=sys.stderr)
         return 1
-    except MissionError as e:
+    except (LinkError, MissionError) as e:
         print(f"upload_mission: {e}", file=sys.stderr)
         return 1
     return 0

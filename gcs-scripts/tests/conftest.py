@@ -11,18 +11,16 @@ import os
 import signal
 import socket
 import subprocess
-import sys
 import time
 
 import pytest
+
+from mambo_gcs.pymavlink_link import LinkError, connect
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 SCRIPTS = os.path.abspath(os.path.join(HERE, ".."))
 ROOT = os.path.abspath(os.path.join(SCRIPTS, ".."))
 MISSIONS = os.path.join(ROOT, "config", "missions")
-sys.path.insert(0, SCRIPTS)
-
-import upload_mission  # noqa: E402
 
 _next_instance = [None]
 
@@ -104,8 +102,8 @@ class Sitl:
         if self.proc.poll() is not None:
             pytest.fail(f"sitl exited {self.proc.returncode}:\n{self.log()}")
         try:
-            self.mav = upload_mission.connect(self.gcs_url, timeout)
-        except upload_mission.MissionError as e:
+            self.mav = connect(self.gcs_url, timeout)
+        except LinkError as e:
             pytest.fail(f"{e}\n{' '.join(self.cmd)}\n{self.log()}")
         assert self.mav.target_system == self.system_id
         return self.mav

@@ -2,7 +2,7 @@
 
 import math
 
-import geo
+from mambo_gcs import geo
 
 
 def test_near_home_it_is_the_linear_formula_and_inverts():

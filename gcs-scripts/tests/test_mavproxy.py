@@ -16,7 +16,7 @@ import threading
 import time
 
 from conftest import ROOT, mission_path
-import upload_mission as um
+from mambo_gcs import mission as um
 
 MAVPROXY = os.path.join(os.path.dirname(sys.executable), "mavproxy.py")
 

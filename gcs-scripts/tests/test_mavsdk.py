@@ -15,10 +15,12 @@ import pytest
 
 import fly_orbit
 import fly_square
-import mavsdk_link
-from geo import global_to_ned
+from mambo_gcs import mavsdk_link
+from mambo_gcs.geo import global_to_ned
+from mambo_gcs.paper_flights import ORBIT_CENTRE_NE_M, ORBIT_RADIUS_M
 
 FLIGHT_SPEED = "5"
+CENTRE_NORTH_M = ORBIT_CENTRE_NE_M[0]
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -28,24 +30,29 @@ def _quiet():
 
 @pytest.fixture
 def mavsdk_on(make_sitl):
-    """Factory: (sitl, system) with MAVSDK connected to the sitl's API link."""
+    """Factory: (sitl, system) with MAVSDK 4.1 connected to the sitl's API link."""
     opened = []
 
     def make(speed):
         s = make_sitl(speed)
-        m, system = mavsdk_link.connect(s.api_url, 15)
-        opened.append(m)
-        return s, system
+        connection = mavsdk_link.connect(s.api_url, 15)
+        opened.append(connection)
+        return s, connection.system
 
     yield make
-    for m in opened:
-        m.destroy()
+    for connection in opened:
+        connection.close()
 
 
-def test_mavsdk_flies_the_square(mavsdk_on):
-    s, system = mavsdk_on(FLIGHT_SPEED)
+def fly(sitl, script, mission, timeout: float, log) -> dict:
+    """`script.fly(mission)` against `sitl` with MAVSDK 4.1 (`with connect()`)."""
+    with mavsdk_link.connect(sitl.api_url, 15) as system:
+        return script.fly(system, mission, timeout=timeout, log=log)
+
+
+def test_mavsdk_flies_the_square(make_sitl):
     lines = []
-    out = fly_square.fly(system, fly_square.square_plan(), timeout=90, log=lines.append)
+    out = fly(make_sitl(FLIGHT_SPEED), fly_square, fly_square.square_plan(), 90, lines.append)
     assert out["finished"] is True
     assert out["progress"] == (5, 5)
     assert out["seen_in_air"] is True
@@ -56,10 +63,10 @@ def test_mavsdk_flies_the_square(mavsdk_on):
     assert abs(rel_alt) < 0.2
 
 
-def test_mavsdk_flies_the_orbit(mavsdk_on):
-    s, system = mavsdk_on(FLIGHT_SPEED)
+def test_mavsdk_flies_the_orbit(make_sitl):
     lines = []
-    out = fly_orbit.fly(system, fly_orbit.orbit_items(turns=2), timeout=120, log=lines.append)
+    out = fly(make_sitl(FLIGHT_SPEED), fly_orbit, fly_orbit.orbit_items(turns=2), 120,
+              lines.append)
     assert out["finished"] is True
     assert out["progress"] == (3, 3)
     assert out["seen_in_air"] is True and out["in_air"] is False
@@ -67,14 +74,14 @@ def test_mavsdk_flies_the_orbit(mavsdk_on):
     on_orbit = [global_to_ned(lat, lon) for cur, lat, lon, alt in out["track"] if cur == 1]
     print("orbit samples (N, E):", [(round(n, 2), round(e, 2)) for n, e in on_orbit])
     assert len(on_orbit) >= 3, f"only {len(on_orbit)} position samples on the orbit"
-    radii = [math.hypot(n - fly_orbit.CENTRE_NORTH_M, e) for n, e in on_orbit]
+    radii = [math.hypot(n - CENTRE_NORTH_M, e) for n, e in on_orbit]
     # Samples while the vehicle is still joining the circle are near home, which is on it.
-    assert max(abs(r - fly_orbit.RADIUS_M) for r in radii) < 0.2, radii
+    assert max(abs(r - ORBIT_RADIUS_M) for r in radii) < 0.2, radii
     assert max(n for n, _ in on_orbit) > 0.9, "never got to the far side of the circle"
     # Clockwise seen from above = the bearing from the centre increases (N -> E -> S -> W).
     turned = 0.0
-    bearings = [math.atan2(e, n - fly_orbit.CENTRE_NORTH_M) for n, e in on_orbit
-                if math.hypot(n - fly_orbit.CENTRE_NORTH_M, e) > 0.3]
+    bearings = [math.atan2(e, n - CENTRE_NORTH_M) for n, e in on_orbit
+                if math.hypot(n - CENTRE_NORTH_M, e) > 0.3]
     for a, b in zip(bearings, bearings[1:]):
         turned += (b - a + math.pi) % (2 * math.pi) - math.pi
     assert math.degrees(turned) > 1.5 * 360, f"turned {math.degrees(turned):.0f} deg (+ = cw)"

@@ -1,4 +1,4 @@
-"""The mission protocol over the wire with pymavlink (upload_mission.py's functions)."""
+"""The mission protocol over the wire with pymavlink (mambo_gcs.mission, upload_mission.py)."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ from dataclasses import replace
 import pytest
 
 from conftest import mission_path
-import upload_mission as um
-
-mavlink = um.mavlink
+import upload_mission
+from mambo_gcs import mission as um
+from mambo_gcs.pymavlink_link import mavlink, recv_from_target
 
 
 def _assert_same(sent, got, legacy):
@@ -77,7 +77,7 @@ def test_interrupted_upload_leaves_the_previous_mission(sitl):
     answered = 0
     t0 = time.monotonic()
     while answered < len(other) // 2 and time.monotonic() - t0 < 5:
-        m = um._recv(mav, ["MISSION_REQUEST_INT", "MISSION_REQUEST"], t0 + 5, 1.0)
+        m = recv_from_target(mav, ["MISSION_REQUEST_INT", "MISSION_REQUEST"], t0 + 5, 1.0)
         assert m is not None, "no MISSION_REQUEST_INT after MISSION_COUNT"
         um.send_item(mav, other[m.seq], legacy=False)
         answered += 1
@@ -119,8 +119,8 @@ def test_count_5000_is_no_space_and_the_mission_kept(sitl):
     square = um.load_mission(mission_path("square.waypoints"))
     um.upload(mav, square, timeout=10)
     mav.mav.mission_count_send(mav.target_system, mav.target_component, 5000, 0)
-    m = um._recv(mav, ["MISSION_ACK", "MISSION_REQUEST_INT", "MISSION_REQUEST"],
-                 time.monotonic() + 5, 5)
+    m = recv_from_target(mav, ["MISSION_ACK", "MISSION_REQUEST_INT", "MISSION_REQUEST"],
+                         time.monotonic() + 5, 5)
     assert m is not None, "no answer to MISSION_COUNT 5000"
     assert m.get_type() == "MISSION_ACK", f"expected MISSION_ACK, got {m}"
     assert m.type == mavlink.MAV_MISSION_NO_SPACE, um.result_name(m.type)
@@ -135,11 +135,12 @@ def test_cli_reports_the_refusal_name_and_exits_nonzero(sitl, tmp_path):
     path = tmp_path / "bad.waypoints"
     path.write_text(um.format_wpl(bad))
     sitl.disconnect()
-    done = subprocess.run([sys.executable, um.__file__, str(path), "--connect", sitl.gcs_url,
+    script = upload_mission.__file__
+    done = subprocess.run([sys.executable, script, str(path), "--connect", sitl.gcs_url,
                            "--timeout", "10"], capture_output=True, text=True, timeout=60)
     assert done.returncode == 1, done.stdout + done.stderr
     assert "MAV_MISSION_UNSUPPORTED" in done.stderr
-    good = subprocess.run([sys.executable, um.__file__, mission_path("square.waypoints"),
+    good = subprocess.run([sys.executable, script, mission_path("square.waypoints"),
                            "--connect", sitl.gcs_url, "--readback", "--legacy"],
                           capture_output=True, text=True, timeout=60)
     assert good.returncode == 0, good.stdout + good.stderr

@@ -28,9 +28,9 @@ from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
 import fly_orbit
-import mavsdk_link
 from conftest import Sitl
-from geo import global_to_ned
+from mambo_gcs import mavsdk_link
+from mambo_gcs.geo import global_to_ned
 
 VEHICLES = 3
 SPEED = "5"

@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import os
-import sys
 
 import pytest
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, ".."))
+import paper_report
 
-import paper_report  # noqa: E402
+HERE = os.path.dirname(os.path.abspath(__file__))
 
 CONFIG = os.path.join(HERE, "..", "..", "config")
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from conftest import mission_path
 import fly_mission
-import upload_mission as um
+from mambo_gcs import mission as um
 
 
 def test_pymavlink_flies_the_orbit_file_to_the_end_and_lands(sitl):

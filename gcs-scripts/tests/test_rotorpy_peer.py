@@ -8,26 +8,20 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import subprocess
 import sys
 
 import pytest
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-PEERS = os.path.abspath(os.path.join(HERE, "..", "peers"))
-SCRIPT = os.path.join(PEERS, "rotorpy_hover_circle.py")
-sys.path.insert(0, PEERS)
-
-pytest.importorskip("rotorpy", reason="rotorpy is in gcs-scripts/requirements.txt")
+pytest.importorskip("rotorpy", reason="rotorpy is in gcs-scripts/requirements-bench.txt")
 
 import numpy as np  # noqa: E402
 
-import rotorpy_hover_circle as peer  # noqa: E402
+import rotorpy_hover_circle as peer  # noqa: E402  (peers/, on pytest's pythonpath)
 
 
 def run_script(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, SCRIPT, *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, peer.__file__, *args], capture_output=True, text=True,
                           timeout=timeout)
 
 

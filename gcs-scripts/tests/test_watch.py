@@ -8,7 +8,7 @@ import subprocess
 import sys
 
 import watch
-from geo import global_to_ned
+from mambo_gcs.geo import global_to_ned
 
 
 def test_watch_prints_a_line_a_second_and_writes_the_gains(sitl_nolink, tmp_path):

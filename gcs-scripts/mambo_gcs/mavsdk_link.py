@@ -1,4 +1,5 @@
-"""MAVSDK 4.1.0 (native binding) connection and waiting helpers shared by fly_*.py.
+"""MAVSDK 4.1.0 (native binding) connection and waiting helpers shared by fly_orbit.py,
+fly_square.py and the tests.
 
 MAVSDK 4 is not the old gRPC MAVSDK-Python: `System()` cannot be built directly; the
 ground station is `Mavsdk(Configuration.create_with_component_type(GROUND_STATION))` and
@@ -31,8 +32,35 @@ def quiet_mavsdk_logs(min_level: LogLevel = LogLevel.WARN) -> None:
     log_subscribe(handler)
 
 
-def connect(url: str = DEFAULT_URL, timeout: float = 15.0):
-    """(mavsdk, system) once an autopilot is seen on `url`. Call mavsdk.destroy() at the end."""
+class Connection:
+    """A Mavsdk instance and the autopilot it found.
+
+    `with connect(url) as system:` destroys the Mavsdk at the end of the block;
+    `mavsdk, system = connect(url)` (then `mavsdk.destroy()`) works as well.
+    """
+
+    def __init__(self, mavsdk: Mavsdk, system):
+        self.mavsdk = mavsdk
+        self.system = system
+
+    def __iter__(self):
+        return iter((self.mavsdk, self.system))
+
+    def __enter__(self):
+        return self.system
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Destroy the Mavsdk instance (once)."""
+        if self.mavsdk is not None:
+            self.mavsdk.destroy()
+            self.mavsdk = None
+
+
+def connect(url: str = DEFAULT_URL, timeout: float = 15.0) -> Connection:
+    """The Mavsdk instance and the first autopilot seen on `url` within `timeout` s."""
     mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     result = mavsdk.add_any_connection(url)
     if result != ConnectionResult.SUCCESS:
@@ -42,7 +70,7 @@ def connect(url: str = DEFAULT_URL, timeout: float = 15.0):
     if system is None:
         mavsdk.destroy()
         raise FlightError(f"no autopilot on {url} within {timeout} s")
-    return mavsdk, system
+    return Connection(mavsdk, system)
 
 
 def wait_for(what: str, predicate: Callable[[], bool], timeout: float,
