@@ -14,7 +14,7 @@ all in frame 6 (GLOBAL_RELATIVE_ALT_INT, lat/lon * 1e7). The script uploads it, 
 start_mission() (DO_SET_MODE 4/4), prints progress once a second and waits until
 is_mission_finished() is true and in_air() is false.
 
-Functions (orbit_items, fly) are importable.
+Functions (orbit_items, fly) are importable; the classic-API twin is fly_orbit_classic.py.
 """
 
 from __future__ import annotations

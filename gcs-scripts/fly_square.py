@@ -15,7 +15,7 @@ is_mission_finished(), then Action.land() and waits until in_air() is false.
 MAVSDK's Mission plugin inserts no takeoff item: the autopilot takes off to MIS_TAKEOFF_ALT
 by itself when a mission starts on the ground (PX4 does the same).
 
-Functions (square_plan, fly) are importable.
+Functions (square_plan, fly) are importable; the classic-API twin is fly_square_classic.py.
 """
 
 from __future__ import annotations

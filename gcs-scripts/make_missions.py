@@ -15,7 +15,7 @@ Usage:
                     for the download-equals-upload test.
 
 All positions use frame 3 (GLOBAL_RELATIVE_ALT) with lat/lon from mambo_gcs.geo; the orbit
-and the square are mambo_gcs.paper_flights' (as flown by fly_orbit.py and fly_square.py); the
+and the square are mambo_gcs.paper_flights' (as flown by fly_orbit*.py and fly_square*.py); the
 first line is a real item (NAV_TAKEOFF): seq 0 is the first mission item (PX4 convention),
 not ArduPilot's home placeholder. --check compares instead of writing (exit 1 if stale).
 """

@@ -21,12 +21,12 @@ echo "== Python tests (gcs-scripts)"
 if [ ! -x .venv/bin/python ]; then
   python3 -m venv .venv
 fi
-# The ground station (pymavlink, MAVSDK 4.1, MAVProxy, pytest),
+# The ground station (pymavlink, MAVSDK 4.1, the classic mavsdk-grpc API, MAVProxy, pytest),
 # the RotorPy peer benchmark's requirements, and the scripts' shared package mambo_gcs
 # (editable: gcs-scripts/mambo_gcs is what the venv imports).
 .venv/bin/python -m pip install --quiet --disable-pip-version-check \
   -r gcs-scripts/requirements.txt -r gcs-scripts/requirements-bench.txt -e gcs-scripts
 # Each test starts its own `sitl up` (instances 40+, --speed max; flights at --speed 5) and
-# stops it with SIGINT; the whole Python suite takes about 2 min (the RotorPy peer and the
-# 3-vehicle flight included).
+# stops it with SIGINT; the whole Python suite takes about 3 min (both MAVSDK APIs, the
+# RotorPy peer and the 3-vehicle flight included).
 SITL_BIN="$PWD/target/release/sitl" .venv/bin/python -m pytest gcs-scripts/tests -q -p no:cacheprovider

@@ -1,5 +1,5 @@
 """MAVSDK 4.1.0 (native binding) connection and waiting helpers shared by fly_orbit.py,
-fly_square.py and the tests.
+fly_square.py and the tests. (The classic asyncio `System()` API is `mambo_gcs.classic_link`.)
 
 MAVSDK 4 is not the old gRPC MAVSDK-Python: `System()` cannot be built directly; the
 ground station is `Mavsdk(Configuration.create_with_component_type(GROUND_STATION))` and

@@ -1,8 +1,9 @@
 """The paper's §4.3 flights (the orbit and the square), as plain numbers and field dicts.
 
 Every client library builds its own mission items from these: `mission_raw_orbit` gives the
-fields of a MissionRaw MissionItem, `square_mission_fields` those of a Mission MissionItem
-without the two enum fields, and `orbit_legs` / `square_legs` the bare legs from
+fields of a MissionRaw MissionItem (the same names in MAVSDK 4.1 and in the classic
+mavsdk-grpc API), `square_mission_fields` those of a Mission MissionItem without the two
+enum fields (each API has its own), and `orbit_legs` / `square_legs` the bare legs from
 which make_missions.py writes the mission files of config/missions/.
 """
 

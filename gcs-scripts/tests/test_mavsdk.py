@@ -1,4 +1,7 @@
-"""MAVSDK 4.1.0 (native binding) against the real autopilot: flights and parameters.
+"""MAVSDK against the real autopilot, in both Python APIs: MAVSDK 4.1.0's native binding
+(fly_orbit.py, fly_square.py) and the classic asyncio `System()` API of mavsdk-grpc 4.0.5
+with its own mavsdk_server binary (fly_orbit_classic.py, fly_square_classic.py); flights,
+the scripts' command lines, and parameters.
 
 The flights run at --speed 5, not max: telemetry rates are wall-clock (EXTENDED_SYS_STATE,
 the only source of in_air(), comes at 1 Hz), so at ~150x a whole flight can fit between two
@@ -7,15 +10,20 @@ samples and MAVSDK would never see the vehicle in the air.
 
 from __future__ import annotations
 
+import asyncio
 import math
+import os
+import socket
 import subprocess
 import sys
 
 import pytest
 
 import fly_orbit
+import fly_orbit_classic
 import fly_square
-from mambo_gcs import mavsdk_link
+import fly_square_classic
+from mambo_gcs import classic_link, mavsdk_link
 from mambo_gcs.geo import global_to_ned
 from mambo_gcs.paper_flights import ORBIT_CENTRE_NE_M, ORBIT_RADIUS_M
 
@@ -44,15 +52,23 @@ def mavsdk_on(make_sitl):
         connection.close()
 
 
-def fly(sitl, script, mission, timeout: float, log) -> dict:
-    """`script.fly(mission)` against `sitl` with MAVSDK 4.1 (`with connect()`)."""
-    with mavsdk_link.connect(sitl.api_url, 15) as system:
-        return script.fly(system, mission, timeout=timeout, log=log)
+def fly(api: str, sitl, script, mission, timeout: float, log) -> dict:
+    """`script.fly(mission)` against `sitl`: in MAVSDK 4.1 (api "v4", `with connect()`) or
+    in the classic API (api "classic", `async with classic_link.connect()`)."""
+    if api == "v4":
+        with mavsdk_link.connect(sitl.api_url, 15) as system:
+            return script.fly(system, mission, timeout=timeout, log=log)
+
+    async def classic():
+        async with classic_link.connect(sitl.api_url, 15) as drone:
+            return await script.fly(drone, mission, timeout=timeout, log=log)
+    return asyncio.run(classic())
 
 
-def test_mavsdk_flies_the_square(make_sitl):
+@pytest.mark.parametrize("api, script", [("v4", fly_square), ("classic", fly_square_classic)])
+def test_mavsdk_flies_the_square(api, script, make_sitl):
     lines = []
-    out = fly(make_sitl(FLIGHT_SPEED), fly_square, fly_square.square_plan(), 90, lines.append)
+    out = fly(api, make_sitl(FLIGHT_SPEED), script, script.square_plan(), 90, lines.append)
     assert out["finished"] is True
     assert out["progress"] == (5, 5)
     assert out["seen_in_air"] is True
@@ -63,16 +79,17 @@ def test_mavsdk_flies_the_square(make_sitl):
     assert abs(rel_alt) < 0.2
 
 
-def test_mavsdk_flies_the_orbit(make_sitl):
+@pytest.mark.parametrize("api, script", [("v4", fly_orbit), ("classic", fly_orbit_classic)])
+def test_mavsdk_flies_the_orbit(api, script, make_sitl):
     lines = []
-    out = fly(make_sitl(FLIGHT_SPEED), fly_orbit, fly_orbit.orbit_items(turns=2), 120,
+    out = fly(api, make_sitl(FLIGHT_SPEED), script, script.orbit_items(turns=2), 120,
               lines.append)
     assert out["finished"] is True
     assert out["progress"] == (3, 3)
     assert out["seen_in_air"] is True and out["in_air"] is False
     assert 0.8 < out["max_rel_alt"] < 1.3
     on_orbit = [global_to_ned(lat, lon) for cur, lat, lon, alt in out["track"] if cur == 1]
-    print("orbit samples (N, E):", [(round(n, 2), round(e, 2)) for n, e in on_orbit])
+    print(f"{api} orbit samples (N, E):", [(round(n, 2), round(e, 2)) for n, e in on_orbit])
     assert len(on_orbit) >= 3, f"only {len(on_orbit)} position samples on the orbit"
     radii = [math.hypot(n - CENTRE_NORTH_M, e) for n, e in on_orbit]
     # Samples while the vehicle is still joining the circle are near home, which is on it.
@@ -87,14 +104,86 @@ def test_mavsdk_flies_the_orbit(make_sitl):
     assert math.degrees(turned) > 1.5 * 360, f"turned {math.degrees(turned):.0f} deg (+ = cw)"
 
 
-def test_fly_orbit_cli(make_sitl):
+@pytest.mark.parametrize("script", [fly_orbit, fly_orbit_classic])
+def test_fly_orbit_cli(script, make_sitl):
     s = make_sitl(FLIGHT_SPEED)
-    done = subprocess.run([sys.executable, fly_orbit.__file__, "--connect", s.api_url,
+    done = subprocess.run([sys.executable, script.__file__, "--connect", s.api_url,
                            "--turns", "1", "--timeout", "90"],
                           capture_output=True, text=True, timeout=150)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "mission finished and landed" in done.stdout
     assert "progress 3/3" in done.stdout
+
+
+def test_fly_square_classic_cli_uses_a_running_mavsdk_server(make_sitl):
+    s = make_sitl(FLIGHT_SPEED)
+
+    async def run():
+        server = await classic_link.start_server(s.api_url, 15)
+        try:
+            proc = await asyncio.create_subprocess_exec(
+                sys.executable, fly_square_classic.__file__, "--connect", s.api_url,
+                "--mavsdk-server", f"127.0.0.1:{server.port}", "--timeout", "90",
+                stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.STDOUT)
+            out, _ = await asyncio.wait_for(proc.communicate(), 150)
+            return proc.returncode, out.decode(), server.port
+        finally:
+            await server.stop()
+
+    rc, out, port = asyncio.run(run())
+    assert rc == 0, out
+    assert port > 0
+    assert "mission finished after" in out and "progress (5, 5)" in out
+    assert "on the ground after" in out
+
+
+def test_both_mavsdk_apis_install_side_by_side_under_their_own_names():
+    import mavsdk
+    import mavsdk_grpc
+    assert os.path.dirname(mavsdk.__file__) != os.path.dirname(mavsdk_grpc.__file__)
+    assert mavsdk_grpc.System is classic_link.System
+    assert os.access(classic_link.server_binary(), os.X_OK)
+    # mavsdk 4's own System is not the classic one: built directly, it says where that went.
+    with pytest.raises(TypeError, match="mavsdk_grpc"):
+        mavsdk.System()
+
+
+def _mavsdk_server_children() -> list[int]:
+    """Pids of this process's children that run mavsdk_server (Linux /proc)."""
+    pids = []
+    for d in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{d}/stat") as fh:
+                ppid = int(fh.read().rsplit(")", 1)[1].split()[1])
+            with open(f"/proc/{d}/cmdline", "rb") as fh:
+                argv0 = fh.read().split(b"\0")[0]
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == os.getpid() and argv0.endswith(b"mavsdk_server"):
+            pids.append(int(d))
+    return pids
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_classic_connect_without_an_autopilot_fails_in_time_and_stops_its_server():
+    # A UDP port of ours that never answers: mavsdk_server heartbeats into it, nothing comes
+    # back, so it never discovers a system and never serves gRPC.
+    silent = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    silent.bind(("127.0.0.1", 0))
+    silent.settimeout(1.0)
+    url = f"udpout://127.0.0.1:{silent.getsockname()[1]}"
+
+    async def run():
+        async with classic_link.connect(url, timeout=2.0):
+            pytest.fail("connected to nothing")
+
+    try:
+        with pytest.raises(classic_link.FlightError, match=f"no autopilot on {url} within 2.0 s"):
+            asyncio.run(run())
+        assert silent.recv(280), "mavsdk_server sent nothing to the URL"
+    finally:
+        silent.close()
+    assert _mavsdk_server_children() == []
 
 
 def test_mavsdk_param_get_set_apid_rate_and_takeoff_alt(mavsdk_on):

@@ -19,8 +19,8 @@ def test_the_package_is_installed_editable_from_this_checkout():
     assert importlib.metadata.version("mambo-gcs") == "0.1.0"
     assert os.path.dirname(mambo_gcs.__file__) == os.path.join(SCRIPTS, "mambo_gcs")
     # From another directory and without pytest's pythonpath, as a user's script would.
-    done = subprocess.run([sys.executable, "-c", "import mambo_gcs.mission, mambo_gcs.mavsdk_link;"
-                           " print(mambo_gcs.__file__)"],
+    done = subprocess.run([sys.executable, "-c", "import mambo_gcs.mission, mambo_gcs.classic_link,"
+                           " mambo_gcs.mavsdk_link; print(mambo_gcs.__file__)"],
                           capture_output=True, text=True, timeout=60, cwd="/")
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == mambo_gcs.__file__
