@@ -370,7 +370,7 @@ def main(argv: list[str] | None = None) -> int:
             import rotorpy  # noqa: F401
         except ImportError as e:
             print(f"rotorpy_hover_circle: rotorpy is not installed ({e}); "
-                  "pip install -r gcs-scripts/requirements.txt", file=sys.stderr)
+                  "pip install -r gcs-scripts/requirements-bench.txt", file=sys.stderr)
             return 2
         report, problems = run(args)
     except InputError as e:
