@@ -1,6 +1,11 @@
-//! Telemetry rates at `--speed max`: each link streams at its configured wall-clock rates
-//! (PX4's "normal" table on the GCS link, "onboard" on the API link) within 20 %, however
-//! fast the simulation runs; SET_MESSAGE_INTERVAL changes a rate on its link only.
+//! Telemetry at `--speed max`: each link streams every configured stream (PX4's "normal"
+//! table on the GCS link, "onboard" on the API link) and never faster than its configured
+//! wall-clock rate, however fast the simulation runs (a stream paced by simulated time would
+//! come some hundred times faster); SET_MESSAGE_INTERVAL changes a rate on its link only.
+//!
+//! A machine under load can only deliver fewer messages, never more, so the checks are
+//! upper bounds and presence, plus "faster than the default could ever be" for a raised
+//! rate; the exact rates are checked on explicit time by `telemetry::Schedule`'s tests.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::HashMap;
@@ -31,25 +36,34 @@ fn count(socket: &UdpSocket, window: Duration) -> HashMap<u32, u32> {
 }
 
 fn check(name: &str, counts: &HashMap<u32, u32>, profile: LinkProfile, window_s: f64) {
+    let bound = |hz: f64| 1.2 * hz * window_s + 1.0;
     for s in Stream::ALL {
         let hz = profile.default_rate_hz(s);
         if hz < 1.0 || s == Stream::Gains {
             continue;
         }
-        let got = f64::from(counts.get(&s.message_id()).copied().unwrap_or(0)) / window_s;
-        eprintln!("{name}: {s:?} {got:.1} Hz (configured {hz} Hz)");
+        let got = f64::from(counts.get(&s.message_id()).copied().unwrap_or(0));
+        eprintln!(
+            "{name}: {s:?} {:.1} Hz (configured {hz} Hz)",
+            got / window_s
+        );
+        assert!(got >= 1.0, "{name} {s:?}: not streamed");
         assert!(
-            (got - hz).abs() <= 0.2 * hz,
-            "{name} {s:?}: {got:.1} Hz, configured {hz} Hz"
+            got <= bound(hz),
+            "{name} {s:?}: {got} in {window_s} s, configured {hz} Hz"
         );
     }
     // The gains come as 24 NAMED_VALUE_FLOAT per period (4 values × 6 APID channels).
     let hz = profile.default_rate_hz(Stream::Gains) * 24.0;
-    let got = f64::from(counts.get(&251).copied().unwrap_or(0)) / window_s;
-    eprintln!("{name}: gains {got:.1} msg/s (configured {hz})");
+    let got = f64::from(counts.get(&251).copied().unwrap_or(0));
+    eprintln!(
+        "{name}: gains {:.1} msg/s (configured {hz})",
+        got / window_s
+    );
+    assert!(got >= 24.0, "{name}: no full set of gains");
     assert!(
-        (got - hz).abs() <= 0.2 * hz,
-        "{name} gains: {got:.1}/s, configured {hz}/s"
+        got <= bound(hz) + 24.0,
+        "{name} gains: {got} in {window_s} s"
     );
 }
 
@@ -99,10 +113,18 @@ fn streams_keep_their_wall_clock_rates_at_full_simulation_speed() {
     )
     .unwrap();
     let c = count(&gcs_socket, Duration::from_secs(2));
-    let got = f64::from(c.get(&30).copied().unwrap_or(0)) / 2.0;
-    eprintln!("gcs: ATTITUDE after SET_MESSAGE_INTERVAL {got:.1} Hz");
+    let got = f64::from(c.get(&30).copied().unwrap_or(0));
+    eprintln!(
+        "gcs: ATTITUDE after SET_MESSAGE_INTERVAL {:.1} Hz",
+        got / 2.0
+    );
+    let default_hz = LinkProfile::Normal.default_rate_hz(Stream::Attitude);
     assert!(
-        (got - 40.0).abs() <= 8.0,
-        "ATTITUDE {got} Hz after asking 40 Hz"
+        got <= 1.2 * 40.0 * 2.0 + 1.0,
+        "ATTITUDE {got} in 2 s after asking 40 Hz"
+    );
+    assert!(
+        got > 1.2 * default_hz * 2.0 + 1.0,
+        "ATTITUDE {got} in 2 s: no faster than the default {default_hz} Hz"
     );
 }

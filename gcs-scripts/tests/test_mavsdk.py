@@ -206,7 +206,19 @@ def test_apid_rate_is_refused_while_armed(mavsdk_on):
     s, system = mavsdk_on("1")
     p, action, tel = Param(system), Action(system), Telemetry(system)
     before = p.get_param_float("APID_X_BETA_P")
-    action.arm()
+    # Right after connecting the estimate may not be valid yet (arming is then refused,
+    # TEMPORARILY_REJECTED): wait for the position estimate, as the flights do.
+    mavsdk_link.wait_for("a position estimate",
+                         lambda: math.isfinite(tel.position().latitude_deg), 30)
+
+    def armed() -> bool:
+        try:
+            action.arm()
+        except Exception:  # ActionError while the estimator is not ready: try again
+            return False
+        return True
+
+    mavsdk_link.wait_for("arming accepted", armed, 30, period=0.5)
     mavsdk_link.wait_for("armed()", tel.armed, 5)
     with pytest.raises(ParamError):
         p.set_param_float("APID_X_BETA_P", before + 0.25)

@@ -112,14 +112,17 @@ mod tests {
         assert_eq!(Pacer::new(Speed::Max, Instant::now()).offset(5000), None);
     }
 
+    /// A wait never returns before its deadline (how much later depends on the machine's
+    /// load, so only the lower bound is a property of the pacer).
     #[test]
-    fn one_x_pacing_keeps_wall_time_with_simulated_time() {
+    fn one_x_pacing_never_runs_ahead_of_simulated_time() {
         let start = Instant::now();
         let p = Pacer::new(Speed::Factor(1.0), start);
         for k in 1..=20u64 {
             p.wait_for(k * 5000);
+            let deadline = p.deadline(k * 5000).expect("paced");
+            assert!(Instant::now() >= deadline, "step {k} returned early");
         }
-        let wall = start.elapsed().as_secs_f64();
-        assert!((0.1..0.2).contains(&wall), "100 ms simulated took {wall} s");
+        assert!(start.elapsed() >= Duration::from_millis(100));
     }
 }
