@@ -187,8 +187,9 @@ def test_three_vehicles_of_one_sitl_up_fly_their_own_orbits_at_once(tmp_path):
                      for a, b in zip(bearings, bearings[1:]))
         sign = -1.0 if j == 1 else 1.0
         assert sign * math.degrees(turned) > 1.5 * 360, f"vehicle {j} turned {turned:.1f} rad"
+    # Printed, not asserted: wall time measures the machine's load, not the vehicles (each
+    # wait above is bounded, so a hang still fails); docs/performance.md reports it.
     print(f"3 vehicles, one sitl up at --speed {SPEED}: {wall:.1f} s wall in all")
-    assert wall < 60.0, f"took {wall:.1f} s of wall time"
 
 
 def _children(pid: int) -> dict[int, list[str]]:
