@@ -8,7 +8,8 @@
 //! the same steps are integrated beside them. At each sample the mean flow rate gets white
 //! noise of σ 0.05 rad/s (SIH), i.e. `N(0, σ)·T` is added to each integral over T.
 //!
-//! Quality is 255 when every step of the interval had 0.05 m ≤ h ≤ 4 m and the vehicle off
+//! Quality is 255 when every step of the interval had 0.05 m ≤ h ≤ 30 m (PX4 SIH's range;
+//! the sonar's ends at 4 m) and the vehicle off
 //! the ground, else 0, and then the flow integrals are 0 (the gyro integrals are kept).
 //! Default rate 25 Hz (40 ms, an engineering choice between SIH's 12 Hz and Gazebo's 20 Hz).
 
@@ -42,7 +43,7 @@ impl Default for FlowConfig {
             rate_hz: 25.0,
             noise_sigma_rad_s: 0.02,
             min_distance_m: 0.05,
-            max_distance_m: 4.0,
+            max_distance_m: 30.0,
         }
     }
 }
@@ -230,12 +231,15 @@ mod tests {
         let ground = truth_at(0, 0.0, [0.0; 3], [0.0; 3], [0.0; 3]);
         let (flow, _, q) = rates(&ground, [0.0; 3]);
         assert_eq!((flow, q), ([0.0; 2], 0));
-        let high = truth_at(0, 4.5, [0.0; 3], [1.0, 0.0, 0.0], [0.0; 3]);
+        let high = truth_at(0, 30.5, [0.0; 3], [1.0, 0.0, 0.0], [0.0; 3]);
         assert_eq!(rates(&high, [0.0; 3]).2, 0);
         let low = truth_at(0, 0.04, [0.0; 3], [1.0, 0.0, 0.0], [0.0; 3]);
         assert_eq!(rates(&low, [0.0; 3]).2, 0);
         let ok = truth_at(0, 0.06, [0.0; 3], [0.0; 3], [0.0; 3]);
         assert_eq!(rates(&ok, [0.0; 3]).2, 255);
+        // Above the sonar's 4 m the image is still good (the envelope's 10 m).
+        let above_sonar = truth_at(0, 10.0, [0.0; 3], [1.0, 0.0, 0.0], [0.0; 3]);
+        assert_eq!(rates(&above_sonar, [0.0; 3]).2, 255);
     }
 
     #[test]

@@ -31,6 +31,7 @@
 //! the last good one) and a step that would leave a non-finite state is undone: no NaN comes
 //! out and nothing panics.
 
+mod baro_scale;
 pub mod config;
 mod ekf;
 mod history;
@@ -44,6 +45,7 @@ use std::f64::consts::PI;
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
+use self::baro_scale::BaroScale;
 pub use self::config::EstimatorConfig;
 use self::ekf::{Ekf, Fusion, Nominal, ProcessNoise, Row, idx, unit_row};
 use self::history::{History, Past};
@@ -62,6 +64,9 @@ const INIT_MAG_WAIT_S: f64 = 0.1;
 const GATE_RESET_COUNT: u32 = 10;
 /// Readings this close to a range limit are the sensor's clipped value, not a distance, m.
 const RANGE_CLIP_MARGIN_M: f64 = 1e-3;
+/// A baro sample pairs with the sonar's height for the scale fit when the sonar was fused
+/// this recently (its 20 Hz period and a little), s.
+const SONAR_PAIR_S: f64 = 0.06;
 /// Weakest horizontal magnetic field used for heading, gauss.
 const MIN_MAG_HORIZONTAL_GAUSS: f64 = 0.02;
 
@@ -217,6 +222,7 @@ pub struct Estimator {
     last_imu: Option<ImuSample>,
     last_gyro_frd_rad_s: Vector3<f64>,
     baro_ref_m: Option<f64>,
+    baro_scale: BaroScale,
     gps: GpsFrame,
     landing: Landing,
     fused: LastFused,
@@ -258,6 +264,7 @@ impl Estimator {
             last_imu: None,
             last_gyro_frd_rad_s: Vector3::zeros(),
             baro_ref_m: None,
+            baro_scale: BaroScale::default(),
             gps: GpsFrame::default(),
             landing: Landing::default(),
             fused: LastFused::default(),
@@ -458,7 +465,11 @@ impl Estimator {
     }
 
     fn recent(&self, t: Option<f64>) -> bool {
-        t.is_some_and(|t| self.time_s - t <= self.config.aiding_timeout_s)
+        self.recent_within(t, self.config.aiding_timeout_s)
+    }
+
+    fn recent_within(&self, t: Option<f64>, age_s: f64) -> bool {
+        t.is_some_and(|t| self.time_s - t <= age_s)
     }
 
     /// Fuse one scalar through the gate of `gate`; after [`GATE_RESET_COUNT`] rejections in
@@ -620,15 +631,20 @@ impl Estimator {
         }
     }
 
-    /// Barometer: pressure altitude − reference = −z + offset. The reference is the first
-    /// sample; the offset state absorbs the difference (while landed, z = 0 is known, so its
-    /// estimate is the running mean of the pressure altitude minus the reference).
+    /// Barometer: (pressure altitude − reference)·scale = −z + offset. The reference is the
+    /// first sample; the offset state absorbs the difference (while landed, z = 0 is known,
+    /// so its estimate is the running mean of the pressure altitude minus the reference).
+    /// The scale is [`BaroScale::factor`], fitted while the sonar holds the height in flight.
     fn fuse_baro(&mut self, pressure_alt_m: f64) {
         let Some(x) = self.nominal() else { return };
         let reference = *self
             .baro_ref_m
             .get_or_insert(pressure_alt_m + x.pos_ned_m.z);
-        let innovation = (pressure_alt_m - reference) - (-x.pos_ned_m.z + x.baro_offset_m);
+        let baro_m = pressure_alt_m - reference;
+        if !self.landing.constrained && self.recent_within(self.fused.sonar_s, SONAR_PAIR_S) {
+            self.baro_scale.add(-x.pos_ned_m.z, baro_m);
+        }
+        let innovation = baro_m * self.baro_scale.factor() - (-x.pos_ned_m.z + x.baro_offset_m);
         let mut h = Row::zeros();
         h[idx::POS + 2] = -1.0;
         h[idx::BARO_OFFSET] = 1.0;
