@@ -136,3 +136,44 @@ fn with_the_noise_drawn_every_control_step_every_law_stays_within_5_cm_rms() {
         assert!(rms <= 0.05, "{c}: RMS position error {rms} m");
     }
 }
+
+/// The autopilot's σ-modification (`apid_leakage_1_s` of `config/autopilot/mambo.toml`) on
+/// the paper's circle: what it costs against the paper's pure gradient (docs/reproduction.md).
+#[test]
+fn the_autopilots_sigma_modification_keeps_the_paper_circle_within_its_table_2_accuracy() {
+    let (_, stack) = common::sitl_config();
+    let leak = stack.controller_config.apid.leakage_1_s;
+    assert!(leak > 0.0, "the autopilot flies with the σ-modification on");
+    let paper = common::experiment(PlantChoice::Paper, "paper-circle", "section4");
+    assert_eq!(
+        paper.controllers.apid.leakage_1_s, 0.0,
+        "`sitl paper` flies the paper's law"
+    );
+    let mut robust = common::experiment(PlantChoice::Paper, "paper-circle", "section4");
+    robust.controllers.apid.leakage_1_s = leak;
+    for perturbed in [false, true] {
+        let a = harness::run(&paper.run_spec(ControllerKind::Apid, perturbed, false));
+        let b = harness::run(&robust.run_spec(ControllerKind::Apid, perturbed, false));
+        assert!(!b.diverged);
+        let (ia, ib) = (a.metrics.ise.to_array(), b.metrics.ise.to_array());
+        let fmt = |v: [f64; 6]| v.map(|x| format!("{x:.4e}")).join(" ");
+        eprintln!(
+            "perturbed {perturbed}: ISE x y z roll pitch yaw: paper {}; sigma {leak}/s {}; RMS {:.4} m -> {:.4} m",
+            fmt(ia),
+            fmt(ib),
+            a.metrics.rms_position_error_m,
+            b.metrics.rms_position_error_m
+        );
+        let (ra, rb) = (
+            a.metrics.rms_position_error_m,
+            b.metrics.rms_position_error_m,
+        );
+        assert!(rb <= 1.2 * ra + 0.002, "RMS {ra} -> {rb} m");
+        for axis in 0..3 {
+            assert!(
+                (ib[axis] / ia[axis] - 1.0).abs() < 0.02,
+                "position ISE {ia:?} -> {ib:?}"
+            );
+        }
+    }
+}

@@ -56,6 +56,10 @@ pub struct AutopilotFile {
     /// Where the local origin is on the Earth.
     #[serde(default)]
     pub home: HomeConfig,
+    /// The APID's σ-modification in flight, 1/s: replaces the parameter set's
+    /// `apid.leakage_1_s` (whose default, 0, is the paper's law). None = the set's value.
+    #[serde(default)]
+    pub apid_leakage_1_s: Option<f64>,
 }
 
 /// Everything the stack needs, loaded and validated.
@@ -84,7 +88,11 @@ impl StackConfig {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let file: AutopilotFile = load_toml(path)?;
         let dir = path.parent().unwrap_or(Path::new("."));
-        let controller_config = ControllerConfig::load(&dir.join(&file.params))?;
+        let mut controller_config = ControllerConfig::load(&dir.join(&file.params))?;
+        if let Some(leak) = file.apid_leakage_1_s {
+            controller_config.apid.leakage_1_s = leak;
+            controller_config.validate(path)?;
+        }
         let nominal = NominalModel::load(&dir.join(&file.nominal))?;
         file.commander.validate(path)?;
         file.estimator.validate(path)?;

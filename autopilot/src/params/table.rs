@@ -426,7 +426,7 @@ static TABLE: LazyLock<Vec<ParamDef>> = LazyLock::new(|| {
 });
 
 /// The failsafes (`spec/reliability.md` §2; PX4's names where PX4 has the parameter).
-fn failsafe_params() -> [ParamDef; 13] {
+fn failsafe_params() -> [ParamDef; 14] {
     [
         ParamDef {
             name: "BAT1_CAPACITY",
@@ -570,6 +570,16 @@ fn failsafe_params() -> [ParamDef; 13] {
             range: Range::closed(0.0, 1000.0).note("0 = unbounded"),
             get: |c| c.controller_config.apid.gain_bound_factor,
             set: |c, x| c.controller_config.apid.gain_bound_factor = x,
+        },
+        ParamDef {
+            name: "APID_LEAK",
+            kind: ParamType::Real32,
+            unit: "1/s",
+            description: "sigma-modification of the adaptation (next take-off)",
+            while_armed: false,
+            range: Range::closed(0.0, 10.0).note("0 = the paper's pure gradient"),
+            get: |c| c.controller_config.apid.leakage_1_s,
+            set: |c, x| c.controller_config.apid.leakage_1_s = x,
         },
     ]
 }

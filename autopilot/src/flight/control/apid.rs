@@ -108,6 +108,14 @@ pub struct ApidConfig {
     /// stops adapting for the rest of the flight (a fixed PID). 0 = no bound (the paper).
     #[serde(default = "default_gain_bound_factor")]
     pub gain_bound_factor: f64,
+    /// σ-modification rate σ of the adaptation, 1/s [E]: every adapted quantity also leaks
+    /// back towards where it started, k̂̇ = β·sgn(g)·s·e − σ·(k̂ − k̂(0)) and
+    /// r̂̇ = ηr·s·σ(s) − σ·r̂ (Ioannou & Kokotović 1983; Ioannou & Sun, *Robust Adaptive
+    /// Control*, 1996, §8.4.1 "fixed σ-modification"). Eq. 31's pure gradient integrates
+    /// k1·e² > 0 from every bit of noise, so its gains only ever grow in a long flight; the
+    /// leak bounds them at β·⟨s·e⟩/σ from the start. 0 = the paper's law (`sitl paper`).
+    #[serde(default)]
+    pub leakage_1_s: f64,
     /// Per-channel parameters.
     pub channels: PerAxis<ApidChannelParams>,
 }
@@ -190,6 +198,7 @@ pub struct ApidChannel {
     last_s: f64,
     initial: PidGains,
     bound: Option<AdaptationBound>,
+    leakage_1_s: f64,
     /// Adaptation stopped at the bound (for the rest of the flight).
     stopped: bool,
     /// Stopped and not yet reported.
@@ -219,6 +228,7 @@ impl ApidChannel {
             last_s: 0.0,
             initial: params.initial_gains(initial),
             bound: None,
+            leakage_1_s: 0.0,
             stopped: false,
             unreported: false,
         }
@@ -227,6 +237,17 @@ impl ApidChannel {
     /// The same channel with its adaptation bounded by `bound`.
     pub fn with_bound(mut self, bound: Option<AdaptationBound>) -> Self {
         self.bound = bound;
+        self
+    }
+
+    /// The same channel with the σ-modification of [`ApidConfig::leakage_1_s`] (1/s; a
+    /// non-finite or negative rate is no leak).
+    pub fn with_leakage(mut self, leakage_1_s: f64) -> Self {
+        self.leakage_1_s = if leakage_1_s.is_finite() {
+            leakage_1_s.max(0.0)
+        } else {
+            0.0
+        };
         self
     }
 
@@ -281,6 +302,15 @@ impl ApidChannel {
             self.gains.kd = self.gains.kd.max(0.0);
         }
         self.r_hat += self.eta_r * s * m.sigma() * dt_s;
+        if self.leakage_1_s > 0.0 {
+            // σ-modification, after the gradient step (a leak of σ·dt per step).
+            let leak = (self.leakage_1_s * dt_s).min(1.0);
+            let g0 = self.initial;
+            self.gains.kp -= leak * (self.gains.kp - g0.kp);
+            self.gains.ki -= leak * (self.gains.ki - g0.ki);
+            self.gains.kd -= leak * (self.gains.kd - g0.kd);
+            self.r_hat -= leak * self.r_hat;
+        }
         self.contain();
         u
     }
@@ -419,6 +449,57 @@ mod tests {
         assert!(free.gains().kp > 1000.0);
         assert!(!free.adaptation_stopped());
         assert_eq!(AdaptationBound::new(0.0, init, init, 1.0), None);
+    }
+
+    #[test]
+    fn sigma_modification_holds_the_gains_where_persistent_error_balances_the_leak() {
+        // A persisting error: the paper's gradient grows k̂p without end (β·s·e = 0.04/s);
+        // with a leak σ = 0.1/s it settles at k̂p(0) + β·s·e/σ = 2 + 0.4.
+        let init = g(2.0, 0.5, 0.75);
+        let mut p = params();
+        p.beta_i = 0.0;
+        p.k2 = 0.0;
+        p.eta_r = 0.0;
+        let mut free = ApidChannel::new(p, init, EtaSignPolicy::Literal, false);
+        let mut leaky = ApidChannel::new(p, init, EtaSignPolicy::Literal, false).with_leakage(0.1);
+        for _ in 0..40_000 {
+            free.update(input(0.2, 0.0), 0.005);
+            leaky.update(input(0.2, 0.0), 0.005);
+        }
+        assert!(
+            (free.gains().kp - (2.0 + 0.04 * 200.0)).abs() < 1e-6,
+            "{:?}",
+            free.gains()
+        );
+        assert!((leaky.gains().kp - 2.4).abs() < 1e-3, "{:?}", leaky.gains());
+        assert_eq!(
+            leaky.gains().ki,
+            0.5,
+            "no error integral: k̂i stays at its start"
+        );
+        // Without an error, every gain returns to where it started, r̂ to 0.
+        let mut back = leaky.clone();
+        back.r_hat = 0.3;
+        for _ in 0..40_000 {
+            back.update(input(0.0, 0.0), 0.005);
+        }
+        assert!((back.gains().kp - 2.0).abs() < 1e-4 && back.r_hat().abs() < 1e-4);
+        // σ = 0 is the paper's law to the bit.
+        let mut zero = ApidChannel::new(p, init, EtaSignPolicy::Literal, false).with_leakage(0.0);
+        let mut paper = ApidChannel::new(p, init, EtaSignPolicy::Literal, false);
+        for k in 0..1000 {
+            let i = input(0.3 * (f64::from(k) * 0.01).sin(), 0.1);
+            assert_eq!(
+                zero.update(i, 0.005).to_bits(),
+                paper.update(i, 0.005).to_bits()
+            );
+        }
+        assert_eq!(
+            ApidChannel::new(p, init, EtaSignPolicy::Literal, false)
+                .with_leakage(f64::NAN)
+                .leakage_1_s,
+            0.0
+        );
     }
 
     #[test]

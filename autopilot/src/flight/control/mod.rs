@@ -202,6 +202,7 @@ impl ControllerConfig {
         )?;
         v.positive("outer.command_filter_zeta", self.outer.command_filter_zeta)?;
         v.non_negative("apid.gain_bound_factor", self.apid.gain_bound_factor)?;
+        v.within("apid.leakage_1_s", self.apid.leakage_1_s, 0.0, 10.0)?;
         for (axis, name) in Axis::ALL.iter().zip(AXIS_NAMES) {
             let a = self.apid.channels.get(*axis);
             let key = |k: &str| format!("apid.channels.{name}.{k}");
@@ -334,7 +335,8 @@ impl Controller {
                 );
                 Law::Apid(
                     ApidChannel::new(params, preset, a.eta_sign_policy, a.gain_projection)
-                        .with_bound(bound),
+                        .with_bound(bound)
+                        .with_leakage(a.leakage_1_s),
                 )
             }
             ControllerKind::Sta => Law::Sta(StaChannel::new(config.sta.get(axis))),
