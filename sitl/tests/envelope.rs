@@ -5,6 +5,7 @@
 
 mod common;
 
+use autopilot::ControllerKind;
 use autopilot::flight::commander::{Command, Phase};
 use autopilot::flight::navigator::{NavCommand, NavEvent, Severity};
 use sitl::inprocess::LockstepRecord;
@@ -129,4 +130,169 @@ fn climbing_and_descending_through_the_sonar_range_moves_the_altitude_estimate_w
     let drift_m = last.pos_ned_m[0].hypot(last.pos_ned_m[1]);
     eprintln!("touchdown {drift_m:.3} m from the take-off point");
     assert!(drift_m <= 1.0, "touched down {drift_m} m away");
+}
+
+/// What [`envelope_flight`] measured, on the simulator's truth.
+struct EnvelopeFlight {
+    /// Worst |altitude − 10 m| over the holds (the 10 s after the take-off and the 3 s at the
+    /// end of each leg), m.
+    worst_hold_altitude_error_m: f64,
+    /// Mean ground speed over the middle 40 % of each leg, m/s.
+    leg_speeds_m_s: [f64; 2],
+    /// Touchdown distance from the commanded spot, m.
+    touchdown_error_m: f64,
+    /// Every message that was not for information.
+    alarms: Vec<(f64, Severity, String)>,
+    disarmed: bool,
+}
+
+/// Take off to 10 m, hold 10 s, a 15 m leg north at 2 m/s, hold 3 s, a 30 m leg east at
+/// 5 m/s, hold 3 s, land: the envelope flight, with `law`.
+fn envelope_flight(law: ControllerKind) -> EnvelopeFlight {
+    const ALT_M: f64 = 10.0;
+    let legs: [([f64; 2], f64); 2] = [([15.0, 0.0], 2.0), ([15.0, 30.0], 5.0)];
+    let (world, mut stack) = common::sitl_config();
+    stack.controller = law;
+    let mut stage = 0;
+    let mut t_mark = 0.0;
+    let mut holds: Vec<(f64, f64)> = Vec::new();
+    let mut leg_times: Vec<(f64, f64)> = Vec::new();
+    let mut texts = Vec::new();
+    let rec = sitl::inprocess::fly_with(world, stack, 240 * 200, |t, st, status| {
+        if let Some(s) = status {
+            for e in st.take_events() {
+                if let NavEvent::Text(sev, txt) = e {
+                    texts.push((t, sev, txt));
+                }
+            }
+            return stage != 9 || s.phase.is_armed();
+        }
+        let p = st.estimate().state.pos_ned_m;
+        match stage {
+            0 if t >= 1.0 && st.estimate().is_valid() => {
+                st.command(Command::Arm).unwrap();
+                st.command(Command::Takeoff {
+                    altitude_m: Some(ALT_M),
+                })
+                .unwrap();
+                stage = 1;
+            }
+            1 if st.phase() == Phase::Hold => {
+                t_mark = t;
+                stage = 2;
+            }
+            2 | 4 if t - t_mark >= if stage == 2 { 10.0 } else { 3.0 } => {
+                holds.push((t_mark, t));
+                let (ne, speed) = legs[stage / 2 - 1];
+                st.navigate(NavCommand::ChangeSpeed(Some(speed))).unwrap();
+                let to = NavCommand::Reposition {
+                    north_east_m: ne,
+                    down_m: Some(-ALT_M),
+                };
+                st.navigate(to).unwrap();
+                leg_times.push((t, f64::NAN));
+                stage += 1;
+            }
+            3 | 5 => {
+                let (ne, _) = legs[stage / 2 - 1];
+                if (p[0] - ne[0]).hypot(p[1] - ne[1]) < 0.2 {
+                    if let Some(l) = leg_times.last_mut() {
+                        l.1 = t;
+                    }
+                    t_mark = t;
+                    stage += 1;
+                }
+            }
+            6 if t - t_mark >= 3.0 => {
+                holds.push((t_mark, t));
+                st.command(Command::Land).unwrap();
+                stage = 9;
+            }
+            _ => {}
+        }
+        true
+    })
+    .unwrap();
+    assert_eq!(stage, 9, "{law}: the flight did not reach its landing");
+    let worst_hold_altitude_error_m = holds
+        .iter()
+        .flat_map(|&(a, b)| {
+            rec.iter().filter(move |r| {
+                let t = r.time_us as f64 * 1e-6;
+                t >= a && t <= b
+            })
+        })
+        .map(|r| (-r.pos_ned_m[2] - ALT_M).abs())
+        .fold(0.0, f64::max);
+    // Middle 40 % of each leg: between the truth's passing 30 % and 70 % of its length.
+    let mut starts = vec![[0.0, 0.0]];
+    starts.extend(legs.iter().map(|l| l.0));
+    let leg_speeds_m_s = [0, 1].map(|i| {
+        let (from, to) = (starts[i], legs[i].0);
+        let (len, dir) = {
+            let d = [to[0] - from[0], to[1] - from[1]];
+            let len = d[0].hypot(d[1]);
+            (len, [d[0] / len, d[1] / len])
+        };
+        let along = |r: &LockstepRecord| {
+            (r.pos_ned_m[0] - from[0]) * dir[0] + (r.pos_ned_m[1] - from[1]) * dir[1]
+        };
+        let (t0, _) = leg_times[i];
+        let after: Vec<&LockstepRecord> = rec
+            .iter()
+            .filter(|r| r.time_us as f64 * 1e-6 >= t0)
+            .collect();
+        let pass = |f: f64| {
+            after
+                .iter()
+                .find(|r| along(r) >= f * len)
+                .map(|r| r.time_us as f64 * 1e-6)
+                .unwrap()
+        };
+        0.4 * len / (pass(0.7) - pass(0.3))
+    });
+    let last = rec.last().unwrap();
+    let spot = legs[1].0;
+    EnvelopeFlight {
+        worst_hold_altitude_error_m,
+        leg_speeds_m_s,
+        touchdown_error_m: (last.pos_ned_m[0] - spot[0]).hypot(last.pos_ned_m[1] - spot[1]),
+        alarms: texts
+            .into_iter()
+            .filter(|(_, s, _)| *s != Severity::Info)
+            .collect(),
+        disarmed: !last.status.phase.is_armed(),
+    }
+}
+
+#[test]
+fn every_law_flies_the_envelope_10_m_up_legs_at_2_and_5_m_s_and_lands_on_the_spot() {
+    for law in ControllerKind::ALL {
+        let f = envelope_flight(law);
+        eprintln!(
+            "{law}: hold altitude worst {:.3} m, leg speeds {:.2} / {:.2} m/s, touchdown {:.2} m off",
+            f.worst_hold_altitude_error_m,
+            f.leg_speeds_m_s[0],
+            f.leg_speeds_m_s[1],
+            f.touchdown_error_m
+        );
+        assert!(f.alarms.is_empty(), "{law}: {:?}", f.alarms);
+        assert!(
+            f.worst_hold_altitude_error_m <= 0.3,
+            "{law}: {} m",
+            f.worst_hold_altitude_error_m
+        );
+        for (v, want) in f.leg_speeds_m_s.iter().zip([2.0, 5.0]) {
+            assert!(
+                (v / want - 1.0).abs() <= 0.1,
+                "{law}: flew {v} m/s for {want}"
+            );
+        }
+        assert!(
+            f.touchdown_error_m <= 1.0,
+            "{law}: {} m",
+            f.touchdown_error_m
+        );
+        assert!(f.disarmed, "{law}: landed and disarmed");
+    }
 }

@@ -32,6 +32,13 @@ pub struct GuidanceConfig {
     pub max_speed_m_s: f64,
     /// Vertical speed when a leg changes altitude, m/s.
     pub vertical_speed_m_s: f64,
+    /// Legs at a cruise speed up to this fly the paper's waypoint follower (§6.3); faster
+    /// ones a speed profile with velocity feed-forward (`guidance::profile`), m/s.
+    pub follower_max_speed_m_s: f64,
+    /// Horizontal acceleration and braking of the speed profile, m/s² (PX4 MPC_ACC_HOR).
+    pub accel_m_s2: f64,
+    /// Vertical acceleration and braking of the speed profile, m/s² (PX4 MPC_ACC_UP_MAX).
+    pub vertical_accel_m_s2: f64,
     /// Return-to-launch: climb to this altitude above home first, m (PX4 RTL_RETURN_ALT).
     pub rtl_return_alt_m: f64,
 }
@@ -50,6 +57,9 @@ impl Default for GuidanceConfig {
             cruise_speed_m_s: 0.5,
             max_speed_m_s: 2.0,
             vertical_speed_m_s: 0.5,
+            follower_max_speed_m_s: 0.5,
+            accel_m_s2: 2.0,
+            vertical_accel_m_s2: 1.0,
             rtl_return_alt_m: 1.5,
         }
     }
@@ -80,6 +90,12 @@ impl GuidanceConfig {
         v.positive("guidance.cruise_speed_m_s", self.cruise_speed_m_s)?;
         v.positive("guidance.max_speed_m_s", self.max_speed_m_s)?;
         v.positive("guidance.vertical_speed_m_s", self.vertical_speed_m_s)?;
+        v.positive(
+            "guidance.follower_max_speed_m_s",
+            self.follower_max_speed_m_s,
+        )?;
+        v.positive("guidance.accel_m_s2", self.accel_m_s2)?;
+        v.positive("guidance.vertical_accel_m_s2", self.vertical_accel_m_s2)?;
         v.positive("guidance.rtl_return_alt_m", self.rtl_return_alt_m)?;
         if self.cruise_speed_m_s > self.max_speed_m_s {
             return Err(v.fail(

@@ -4,6 +4,7 @@
 //!   home) and WGS84 latitude, longitude and altitude (azimuthal-equidistant on a sphere).
 //! - [`orbit`]: the UAV Orbit Follower of §6.2 (circle about a centre, lookahead point,
 //!   turn counter).
+//! - [`profile`]: the speed profile of legs faster than the waypoint follower can fly.
 //! - [`waypoint`]: the UAV Waypoint Follower of §6.3 (lookahead point on the current leg,
 //!   transition radius, finished flag).
 //!
@@ -15,6 +16,7 @@
 pub mod config;
 pub mod geo;
 pub mod orbit;
+pub mod profile;
 pub mod waypoint;
 
 #[cfg(test)]
@@ -23,6 +25,7 @@ mod tests;
 pub use config::{GuidanceConfig, HomeConfig};
 pub use geo::{GeoPoint, LocalFrame};
 pub use orbit::{OrbitFollower, OrbitOutput, OrbitTrim, TurnDirection};
+pub use profile::{ProfileLimits, ProfilePoint, SpeedProfile};
 pub use waypoint::{WaypointFollower, WaypointOutput};
 
 /// Horizontal (north, east) difference `a − b`, m.

@@ -33,7 +33,10 @@ mod mission;
 mod tests;
 
 use super::commander::{Command, CommanderView, Phase, Refusal};
-use super::guidance::{GuidanceConfig, OrbitFollower, OrbitTrim, TurnDirection, WaypointFollower};
+use super::guidance::{
+    GuidanceConfig, OrbitFollower, OrbitTrim, ProfileLimits, SpeedProfile, TurnDirection,
+    WaypointFollower,
+};
 use super::types::{PositionReference, VehicleState};
 
 /// A flight mode, as a ground station selects it (PX4's auto sub-modes).
@@ -329,6 +332,8 @@ pub struct Navigator {
     stage: Stage,
     /// The reference given to the commander last step (the speed-limited carrot).
     carrot: Option<[f64; 3]>,
+    /// The carrot's velocity, NED, m/s (non-zero only on a speed profile).
+    carrot_vel_ned_m_s: [f64; 3],
     cruise_m_s: f64,
     orbit: OrbitFollower,
     orbit_trim: OrbitTrim,
@@ -352,6 +357,7 @@ impl Navigator {
             state: MissionState::NoMission,
             stage: Stage::Idle,
             carrot: None,
+            carrot_vel_ned_m_s: [0.0; 3],
             cruise_m_s: config.cruise_speed_m_s,
             orbit: OrbitFollower::new(config.min_orbit_radius_m, config.min_lookahead_m),
             orbit_trim: OrbitTrim::default(),
@@ -522,7 +528,7 @@ impl Navigator {
                     Command::Arm => {
                         self.home_ned_m = home_ned_m;
                         self.stage = Stage::Idle;
-                        self.carrot = None;
+                        self.clear_carrot();
                     }
                     Command::Disarm { .. } => self.stage = Stage::Idle,
                     Command::Takeoff { .. } => {
@@ -708,7 +714,7 @@ impl Navigator {
     /// Hold where the vehicle is.
     fn hold_here(&mut self, cx: &mut Cx) {
         cx.request(Command::Hold, Purpose::HoldHere);
-        self.carrot = None;
+        self.clear_carrot();
         self.stage = Stage::Idle;
     }
 
@@ -752,7 +758,7 @@ impl Navigator {
 
     fn land_now(&mut self, cx: &mut Cx) {
         cx.request(Command::Land, Purpose::LandNow);
-        self.carrot = None;
+        self.clear_carrot();
     }
 
     /// Advance to simulated time `now_s` with the latest estimate; the stack hands the
@@ -771,7 +777,7 @@ impl Navigator {
         // The vehicle disarmed (landed, or killed): nothing to guide.
         if !phase.is_armed() {
             self.stage = Stage::Idle;
-            self.carrot = None;
+            self.clear_carrot();
             return;
         }
         // A mission selected before arming starts when the vehicle is armed.
@@ -832,15 +838,19 @@ impl Navigator {
                 acceptance_m,
                 then,
             } => {
-                let course = state.vel_ned_m_s[1].atan2(state.vel_ned_m_s[0]);
-                let out = self.waypoint.update(
-                    state.pos_ned_m,
-                    course,
-                    &[start, target],
-                    self.config.waypoint_lookahead_m,
-                );
-                let r = self.step_carrot(out.lookahead_ned, dt);
-                self.track(cx, r);
+                if self.cruise_m_s > self.config.follower_max_speed_m_s {
+                    self.step_profile(cx, target, dt);
+                } else {
+                    let course = state.vel_ned_m_s[1].atan2(state.vel_ned_m_s[0]);
+                    let out = self.waypoint.update(
+                        state.pos_ned_m,
+                        course,
+                        &[start, target],
+                        self.config.waypoint_lookahead_m,
+                    );
+                    let r = self.step_carrot(out.lookahead_ned, dt);
+                    self.track(cx, r);
+                }
                 let dx = state.pos_ned_m[0] - target[0];
                 let dy = state.pos_ned_m[1] - target[1];
                 let dz = state.pos_ned_m[2] - target[2];
@@ -925,8 +935,39 @@ impl Navigator {
         }
     }
 
+    /// Forget the carrot (the next stage starts from the reference or the vehicle).
+    fn clear_carrot(&mut self) {
+        self.carrot = None;
+        self.carrot_vel_ned_m_s = [0.0; 3];
+    }
+
+    /// Fly the carrot to `goal` on the speed profile of fast legs ([`SpeedProfile`]) and
+    /// track it with its velocity and acceleration.
+    fn step_profile(&mut self, cx: &mut Cx, goal: [f64; 3], dt: f64) {
+        let c = &self.config;
+        let limits = ProfileLimits {
+            speed_h_m_s: self.cruise_m_s,
+            speed_v_m_s: c.vertical_speed_m_s,
+            accel_h_m_s2: c.accel_m_s2,
+            accel_v_m_s2: c.vertical_accel_m_s2,
+        };
+        let from = self.carrot.unwrap_or(goal);
+        let p = SpeedProfile::step(from, self.carrot_vel_ned_m_s, goal, limits, dt);
+        self.carrot = Some(p.pos_ned_m);
+        self.carrot_vel_ned_m_s = p.vel_ned_m_s;
+        let yaw_rad = cx.view.reference.yaw_rad;
+        cx.track(PositionReference {
+            pos_ned_m: p.pos_ned_m,
+            vel_ned_m_s: p.vel_ned_m_s,
+            acc_ned_m_s2: p.acc_ned_m_s2,
+            yaw_rad,
+            ..PositionReference::default()
+        });
+    }
+
     /// Move the carrot towards `goal` at no more than the speed limits; returns it.
     fn step_carrot(&mut self, goal: [f64; 3], dt: f64) -> [f64; 3] {
+        self.carrot_vel_ned_m_s = [0.0; 3];
         let c = self.carrot.unwrap_or(goal);
         let dx = goal[0] - c[0];
         let dy = goal[1] - c[1];
