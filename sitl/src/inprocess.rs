@@ -30,6 +30,8 @@ pub struct LockstepRecord {
     pub motor_cmd: [f64; 4],
     /// True position after the world stepped with them, NED, m.
     pub pos_ned_m: [f64; 3],
+    /// True attitude then, ZYX Euler angles (roll, pitch, yaw), rad.
+    pub euler_rad: [f64; 3],
     /// The stack's status after the step.
     pub status: Status,
 }
@@ -138,6 +140,10 @@ pub fn fly_with(
             time_us,
             motor_cmd,
             pos_ned_m: world.truth().pos_ned_m.into(),
+            euler_rad: {
+                let (r, p, y) = world.truth().att_body_to_ned.euler_angles();
+                [r, p, y]
+            },
             status: output.status,
         });
         if !hook(time_us as f64 * 1e-6, &mut stack, Some(&output.status)) {

@@ -296,3 +296,86 @@ fn every_law_flies_the_envelope_10_m_up_legs_at_2_and_5_m_s_and_lands_on_the_spo
         assert!(f.disarmed, "{law}: landed and disarmed");
     }
 }
+
+#[test]
+fn losing_the_flow_at_8_m_without_gnss_levels_the_vehicle_and_lands_it_gently_near_where_it_failed()
+{
+    use autopilot::flight::injection::{Mode as FailureMode, Sensor};
+    let (world, stack) = common::sitl_config();
+    assert!(
+        !stack.estimator.use_gps,
+        "no GNSS in the shipped configuration"
+    );
+    let mut stage = 0;
+    let mut t_mark = 0.0;
+    let mut t_fail = f64::NAN;
+    let mut texts = Vec::new();
+    let rec = sitl::inprocess::fly_with(world, stack, 120 * 200, |t, st, status| {
+        if let Some(s) = status {
+            for e in st.take_events() {
+                if let NavEvent::Text(sev, txt) = e {
+                    texts.push((t, sev, txt));
+                }
+            }
+            return stage != 3 || s.phase.is_armed();
+        }
+        match stage {
+            0 if t >= 1.0 && st.estimate().is_valid() => {
+                st.command(Command::Arm).unwrap();
+                st.command(Command::Takeoff {
+                    altitude_m: Some(8.0),
+                })
+                .unwrap();
+                stage = 1;
+            }
+            1 if st.phase() == Phase::Hold => {
+                t_mark = t;
+                stage = 2;
+            }
+            2 if t - t_mark >= 5.0 => {
+                st.inject_failure(Sensor::Flow, FailureMode::Off);
+                t_fail = t;
+                stage = 3;
+            }
+            _ => {}
+        }
+        true
+    })
+    .unwrap();
+    assert_eq!(stage, 3);
+    let i0 = rec
+        .iter()
+        .position(|r| r.time_us as f64 * 1e-6 >= t_fail)
+        .unwrap();
+    let after = &rec[i0..];
+    let start = after[0].pos_ned_m;
+    // Vertical speed over 0.2 s windows (truth), and the largest tilt.
+    let w = (0.2 / DT_S) as usize;
+    let fastest_descent_m_s = after
+        .windows(w + 1)
+        .map(|p| (p[w].pos_ned_m[2] - p[0].pos_ned_m[2]) / (w as f64 * DT_S))
+        .fold(0.0, f64::max);
+    let worst_tilt_deg = after
+        .iter()
+        .map(|r| r.euler_rad[0].abs().max(r.euler_rad[1].abs()).to_degrees())
+        .fold(0.0, f64::max);
+    let last = rec.last().unwrap();
+    let drift_m = (last.pos_ned_m[0] - start[0]).hypot(last.pos_ned_m[1] - start[1]);
+    let t_land = texts
+        .iter()
+        .find(|(_, _, t)| t.starts_with("estimate invalid"))
+        .map(|(t, _, _)| *t - t_fail);
+    eprintln!(
+        "flow off at {t_fail:.1} s, 8 m: Land after {t_land:?} s; fastest descent {fastest_descent_m_s:.2} m/s, \
+         worst tilt {worst_tilt_deg:.2} deg, touchdown {drift_m:.2} m from the failure point"
+    );
+    assert!(t_land.is_some_and(|t| t <= 2.5), "{texts:?}");
+    assert!(fastest_descent_m_s <= 0.7, "{fastest_descent_m_s} m/s");
+    assert!(worst_tilt_deg <= 15.0, "{worst_tilt_deg} deg");
+    assert!(drift_m <= 2.0, "{drift_m} m");
+    assert!(!last.status.phase.is_armed(), "landed and disarmed");
+    assert!(
+        !texts.iter().any(|(_, _, t)| t.contains("gains at bound")),
+        "{texts:?}"
+    );
+}

@@ -41,6 +41,10 @@ pub struct CommanderConfig {
     pub takeoff_tolerance_m: f64,
     /// Rate of the altitude reference during landing, m/s (the paper's 0.2 m/s).
     pub descent_speed_m_s: f64,
+    /// … while the horizontal estimate is invalid (the vehicle flies level and drifts, so it
+    /// comes down faster; the envelope's descent limit is 1 m/s), m/s.
+    #[serde(default = "default_blind_descent_speed")]
+    pub blind_descent_speed_m_s: f64,
     /// Touchdown when the estimated height is below this, m (the paper's 0.05 m).
     pub touchdown_height_m: f64,
     /// … and the estimated vertical speed is below this, m/s.
@@ -53,6 +57,10 @@ pub struct CommanderConfig {
     pub max_altitude_m: f64,
 }
 
+fn default_blind_descent_speed() -> f64 {
+    0.5
+}
+
 impl Default for CommanderConfig {
     fn default() -> Self {
         Self {
@@ -61,6 +69,7 @@ impl Default for CommanderConfig {
             climb_accel_m_s2: 0.25,
             takeoff_tolerance_m: 0.05,
             descent_speed_m_s: 0.2,
+            blind_descent_speed_m_s: default_blind_descent_speed(),
             touchdown_height_m: 0.05,
             touchdown_speed_m_s: 0.3,
             disarm_after_landing_s: 2.0,
@@ -79,6 +88,12 @@ impl CommanderConfig {
         v.positive("commander.climb_accel_m_s2", self.climb_accel_m_s2)?;
         v.positive("commander.takeoff_tolerance_m", self.takeoff_tolerance_m)?;
         v.positive("commander.descent_speed_m_s", self.descent_speed_m_s)?;
+        v.within(
+            "commander.blind_descent_speed_m_s",
+            self.blind_descent_speed_m_s,
+            0.05,
+            1.0,
+        )?;
         v.positive("commander.touchdown_height_m", self.touchdown_height_m)?;
         v.positive("commander.touchdown_speed_m_s", self.touchdown_speed_m_s)?;
         v.non_negative(
@@ -264,6 +279,8 @@ pub struct Commander {
     ground_z_ned_m: f64,
     /// Set when a new flight begins: the flight stack resets the control law.
     flight_started: bool,
+    /// The horizontal estimate is invalid: landings descend at the blind speed.
+    blind: bool,
 }
 
 impl Commander {
@@ -278,7 +295,14 @@ impl Commander {
             takeoff_target_alt_m: 0.0,
             ground_z_ned_m: 0.0,
             flight_started: false,
+            blind: false,
         }
+    }
+
+    /// Tell the commander whether the horizontal estimate is valid (the flight stack does,
+    /// every step); without it a landing comes down at `blind_descent_speed_m_s`.
+    pub fn set_blind(&mut self, blind: bool) {
+        self.blind = blind;
     }
 
     /// The settings.
@@ -474,10 +498,15 @@ impl Commander {
             }
             Phase::Hold | Phase::Track => MotorPolicy::Fly(self.reference),
             Phase::Landing => {
-                let z = self.reference.pos_ned_m[2] + c.descent_speed_m_s * dt;
+                let speed = if self.blind {
+                    c.blind_descent_speed_m_s
+                } else {
+                    c.descent_speed_m_s
+                };
+                let z = self.reference.pos_ned_m[2] + speed * dt;
                 if z < self.ground_z_ned_m {
                     self.reference.pos_ned_m[2] = z;
-                    self.reference.vel_ned_m_s[2] = c.descent_speed_m_s;
+                    self.reference.vel_ned_m_s[2] = speed;
                 } else {
                     self.reference.pos_ned_m[2] = self.ground_z_ned_m;
                     self.reference.vel_ned_m_s[2] = 0.0;

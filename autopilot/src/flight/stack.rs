@@ -432,6 +432,10 @@ impl FlightStack {
             .navigator
             .update(now_s, &estimate.state, self.commander.view());
         let _ = self.hand_to_commander(nav, &estimate.state, estimate.is_valid());
+        // No horizontal estimate in flight: fly level with the heading and the altitude held,
+        // the adaptation frozen, and land (if the failsafe says so) at the blind speed.
+        let blind = self.commander.phase().is_flying() && !estimate.status.horizontal_valid;
+        self.commander.set_blind(blind);
         let policy = self.commander.update(now_s, &estimate.state);
         if self.commander.take_flight_started() {
             self.controller = Controller::new(
@@ -439,6 +443,9 @@ impl FlightStack {
                 &self.config.controller_config,
                 self.config.nominal,
             );
+        }
+        if blind != self.controller.is_level() {
+            self.controller.set_level(blind);
         }
         let (motor_cmd, u, reference, saturated, att_ref_rad) = match policy {
             MotorPolicy::Off => ([0.0; 4], [0.0; 4], None, false, None),

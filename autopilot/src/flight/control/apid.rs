@@ -199,6 +199,8 @@ pub struct ApidChannel {
     initial: PidGains,
     bound: Option<AdaptationBound>,
     leakage_1_s: f64,
+    /// Adaptation paused (the gains held as they are) while the flight stack says so.
+    frozen: bool,
     /// Adaptation stopped at the bound (for the rest of the flight).
     stopped: bool,
     /// Stopped and not yet reported.
@@ -229,6 +231,7 @@ impl ApidChannel {
             initial: params.initial_gains(initial),
             bound: None,
             leakage_1_s: 0.0,
+            frozen: false,
             stopped: false,
             unreported: false,
         }
@@ -249,6 +252,12 @@ impl ApidChannel {
             0.0
         };
         self
+    }
+
+    /// Hold the gains and r̂ where they are (true) or adapt again (false); the PID and its
+    /// integral run on either way.
+    pub fn set_frozen(&mut self, frozen: bool) {
+        self.frozen = frozen;
     }
 
     /// True once the adaptation reached its bound and stopped.
@@ -289,7 +298,7 @@ impl ApidChannel {
         let gains = self.gains;
         let u = gains.kp * e + gains.ki * big_e + gains.kd * e_dot + u_fzc;
 
-        if self.stopped {
+        if self.stopped || self.frozen {
             return u;
         }
         let k = p.sgn_g * s * dt_s;
@@ -500,6 +509,22 @@ mod tests {
                 .leakage_1_s,
             0.0
         );
+    }
+
+    #[test]
+    fn a_frozen_channel_holds_its_gains_and_adapts_again_when_released() {
+        let mut c = ApidChannel::new(params(), g(2.0, 0.5, 0.75), EtaSignPolicy::Literal, false);
+        c.update(input(0.2, 0.1), 0.005);
+        let (gains, r_hat) = (c.gains(), c.r_hat());
+        c.set_frozen(true);
+        for _ in 0..100 {
+            c.update(input(0.2, 0.1), 0.005);
+        }
+        assert_eq!((c.gains(), c.r_hat()), (gains, r_hat));
+        assert!(!c.adaptation_stopped());
+        c.set_frozen(false);
+        c.update(input(0.2, 0.1), 0.005);
+        assert!(c.gains().kp > gains.kp);
     }
 
     #[test]

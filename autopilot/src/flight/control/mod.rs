@@ -317,6 +317,8 @@ pub struct Controller {
     outer: OuterLoopConfig,
     filters: [CommandFilter; 2],
     omega_d_prev: f64,
+    /// Fly level (φd = θd = 0) with the x, y channels at rest: no horizontal estimate.
+    level: bool,
 }
 
 impl Controller {
@@ -360,7 +362,26 @@ impl Controller {
                 CommandFilter::new(o.command_filter_omega_rad_s, o.command_filter_zeta),
             ],
             omega_d_prev: 0.0,
+            level: false,
         }
+    }
+
+    /// Fly level with the heading held and the altitude controlled, the x and y channels
+    /// left as they are (true), or back on the position loop (false). The flight stack sets
+    /// it while the horizontal estimate is invalid in flight. While level, every APID
+    /// channel's adaptation is frozen: gains learnt on a failing estimate are not learnt.
+    pub fn set_level(&mut self, level: bool) {
+        self.level = level;
+        for law in &mut self.laws {
+            if let Law::Apid(c) = law {
+                c.set_frozen(level);
+            }
+        }
+    }
+
+    /// True while [`Controller::set_level`] holds.
+    pub fn is_level(&self) -> bool {
+        self.level
     }
 
     /// The law flying.
@@ -435,18 +456,22 @@ impl Controller {
             u1_limited = true;
         }
 
-        let ax = self.laws[Axis::X as usize].update(pos_input(0), dt_s);
-        let ay = self.laws[Axis::Y as usize].update(pos_input(1), dt_s);
-        // Guard Eq. 12 against a vanishing thrust (e.g. commanded descent at full speed).
-        let u1_eq12 = u1.max(0.1 * m * g);
-        let (phi_d, theta_d) = attitude_from_acceleration(
-            ax,
-            ay,
-            reference.yaw_rad,
-            u1_eq12,
-            m,
-            self.outer.max_tilt_rad,
-        );
+        let (phi_d, theta_d) = if self.level {
+            (0.0, 0.0)
+        } else {
+            let ax = self.laws[Axis::X as usize].update(pos_input(0), dt_s);
+            let ay = self.laws[Axis::Y as usize].update(pos_input(1), dt_s);
+            // Guard Eq. 12 against a vanishing thrust (e.g. commanded descent at full speed).
+            let u1_eq12 = u1.max(0.1 * m * g);
+            attitude_from_acceleration(
+                ax,
+                ay,
+                reference.yaw_rad,
+                u1_eq12,
+                m,
+                self.outer.max_tilt_rad,
+            )
+        };
         let fr = self.filters[0].update(phi_d, dt_s);
         let fp = self.filters[1].update(theta_d, dt_s);
 

@@ -92,6 +92,9 @@ pub struct EstimatorConfig {
 
     /// An aiding source counts as active this long after its last fused sample, s.
     pub aiding_timeout_s: f64,
+    /// In flight, the horizontal estimate is valid only this long after the last velocity
+    /// aiding (flow, GNSS or the landed constraints): longer is dead reckoning on the IMU, s.
+    pub max_dead_reckoning_s: f64,
     /// Attitude valid while the roll/pitch uncertainty is below this, rad.
     pub valid_tilt_std_rad: f64,
     /// … and the yaw uncertainty below this, rad.
@@ -138,6 +141,7 @@ impl Default for EstimatorConfig {
             landed_pos_std_m: 0.005,
             landed_settle_s: 0.3,
             aiding_timeout_s: 0.5,
+            max_dead_reckoning_s: 1.0,
             valid_tilt_std_rad: 0.05,
             valid_yaw_std_rad: 0.2,
             valid_alt_std_m: 0.3,
@@ -181,6 +185,7 @@ landed_vel_std_m_s = 0.01
 landed_pos_std_m = 0.005
 landed_settle_s = 0.3
 aiding_timeout_s = 0.5
+max_dead_reckoning_s = 1.0
 valid_tilt_std_rad = 0.05
 valid_yaw_std_rad = 0.2
 valid_alt_std_m = 0.3
@@ -219,6 +224,7 @@ impl EstimatorConfig {
             ("landed_vel_std_m_s", self.landed_vel_std_m_s),
             ("landed_pos_std_m", self.landed_pos_std_m),
             ("aiding_timeout_s", self.aiding_timeout_s),
+            ("max_dead_reckoning_s", self.max_dead_reckoning_s),
             ("valid_tilt_std_rad", self.valid_tilt_std_rad),
             ("valid_yaw_std_rad", self.valid_yaw_std_rad),
             ("valid_alt_std_m", self.valid_alt_std_m),

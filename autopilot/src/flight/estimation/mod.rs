@@ -67,6 +67,10 @@ const RANGE_CLIP_MARGIN_M: f64 = 1e-3;
 /// A baro sample pairs with the sonar's height for the scale fit when the sonar was fused
 /// this recently (its 20 Hz period and a little), s.
 const SONAR_PAIR_S: f64 = 0.06;
+/// The sonar, back in range after it was lost in flight, is blended in over this long, s.
+const SONAR_BLEND_S: f64 = 2.0;
+/// … starting with this much extra standard deviation, m.
+const SONAR_BLEND_STD_M: f64 = 0.2;
 /// Weakest horizontal magnetic field used for heading, gauss.
 const MIN_MAG_HORIZONTAL_GAUSS: f64 = 0.02;
 
@@ -178,6 +182,8 @@ struct Landing {
     ever_airborne: bool,
     settle_until_s: f64,
     constrained: bool,
+    /// Last time the landed constraints applied, s.
+    constrained_s: Option<f64>,
     hold_ned_m: Vector3<f64>,
 }
 
@@ -188,6 +194,7 @@ impl Default for Landing {
             ever_airborne: false,
             settle_until_s: f64::NEG_INFINITY,
             constrained: false,
+            constrained_s: None,
             hold_ned_m: Vector3::zeros(),
         }
     }
@@ -223,6 +230,8 @@ pub struct Estimator {
     last_gyro_frd_rad_s: Vector3<f64>,
     baro_ref_m: Option<f64>,
     baro_scale: BaroScale,
+    /// When the sonar came back in range after it was lost in flight, s.
+    sonar_back_s: Option<f64>,
     gps: GpsFrame,
     landing: Landing,
     fused: LastFused,
@@ -265,6 +274,7 @@ impl Estimator {
             last_gyro_frd_rad_s: Vector3::zeros(),
             baro_ref_m: None,
             baro_scale: BaroScale::default(),
+            sonar_back_s: None,
             gps: GpsFrame::default(),
             landing: Landing::default(),
             fused: LastFused::default(),
@@ -456,6 +466,9 @@ impl Estimator {
             }
         }
         l.constrained = constrained;
+        if constrained {
+            l.constrained_s = Some(self.time_s);
+        }
         l.previous = landed;
     }
 
@@ -679,7 +692,19 @@ impl Estimator {
             return;
         }
         let innovation = -range.distance_m * tilt_cos - x.pos_ned_m.z;
-        let variance = c.sonar_std_m.powi(2);
+        // Back in range after flying on the baro (not after a landing): blend the sonar in
+        // over SONAR_BLEND_S, its variance inflated by (SONAR_BLEND_STD_M·(1 − age/T))², so
+        // that the baro's error is taken out gradually, not as a step.
+        let lost_in_flight = self.fused.sonar_s.is_some_and(|t| {
+            self.time_s - t > c.aiding_timeout_s && self.landing.constrained_s.is_none_or(|l| l < t)
+        });
+        if lost_in_flight {
+            self.sonar_back_s = Some(self.time_s);
+        }
+        let blend = self
+            .sonar_back_s
+            .map_or(0.0, |t| (1.0 - (self.time_s - t) / SONAR_BLEND_S).max(0.0));
+        let variance = c.sonar_std_m.powi(2) + (SONAR_BLEND_STD_M * blend).powi(2);
         if self.fuse_gated(
             Gate::Sonar,
             &unit_row(idx::POS + 2),
@@ -892,7 +917,15 @@ impl Estimator {
             initialised: true,
             attitude_valid: tilt_std < c.valid_tilt_std_rad && att_std[2] < c.valid_yaw_std_rad,
             altitude_valid,
-            horizontal_valid: vel_std[0].max(vel_std[1]) < c.valid_vel_std_m_s,
+            horizontal_valid: vel_std[0].max(vel_std[1]) < c.valid_vel_std_m_s
+                && (constrained
+                    || [
+                        self.fused.flow_s,
+                        self.fused.gps_s,
+                        self.landing.constrained_s,
+                    ]
+                    .into_iter()
+                    .any(|t| self.recent_within(t, c.max_dead_reckoning_s))),
             landed_constraints: constrained,
             mag_active: self.recent(self.fused.mag_s),
             baro_active: self.recent(self.fused.baro_s),
