@@ -379,3 +379,110 @@ fn losing_the_flow_at_8_m_without_gnss_levels_the_vehicle_and_lands_it_gently_ne
         "{texts:?}"
     );
 }
+
+#[test]
+fn the_mambo_physics_has_room_for_the_envelope() {
+    use autopilot::flight::envelope::{
+        MAX_CLIMB_M_S, MAX_DESCENT_M_S, MAX_HEIGHT_M, MAX_ORBIT_ACCEL_M_S2, MAX_SPEED_M_S,
+    };
+    let (world, stack) = common::sitl_config();
+    let body = world.airframe.body;
+    let (m, g, c) = (body.mass_kg, body.gravity_m_s2, body.linear_drag_n_s_m);
+    let tw = world.airframe.thrust_to_weight();
+    let max_tilt = stack.controller_config.outer.max_tilt_rad;
+    assert!((tw - 2.1).abs() < 0.05, "thrust-to-weight {tw}");
+    // Climbing at the limit against the drag.
+    let climb_thrust = (m * g + c * MAX_CLIMB_M_S) / (m * g);
+    assert!(climb_thrust < 0.6 * tw, "climb needs {climb_thrust} g");
+    // Cruising at the top speed, and accelerating (or turning an orbit) on top of it.
+    let drag_accel = c * MAX_SPEED_M_S / m;
+    let cruise_tilt = (drag_accel / g).atan();
+    let accel = stack.guidance.accel_m_s2.max(MAX_ORBIT_ACCEL_M_S2);
+    let manoeuvre_tilt = ((accel + drag_accel) / g).atan();
+    eprintln!(
+        "thrust-to-weight {tw:.2}; 2 m/s climb {climb_thrust:.3} g; 5 m/s cruise {:.1} deg; manoeuvre {:.1} deg ({:.3} g) of the {:.1} deg tilt limit",
+        cruise_tilt.to_degrees(),
+        manoeuvre_tilt.to_degrees(),
+        1.0 / manoeuvre_tilt.cos(),
+        max_tilt.to_degrees()
+    );
+    assert!(manoeuvre_tilt < 0.7 * max_tilt);
+    assert!(1.0 / manoeuvre_tilt.cos() < 0.6 * tw);
+    // The configuration stays inside the envelope, and the flow reads above its ceiling.
+    assert!(stack.commander.max_altitude_m <= MAX_HEIGHT_M);
+    assert!(stack.guidance.max_speed_m_s <= MAX_SPEED_M_S);
+    assert!(stack.commander.climb_speed_m_s <= MAX_CLIMB_M_S);
+    assert!(stack.commander.blind_descent_speed_m_s <= MAX_DESCENT_M_S);
+    assert!(world.sensors.flow.max_distance_m > MAX_HEIGHT_M);
+}
+
+#[test]
+fn commands_beyond_the_envelope_are_refused_with_a_message_naming_the_limit() {
+    use autopilot::flight::commander::Refusal;
+    use autopilot::flight::navigator::OrbitRequest;
+    let (world, stack) = common::sitl_config();
+    let mut stage = 0;
+    let mut results = Vec::new();
+    let mut texts = Vec::new();
+    sitl::inprocess::fly_with(world, stack, 30 * 200, |t, st, status| {
+        if status.is_some() {
+            for e in st.take_events() {
+                if let NavEvent::Text(s, txt) = e {
+                    texts.push((s, txt));
+                }
+            }
+            return stage < 2;
+        }
+        if stage == 0 && t >= 1.0 && st.estimate().is_valid() {
+            st.command(Command::Arm).unwrap();
+            st.command(Command::Takeoff { altitude_m: None }).unwrap();
+            stage = 1;
+        } else if stage == 1 && st.phase() == Phase::Hold {
+            let orbit = |speed| {
+                NavCommand::Orbit(OrbitRequest {
+                    center_ne_m: None,
+                    down_m: None,
+                    radius_m: 0.5,
+                    clockwise: true,
+                    speed_m_s: Some(speed),
+                    turns: None,
+                })
+            };
+            for cmd in [
+                NavCommand::ChangeSpeed(Some(6.0)),
+                NavCommand::Reposition {
+                    north_east_m: [1.0, 0.0],
+                    down_m: Some(-12.0),
+                },
+                NavCommand::Reposition {
+                    north_east_m: [1.0, 0.0],
+                    down_m: Some(2.0),
+                },
+                orbit(2.0),
+                NavCommand::ChangeSpeed(Some(5.0)),
+                orbit(1.0),
+            ] {
+                results.push(st.navigate(cmd));
+            }
+            stage = 2;
+        }
+        true
+    })
+    .unwrap();
+    let bad = Err(Refusal::BadParameter);
+    assert_eq!(results, vec![bad, bad, bad, bad, Ok(()), Ok(())]);
+    let warnings: Vec<&str> = texts
+        .iter()
+        .filter(|(s, _)| *s == Severity::Warning)
+        .map(|(_, t)| t.as_str())
+        .collect();
+    assert_eq!(
+        warnings,
+        [
+            "Speed refused: 6.0 m/s, limit 5.0 m/s",
+            "Reposition refused: 12.0 m above the 10.0 m limit",
+            "Reposition refused: 2.0 m below home",
+            "Orbit refused: v^2/r 8.0, limit 2.5 m/s^2",
+        ]
+    );
+}

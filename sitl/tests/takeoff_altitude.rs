@@ -88,7 +88,7 @@ fn a_take_off_above_the_altitude_limit_is_refused_with_a_message_naming_it() {
         said(
             &texts,
             Severity::Warning,
-            "Takeoff refused: 25.00 m is above the 10.00 m altitude limit"
+            "Takeoff refused: 25.0 m above the 10.0 m limit"
         ),
         "{texts:?}"
     );

@@ -23,6 +23,7 @@
 use config_loader::{ConfigError, Validator};
 use serde::{Deserialize, Serialize};
 
+use super::envelope;
 use super::types::{PositionReference, VehicleState};
 
 /// Commander settings (`[commander]` of the autopilot config).
@@ -102,6 +103,26 @@ impl CommanderConfig {
         )?;
         v.non_negative("commander.disarm_preflight_s", self.disarm_preflight_s)?;
         v.positive("commander.max_altitude_m", self.max_altitude_m)?;
+        // Within the flight envelope (`flight::envelope`): a configuration may tighten it.
+        for (key, value, most) in [
+            (
+                "commander.max_altitude_m",
+                self.max_altitude_m,
+                envelope::MAX_HEIGHT_M,
+            ),
+            (
+                "commander.climb_speed_m_s",
+                self.climb_speed_m_s,
+                envelope::MAX_CLIMB_M_S,
+            ),
+            (
+                "commander.descent_speed_m_s",
+                self.descent_speed_m_s,
+                envelope::MAX_DESCENT_M_S,
+            ),
+        ] {
+            v.within(key, value, 0.0, most)?;
+        }
         if self.takeoff_altitude_m > self.max_altitude_m {
             return Err(v.fail(
                 "commander.takeoff_altitude_m",

@@ -5,6 +5,7 @@
 pub mod battery;
 pub mod commander;
 pub mod control;
+pub mod envelope;
 pub mod estimation;
 pub mod failsafe;
 pub mod guidance;

@@ -17,6 +17,7 @@ use super::commander::{
 };
 use super::control::mixer::Mixer;
 use super::control::{Controller, ControllerConfig, ControllerKind};
+use super::envelope::Envelope;
 use super::estimation::{Estimate, Estimator, EstimatorConfig};
 use super::failsafe::{self, Action, FailsafeConfig, Monitor, Observation};
 use super::guidance::{GuidanceConfig, HomeConfig};
@@ -253,6 +254,10 @@ impl FlightStack {
         {
             return Err(Refusal::OutsideFence);
         }
+        if let Some(text) = self.envelope_refusal(&cmd) {
+            self.events.push(NavEvent::Text(Severity::Warning, text));
+            return Err(Refusal::BadParameter);
+        }
         // PX4's take-off altitude: MIS_TAKEOFF_ALT is the minimum, and is said so.
         let (cmd, takeoff) = match cmd {
             NavCommand::Basic(Command::Takeoff { altitude_m }) => {
@@ -262,9 +267,7 @@ impl FlightStack {
                 if alt.is_finite() && alt > max_m {
                     self.events.push(NavEvent::Text(
                         Severity::Warning,
-                        format!(
-                            "Takeoff refused: {alt:.2} m is above the {max_m:.2} m altitude limit"
-                        ),
+                        format!("Takeoff refused: {alt:.1} m above the {max_m:.1} m limit"),
                     ));
                     return Err(Refusal::BadParameter);
                 }
@@ -291,6 +294,31 @@ impl FlightStack {
             ));
         }
         Ok(())
+    }
+
+    /// Why `cmd` asks for more than the flight envelope allows, as the operator's message.
+    fn envelope_refusal(&self, cmd: &NavCommand) -> Option<String> {
+        let envelope = Envelope {
+            max_height_m: self.config.commander.max_altitude_m,
+            max_speed_m_s: self.config.guidance.max_speed_m_s,
+        };
+        let home_z = self.navigator.home_ned_m()[2];
+        let height = |down: Option<f64>| down.map(|z| home_z - z);
+        match cmd {
+            NavCommand::Reposition { down_m, .. } => {
+                envelope.refusal("Reposition", height(*down_m), None, None)
+            }
+            // An explicit speed too fast for the radius is refused, as PX4's orbit refuses a
+            // velocity with v² ≥ a·r (FlightTaskOrbit::setVelocity).
+            NavCommand::Orbit(r) => envelope.refusal(
+                "Orbit",
+                height(r.down_m),
+                r.speed_m_s,
+                Some(r.radius_m.abs()),
+            ),
+            NavCommand::ChangeSpeed(v) => envelope.refusal("Speed", None, *v, None),
+            _ => None,
+        }
     }
 
     /// Give the navigator's output to the commander: the track, then the request, whose

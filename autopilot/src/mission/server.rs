@@ -16,7 +16,7 @@ use mavlink::dialects::common::{
 };
 
 use super::item::{Item, Plan, PlanKind, mav_cmd_from_id, mav_frame_from_id};
-use super::validate::{Limits, outside_fence, validate};
+use super::validate::{Limits, limit_text, outside_fence, validate};
 
 /// Server settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -450,7 +450,11 @@ impl MissionServer {
         }
         if let Err(code) = validate(&item, kind, &limits) {
             self.upload = None;
-            return vec![self.ack(from, code, kind.into(), 0)];
+            let ack = self.ack(from, code, kind.into(), 0);
+            return match limit_text(&item, &limits, code) {
+                Some(text) => vec![warning(from, &text), ack],
+                None => vec![ack],
+            };
         }
         if kind == PlanKind::Mission {
             if let Some((code, text)) = outside_fence(&item, &limits) {

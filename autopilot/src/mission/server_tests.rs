@@ -74,6 +74,18 @@ fn int_msg(d: MISSION_ITEM_INT_DATA) -> MavMessage {
     MavMessage::MISSION_ITEM_INT(d)
 }
 
+/// A refusal that names a limit: a WARNING STATUSTEXT, then the MISSION_ACK (its fields and
+/// the text).
+fn ack_with_text(replies: &[Reply]) -> ((R, T, u32), String) {
+    assert_eq!(replies.len(), 2, "{replies:?}");
+    let MavMessage::STATUSTEXT(t) = &replies[0].msg else {
+        panic!("expected STATUSTEXT first, got {replies:?}")
+    };
+    assert_eq!(t.severity, MavSeverity::MAV_SEVERITY_WARNING);
+    let text = t.text.to_str().unwrap_or_default().to_string();
+    (ack(&replies[1..]), text)
+}
+
 /// The only reply's MISSION_ACK fields (result, mission_type, opaque_id).
 fn ack(replies: &[Reply]) -> (R, T, u32) {
     assert_eq!(replies.len(), 1, "{replies:?}");
@@ -304,9 +316,20 @@ fn a_nan_altitude_or_a_takeoff_above_the_limit_is_invalid_param7() {
     let too_high = MISSION_ITEM_INT_DATA {
         command: MavCmd::MAV_CMD_NAV_TAKEOFF,
         z: 31.0,
+        seq: 1,
         ..with_params([0.0, 0.0, 0.0, f32::NAN])
     };
-    assert_eq!(rejected(too_high), R::MAV_MISSION_INVALID_PARAM7);
+    let (mut s, before) = server_with_mission();
+    let r = upload(
+        &mut s,
+        GCS,
+        &[int_msg(wp(0)), int_msg(too_high)],
+        T::MAV_MISSION_TYPE_MISSION,
+    );
+    let ((code, _, _), text) = ack_with_text(&r);
+    assert_eq!(code, R::MAV_MISSION_INVALID_PARAM7);
+    assert_eq!(text, "item 1: 31.0 m above the 30.0 m limit");
+    assert_plan_unchanged(&s, &before);
     let delay_with_z = MISSION_ITEM_INT_DATA {
         command: MavCmd::MAV_CMD_NAV_DELAY,
         frame: MavFrame::MAV_FRAME_MISSION,
@@ -913,14 +936,13 @@ fn set_limits_applies_to_later_items() {
         max_alt_m: 10.0,
         ..LIMITS
     });
-    assert_eq!(
-        ack(&upload(
-            &mut s,
-            GCS,
-            &[int_msg(takeoff)],
-            T::MAV_MISSION_TYPE_MISSION
-        ))
-        .0,
-        R::MAV_MISSION_INVALID_PARAM7
+    let r = upload(
+        &mut s,
+        GCS,
+        &[int_msg(takeoff)],
+        T::MAV_MISSION_TYPE_MISSION,
     );
+    let ((code, _, _), text) = ack_with_text(&r);
+    assert_eq!(code, R::MAV_MISSION_INVALID_PARAM7);
+    assert_eq!(text, "item 0: 20.0 m above the 10.0 m limit");
 }

@@ -102,6 +102,43 @@ pub fn outside_fence(item: &Item, limits: &Limits) -> Option<(MavMissionResult, 
     })
 }
 
+/// The operator's message for an item [`validate`] refused with `code` because it asks for
+/// more than the vehicle's limits (the flight envelope): a height above the ceiling or a
+/// speed above the highest. None for the other refusals (malformed items).
+pub fn limit_text(item: &Item, limits: &Limits, code: MavMissionResult) -> Option<String> {
+    let positional = matches!(
+        item.command,
+        MavCmd::MAV_CMD_NAV_WAYPOINT
+            | MavCmd::MAV_CMD_NAV_LOITER_TURNS
+            | MavCmd::MAV_CMD_NAV_TAKEOFF
+    );
+    if code == P7 && positional && item.z.is_finite() {
+        let h = takeoff_height_m(item, limits);
+        let ceiling = limits.ceiling_m();
+        if h > ceiling {
+            return Some(format!(
+                "item {}: {h:.1} m above the {ceiling:.1} m limit",
+                item.seq
+            ));
+        }
+        if h < 0.0 {
+            return Some(format!("item {}: {:.1} m below home", item.seq, -h));
+        }
+    }
+    let speed = f64::from(item.param[1]);
+    if code == P2
+        && item.command == MavCmd::MAV_CMD_DO_CHANGE_SPEED
+        && speed.is_finite()
+        && speed > limits.max_speed_m_s
+    {
+        return Some(format!(
+            "item {}: {speed:.1} m/s, limit {:.1} m/s",
+            item.seq, limits.max_speed_m_s
+        ));
+    }
+    None
+}
+
 /// Largest hold / delay time accepted, s.
 const MAX_HOLD_S: f32 = 3600.0;
 /// Largest acceptance radius of a waypoint, m.
@@ -383,6 +420,32 @@ mod tests {
 
     fn check(i: Item) -> Result<(), MavMissionResult> {
         validate(&i, PlanKind::Mission, &LIMITS)
+    }
+
+    #[test]
+    fn items_beyond_the_envelope_are_refused_with_a_message_naming_the_limit() {
+        let high = wp([0.0; 4], 47.4, 8.5, 32.0);
+        assert_eq!(check(high), Err(P7));
+        assert_eq!(
+            limit_text(&high, &LIMITS, P7).as_deref(),
+            Some("item 0: 32.0 m above the 30.0 m limit")
+        );
+        let fast = item(
+            MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+            MavFrame::MAV_FRAME_MISSION,
+            [1.0, 6.0, -1.0, 0.0],
+            0.0,
+            0.0,
+            0.0,
+        );
+        assert_eq!(check(fast), Err(P2));
+        assert_eq!(
+            limit_text(&fast, &LIMITS, P2).as_deref(),
+            Some("item 0: 6.0 m/s, limit 5.0 m/s")
+        );
+        // A malformed item has no limit to name.
+        let bad = wp([f32::INFINITY, 0.0, 0.0, 0.0], 47.4, 8.5, 1.0);
+        assert_eq!(limit_text(&bad, &LIMITS, P1), None);
     }
 
     #[test]

@@ -24,6 +24,7 @@ use std::sync::LazyLock;
 
 use crate::flight::control::apid::{ApidChannelParams, PidGains};
 use crate::flight::control::{Axis, ControllerKind};
+use crate::flight::envelope;
 use crate::flight::failsafe::{BatteryAction, EstimatorAction, FenceAction, LinkLossAction};
 use crate::flight::stack::StackConfig;
 
@@ -601,7 +602,7 @@ fn controller_from_code(code: f64) -> Option<ControllerKind> {
     }
 }
 
-fn general() -> [ParamDef; 8] {
+fn general() -> [ParamDef; 10] {
     [
         ParamDef {
             name: "CTRL_LAW",
@@ -638,6 +639,26 @@ fn general() -> [ParamDef; 8] {
             range: Range::left_open(0.0, 10.0),
             get: |c| c.guidance.rtl_return_alt_m,
             set: |c, x| c.guidance.rtl_return_alt_m = x,
+        },
+        ParamDef {
+            name: "MPC_TKO_SPEED",
+            kind: ParamType::Real32,
+            unit: "m/s",
+            description: "take-off climb rate",
+            while_armed: true,
+            range: Range::left_open(0.0, envelope::MAX_CLIMB_M_S),
+            get: |c| c.commander.climb_speed_m_s,
+            set: |c, x| c.commander.climb_speed_m_s = x,
+        },
+        ParamDef {
+            name: "MPC_LAND_SPEED",
+            kind: ParamType::Real32,
+            unit: "m/s",
+            description: "landing descent rate (the paper's 0.2)",
+            while_armed: true,
+            range: Range::left_open(0.0, envelope::MAX_DESCENT_M_S),
+            get: |c| c.commander.descent_speed_m_s,
+            set: |c, x| c.commander.descent_speed_m_s = x,
         },
         ParamDef {
             name: "MPC_XY_CRUISE",

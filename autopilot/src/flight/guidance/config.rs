@@ -1,6 +1,7 @@
 //! Guidance settings (`[guidance]` of the autopilot config) and where the local origin is
 //! on the Earth (`[home]`).
 
+use super::super::envelope;
 use config_loader::{ConfigError, Validator};
 use serde::{Deserialize, Serialize};
 
@@ -97,6 +98,20 @@ impl GuidanceConfig {
         v.positive("guidance.accel_m_s2", self.accel_m_s2)?;
         v.positive("guidance.vertical_accel_m_s2", self.vertical_accel_m_s2)?;
         v.positive("guidance.rtl_return_alt_m", self.rtl_return_alt_m)?;
+        // Within the flight envelope (`flight::envelope`); the leg's vertical speed serves
+        // climbs and descents alike, so the descent limit bounds it.
+        v.within(
+            "guidance.max_speed_m_s",
+            self.max_speed_m_s,
+            0.0,
+            envelope::MAX_SPEED_M_S,
+        )?;
+        v.within(
+            "guidance.vertical_speed_m_s",
+            self.vertical_speed_m_s,
+            0.0,
+            envelope::MAX_DESCENT_M_S,
+        )?;
         if self.cruise_speed_m_s > self.max_speed_m_s {
             return Err(v.fail(
                 "guidance.cruise_speed_m_s",
