@@ -31,6 +31,10 @@ pub struct UpArgs {
     /// F's `<stem>-<instance>.<ext>` for each when N > 1.
     #[arg(long, default_value_t = 1, value_name = "N")]
     vehicles: u16,
+    /// Write the simulator's truth (position, velocity, attitude, rates, motors at every
+    /// step) to this CSV file; one vehicle only.
+    #[arg(long, value_name = "FILE")]
+    sim_log: Option<PathBuf>,
 }
 
 /// Start the pairs and wait for Ctrl-C or for one to stop.
@@ -56,6 +60,14 @@ pub fn run(cfg: &Path, args: &UpArgs) -> Result<()> {
                 .display()
                 .to_string(),
         );
+    }
+    if let Some(l) = &args.sim_log {
+        if args.vehicles != 1 {
+            bail!(UsageError(
+                "--sim-log takes one vehicle (without --vehicles)".into()
+            ));
+        }
+        o.sim_log = Some(std::path::absolute(l).unwrap_or(l.clone()));
     }
     if let Some(d) = args.duration {
         o.autopilot_args.push("--duration".into());
