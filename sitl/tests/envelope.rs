@@ -8,6 +8,9 @@ mod common;
 use autopilot::ControllerKind;
 use autopilot::flight::commander::{Command, Phase};
 use autopilot::flight::navigator::{NavCommand, NavEvent, Severity};
+use autopilot::flight::stack::StackConfig;
+use simulator::environment::wind::{DrydenConfig, WindConfig};
+use simulator::world::WorldConfig;
 use sitl::inprocess::LockstepRecord;
 
 /// Control period of the shipped world, s.
@@ -149,10 +152,16 @@ struct EnvelopeFlight {
 /// Take off to 10 m, hold 10 s, a 15 m leg north at 2 m/s, hold 3 s, a 30 m leg east at
 /// 5 m/s, hold 3 s, land: the envelope flight, with `law`.
 fn envelope_flight(law: ControllerKind) -> EnvelopeFlight {
-    const ALT_M: f64 = 10.0;
-    let legs: [([f64; 2], f64); 2] = [([15.0, 0.0], 2.0), ([15.0, 30.0], 5.0)];
     let (world, mut stack) = common::sitl_config();
     stack.controller = law;
+    envelope_flight_in(world, stack)
+}
+
+/// [`envelope_flight`] in `world` with `stack`.
+fn envelope_flight_in(world: WorldConfig, stack: StackConfig) -> EnvelopeFlight {
+    const ALT_M: f64 = 10.0;
+    let legs: [([f64; 2], f64); 2] = [([15.0, 0.0], 2.0), ([15.0, 30.0], 5.0)];
+    let law = stack.controller;
     let mut stage = 0;
     let mut t_mark = 0.0;
     let mut holds: Vec<(f64, f64)> = Vec::new();
@@ -485,4 +494,149 @@ fn commands_beyond_the_envelope_are_refused_with_a_message_naming_the_limit() {
             "Orbit refused: v^2/r 8.0, limit 2.5 m/s^2",
         ]
     );
+}
+
+/// An ordinary goto flight: take off to 1 m, fly a 4 m square `laps` times by DO_REPOSITION
+/// at the default cruise speed (0.5 m/s), land. Returns the messages that were not for
+/// information, and whether it landed and disarmed.
+fn goto_tour(world: WorldConfig, stack: StackConfig, laps: usize) -> (Vec<String>, bool) {
+    let corners = [[4.0, 0.0], [4.0, 4.0], [0.0, 4.0], [0.0, 0.0]];
+    let legs = 4 * laps;
+    let mut stage = 0;
+    let mut leg = 0;
+    let mut leg_start_s = 0.0;
+    let mut alarms = Vec::new();
+    let rec = sitl::inprocess::fly_with(
+        world,
+        stack,
+        (60 + 25 * legs as u64) * 200,
+        |t, st, status| {
+            if let Some(s) = status {
+                for e in st.take_events() {
+                    if let NavEvent::Text(sev, txt) = e
+                        && sev != Severity::Info
+                    {
+                        alarms.push(txt);
+                    }
+                }
+                return stage != 3 || s.phase.is_armed();
+            }
+            let p = st.estimate().state.pos_ned_m;
+            let to = |i: usize| NavCommand::Reposition {
+                north_east_m: corners[i % 4],
+                down_m: Some(-1.0),
+            };
+            match stage {
+                0 if t >= 1.0 && st.estimate().is_valid() => {
+                    st.command(Command::Arm).unwrap();
+                    st.command(Command::Takeoff { altitude_m: None }).unwrap();
+                    stage = 1;
+                }
+                1 if st.phase() == Phase::Hold => {
+                    st.navigate(to(0)).unwrap();
+                    leg_start_s = t;
+                    stage = 2;
+                }
+                2 => {
+                    // On to the next corner when near this one, or after 20 s (gusts may
+                    // keep the vehicle a little off it).
+                    let c = corners[leg % 4];
+                    if (p[0] - c[0]).hypot(p[1] - c[1]) < 0.2 || t - leg_start_s > 20.0 {
+                        leg += 1;
+                        leg_start_s = t;
+                        if leg == legs {
+                            st.command(Command::Land).unwrap();
+                            stage = 3;
+                        } else {
+                            st.navigate(to(leg)).unwrap();
+                        }
+                    }
+                }
+                _ => {}
+            }
+            true
+        },
+    )
+    .unwrap();
+    let landed = stage == 3 && rec.last().is_some_and(|r| !r.status.phase.is_armed());
+    (alarms, landed)
+}
+
+/// Dryden turbulence of MIL-F-8785C at `w20_m_s` (m/s at 20 ft: 7.72 light, 15.4 moderate)
+/// around still air, as `config/world/mambo.toml`'s `[wind.dryden]` gives it.
+fn dryden(w20_m_s: f64) -> WindConfig {
+    WindConfig::Dryden(DrydenConfig {
+        w20_m_s,
+        altitude_m: 3.048,
+        mean_vel_ned_m_s: [0.0; 3],
+        min_advection_speed_m_s: 1.0,
+    })
+}
+
+/// Light and moderate turbulence (MIL-F-8785C W20), m/s.
+const TURBULENCE_W20_M_S: [f64; 2] = [7.72, 15.4];
+
+#[test]
+fn a_50_flight_campaign_over_the_envelope_in_turbulence_never_trips_the_apid_adaptation_bound() {
+    let mut flights = 0;
+    let mut worst_hold_m: f64 = 0.0;
+    let mut worst_touchdown_m: f64 = 0.0;
+    let mut alarms = Vec::new();
+    for w20 in TURBULENCE_W20_M_S {
+        // The envelope flight: 10 m, 15 m at 2 m/s, 30 m at 5 m/s (13 seeds per level).
+        for seed in 1..=13 {
+            let (mut world, stack) = common::sitl_config();
+            world.seed = seed;
+            world.wind = dryden(w20);
+            let f = envelope_flight_in(world, stack);
+            flights += 1;
+            worst_hold_m = worst_hold_m.max(f.worst_hold_altitude_error_m);
+            worst_touchdown_m = worst_touchdown_m.max(f.touchdown_error_m);
+            assert!(f.disarmed, "W20 {w20} seed {seed}: not landed");
+            alarms.extend(
+                f.alarms
+                    .into_iter()
+                    .map(|(t, _, txt)| format!("W20 {w20} seed {seed} {t:.1} s: {txt}")),
+            );
+        }
+        // The ordinary goto flight at 1 m and 0.5 m/s where the bound used to trip (12 seeds).
+        for seed in 1..=12 {
+            let (mut world, stack) = common::sitl_config();
+            world.seed = seed;
+            world.wind = dryden(w20);
+            let (a, landed) = goto_tour(world, stack, 3);
+            flights += 1;
+            assert!(landed, "W20 {w20} seed {seed}: tour not landed");
+            alarms.extend(
+                a.into_iter()
+                    .map(|txt| format!("W20 {w20} seed {seed} tour: {txt}")),
+            );
+        }
+    }
+    eprintln!(
+        "{flights} flights: worst hold altitude error {worst_hold_m:.3} m, worst touchdown {worst_touchdown_m:.2} m, alarms {alarms:?}"
+    );
+    assert_eq!(flights, 50);
+    assert!(alarms.is_empty(), "{alarms:?}");
+    // Gusts of moderate turbulence push a landing Mambo about: 1.5 m here, 1 m in still air.
+    assert!(worst_hold_m <= 0.3 && worst_touchdown_m <= 1.5);
+}
+
+#[test]
+fn without_the_sigma_modification_the_same_goto_flight_trips_the_bound() {
+    // The control for the campaign above: the paper's pure gradient (leak 0) on the tour.
+    let mut trips = 0;
+    for seed in 1..=2 {
+        let (mut world, mut stack) = common::sitl_config();
+        world.seed = seed;
+        world.wind = dryden(TURBULENCE_W20_M_S[0]);
+        stack.controller_config.apid.leakage_1_s = 0.0;
+        let (alarms, _) = goto_tour(world, stack, 3);
+        trips += alarms
+            .iter()
+            .filter(|t| t.contains("gains at bound"))
+            .count();
+    }
+    eprintln!("leak 0, 2 tours in light turbulence: {trips} adaptation-bound trips");
+    assert!(trips >= 2, "{trips} trips");
 }
