@@ -234,6 +234,12 @@ impl ControllerConfig {
     }
 }
 
+/// Flying level without a position ([`Controller::set_level`]): the estimated velocity is
+/// damped at this rate, 1/s [E] …
+const LEVEL_DAMPING_1_S: f64 = 1.0;
+/// … with roll and pitch references within this, rad (5°) [E].
+const LEVEL_MAX_TILT_RAD: f64 = 0.087;
+
 /// The channels' names in config files and messages, in `Axis::ALL` order.
 const AXIS_NAMES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
 
@@ -367,7 +373,8 @@ impl Controller {
     }
 
     /// Fly level with the heading held and the altitude controlled, the x and y channels
-    /// left as they are (true), or back on the position loop (false). The flight stack sets
+    /// left as they are and only the estimated velocity damped, within 5° of level (true),
+    /// or back on the position loop (false). The flight stack sets
     /// it while the horizontal estimate is invalid in flight. While level, every APID
     /// channel's adaptation is frozen: gains learnt on a failing estimate are not learnt.
     pub fn set_level(&mut self, level: bool) {
@@ -457,7 +464,17 @@ impl Controller {
         }
 
         let (phi_d, theta_d) = if self.level {
-            (0.0, 0.0)
+            // No position to hold: damp the estimated velocity (the rotor-drag-aided one),
+            // within a few degrees of level.
+            let [vn, ve, _] = state.vel_ned_m_s;
+            attitude_from_acceleration(
+                -LEVEL_DAMPING_1_S * vn,
+                -LEVEL_DAMPING_1_S * ve,
+                reference.yaw_rad,
+                u1.max(0.1 * m * g),
+                m,
+                LEVEL_MAX_TILT_RAD,
+            )
         } else {
             let ax = self.laws[Axis::X as usize].update(pos_input(0), dt_s);
             let ay = self.laws[Axis::Y as usize].update(pos_input(1), dt_s);

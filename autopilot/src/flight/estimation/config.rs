@@ -90,6 +90,11 @@ pub struct EstimatorConfig {
     /// After a touchdown, wait this long before applying the landed constraints, s.
     pub landed_settle_s: f64,
 
+    /// Rotor-drag coefficient k of the body x, y specific force, −k·v_body (PX4 EKF2_MCOEF
+    /// per unit mass), 1/s; 0 = no drag fusion.
+    pub drag_1_s: f64,
+    /// Noise of the drag measurement (a 0.1 s mean of the accelerometer), m/s².
+    pub drag_std_m_s2: f64,
     /// An aiding source counts as active this long after its last fused sample, s.
     pub aiding_timeout_s: f64,
     /// In flight, the horizontal estimate is valid only this long after the last velocity
@@ -140,6 +145,8 @@ impl Default for EstimatorConfig {
             landed_vel_std_m_s: 0.01,
             landed_pos_std_m: 0.005,
             landed_settle_s: 0.3,
+            drag_1_s: 0.159,
+            drag_std_m_s2: 0.05,
             aiding_timeout_s: 0.5,
             max_dead_reckoning_s: 1.0,
             valid_tilt_std_rad: 0.05,
@@ -184,6 +191,8 @@ innovation_gate_std = 5.0
 landed_vel_std_m_s = 0.01
 landed_pos_std_m = 0.005
 landed_settle_s = 0.3
+drag_1_s = 0.159
+drag_std_m_s2 = 0.05
 aiding_timeout_s = 0.5
 max_dead_reckoning_s = 1.0
 valid_tilt_std_rad = 0.05
@@ -223,6 +232,7 @@ impl EstimatorConfig {
             ("innovation_gate_std", self.innovation_gate_std),
             ("landed_vel_std_m_s", self.landed_vel_std_m_s),
             ("landed_pos_std_m", self.landed_pos_std_m),
+            ("drag_std_m_s2", self.drag_std_m_s2),
             ("aiding_timeout_s", self.aiding_timeout_s),
             ("max_dead_reckoning_s", self.max_dead_reckoning_s),
             ("valid_tilt_std_rad", self.valid_tilt_std_rad),
@@ -232,6 +242,7 @@ impl EstimatorConfig {
         ] {
             v.positive(&format!("estimator.{key}"), value)?;
         }
+        v.non_negative("estimator.drag_1_s", self.drag_1_s)?;
         for (key, value) in [
             (
                 "gyro_bias_walk_rad_s2_sqrt_hz",

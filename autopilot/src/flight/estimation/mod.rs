@@ -67,6 +67,10 @@ const RANGE_CLIP_MARGIN_M: f64 = 1e-3;
 /// A baro sample pairs with the sonar's height for the scale fit when the sonar was fused
 /// this recently (its 20 Hz period and a little), s.
 const SONAR_PAIR_S: f64 = 0.06;
+/// IMU samples averaged into one drag measurement (0.1 s at 200 Hz).
+const DRAG_SAMPLES: u32 = 20;
+/// Low-pass gain per drag mean of the bias calibration (a 5 s time constant at 10 Hz).
+const DRAG_BIAS_GAIN: f64 = 0.02;
 /// The sonar, back in range after it was lost in flight, is blended in over this long, s.
 const SONAR_BLEND_S: f64 = 2.0;
 /// … starting with this much extra standard deviation, m.
@@ -147,10 +151,11 @@ enum Gate {
     GpsVel,
     Tilt,
     GyroCal,
+    Drag,
 }
 
 impl Gate {
-    const COUNT: usize = 8;
+    const COUNT: usize = 9;
 
     fn index(self) -> usize {
         self as usize
@@ -165,6 +170,34 @@ struct LastFused {
     sonar_s: Option<f64>,
     flow_s: Option<f64>,
     gps_s: Option<f64>,
+    drag_s: Option<f64>,
+}
+
+/// The accelerometer samples of the current drag mean, and the calibrated x, y bias.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct DragAccumulator {
+    sum_frd_m_s2: Vector3<f64>,
+    samples: u32,
+    bias_frd_m_s2: [Option<f64>; 2],
+}
+
+impl DragAccumulator {
+    /// Add a sample; the mean once [`DRAG_SAMPLES`] are in (and start again).
+    fn add(&mut self, accel_frd_m_s2: &Vector3<f64>) -> Option<Vector3<f64>> {
+        self.sum_frd_m_s2 += accel_frd_m_s2;
+        self.samples += 1;
+        if self.samples < DRAG_SAMPLES {
+            return None;
+        }
+        let mean = self.sum_frd_m_s2 / f64::from(self.samples);
+        self.clear();
+        Some(mean)
+    }
+
+    fn clear(&mut self) {
+        self.sum_frd_m_s2 = Vector3::zeros();
+        self.samples = 0;
+    }
 }
 
 /// Accumulates the first samples until the attitude can be aligned.
@@ -232,6 +265,7 @@ pub struct Estimator {
     baro_scale: BaroScale,
     /// When the sonar came back in range after it was lost in flight, s.
     sonar_back_s: Option<f64>,
+    drag: DragAccumulator,
     gps: GpsFrame,
     landing: Landing,
     fused: LastFused,
@@ -275,6 +309,7 @@ impl Estimator {
             baro_ref_m: None,
             baro_scale: BaroScale::default(),
             sonar_back_s: None,
+            drag: DragAccumulator::default(),
             gps: GpsFrame::default(),
             landing: Landing::default(),
             fused: LastFused::default(),
@@ -354,6 +389,7 @@ impl Estimator {
         if let Some(g) = frame.gps {
             self.fuse_gps(&g);
         }
+        self.fuse_drag(&accel);
         if !self.landing.constrained && !self.velocity_aided() {
             self.fuse_gravity(&accel, false);
         }
@@ -472,9 +508,73 @@ impl Estimator {
         l.previous = landed;
     }
 
-    /// Horizontal velocity aiding (flow or GNSS) fused within the timeout.
+    /// Horizontal velocity aiding (flow, GNSS or the rotor drag) fused within the timeout.
     fn velocity_aided(&self) -> bool {
+        self.sensor_aided() || self.recent(self.fused.drag_s)
+    }
+
+    /// Horizontal velocity aiding by a sensor (flow or GNSS) within the timeout.
+    fn sensor_aided(&self) -> bool {
         self.recent(self.fused.flow_s) || self.recent(self.fused.gps_s)
+    }
+
+    /// Rotor drag (PX4 EKF2's multirotor drag fusion, `EKF2_DRAG_CTRL` with `EKF2_MCOEF`):
+    /// the accelerometer's body x, y specific force is the drag, −k·v_body, plus a bias,
+    /// since the thrust acts along body z. The mean over [`DRAG_SAMPLES`] IMU samples is
+    /// fused as a measurement of the body velocity, in flight and only without flow or
+    /// GNSS; while they aid, the same mean calibrates the bias (f + k·v̂_body, low-passed).
+    /// Without it a level, blind descent dead-reckons a tilt error that nothing observes.
+    fn fuse_drag(&mut self, accel: &Vector3<f64>) {
+        let c = self.config;
+        if self.landing.constrained || c.drag_1_s <= 0.0 {
+            self.drag.clear();
+            return;
+        }
+        let Some(f) = self.drag.add(accel) else {
+            return;
+        };
+        let Some(x) = self.nominal() else { return };
+        let r = x.att.to_rotation_matrix().into_inner();
+        let v_body = r.transpose() * x.vel_ned_m_s;
+        if self.sensor_aided() {
+            for axis in 0..2 {
+                let sample = f[axis] + c.drag_1_s * v_body[axis];
+                let b = &mut self.drag.bias_frd_m_s2[axis];
+                *b = Some(b.map_or(sample, |b| b + DRAG_BIAS_GAIN * (sample - b)));
+            }
+            return;
+        }
+        // Only once flow or GNSS aided this flight and were lost (not in the take-off's first
+        // moments before the flow's first sample).
+        let lost_in_flight = [self.fused.flow_s, self.fused.gps_s]
+            .into_iter()
+            .flatten()
+            .any(|t| self.landing.constrained_s.is_none_or(|l| t > l));
+        if !lost_in_flight {
+            return;
+        }
+        let mut accepted = false;
+        for axis in 0..2 {
+            let Some(now) = self.nominal() else { return };
+            let r = now.att.to_rotation_matrix().into_inner();
+            let v_body = r.transpose() * now.vel_ned_m_s;
+            let bias = self.drag.bias_frd_m_s2[axis].unwrap_or(0.0);
+            let innovation = (f[axis] - bias) + c.drag_1_s * v_body[axis];
+            let h = flow_row(&r, &now.vel_ned_m_s, axis) * (-c.drag_1_s);
+            if self.fuse_gated(
+                Gate::Drag,
+                &h,
+                innovation,
+                c.drag_std_m_s2.powi(2),
+                &[idx::VEL, idx::VEL + 1],
+            ) == Fusion::Accepted
+            {
+                accepted = true;
+            }
+        }
+        if accepted {
+            self.fused.drag_s = Some(self.time_s);
+        }
     }
 
     fn recent(&self, t: Option<f64>) -> bool {
