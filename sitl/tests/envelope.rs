@@ -8,7 +8,7 @@ mod common;
 use autopilot::ControllerKind;
 use autopilot::flight::commander::{Command, Phase};
 use autopilot::flight::navigator::{NavCommand, NavEvent, Severity};
-use autopilot::flight::stack::StackConfig;
+use autopilot::flight::stack::{FlightStack, StackConfig};
 use simulator::environment::wind::{DrydenConfig, WindConfig};
 use simulator::world::WorldConfig;
 use sitl::inprocess::LockstepRecord;
@@ -29,20 +29,12 @@ fn up_and_down(
     let mut texts = Vec::new();
     let rec = sitl::inprocess::fly_with(world, stack, 150 * 200, |t, st, status| {
         if let Some(s) = status {
-            for e in st.take_events() {
-                if let NavEvent::Text(sev, txt) = e {
-                    texts.push((t, sev, txt));
-                }
-            }
+            take_texts(st, t, &mut texts);
             return stage != 4 || s.phase.is_armed();
         }
         match stage {
             0 if t >= 1.0 && st.estimate().is_valid() => {
-                st.command(Command::Arm).unwrap();
-                st.command(Command::Takeoff {
-                    altitude_m: Some(high_m),
-                })
-                .unwrap();
+                arm_and_take_off(st, Some(high_m));
                 stage = 1;
             }
             1 if st.phase() == Phase::Hold => {
@@ -68,6 +60,21 @@ fn up_and_down(
     })
     .unwrap();
     (rec, texts)
+}
+
+/// Arm and take off to `altitude_m` (m above the take-off point; None = MIS_TAKEOFF_ALT).
+fn arm_and_take_off(st: &mut FlightStack, altitude_m: Option<f64>) {
+    st.command(Command::Arm).unwrap();
+    st.command(Command::Takeoff { altitude_m }).unwrap();
+}
+
+/// Move the stack's messages into `texts`, stamped with the simulated time `t_s`.
+fn take_texts(st: &mut FlightStack, t_s: f64, texts: &mut Vec<(f64, Severity, String)>) {
+    for e in st.take_events() {
+        if let NavEvent::Text(sev, txt) = e {
+            texts.push((t_s, sev, txt));
+        }
+    }
 }
 
 /// Estimated minus true height, m, per step.
@@ -169,21 +176,13 @@ fn envelope_flight_in(world: WorldConfig, stack: StackConfig) -> EnvelopeFlight 
     let mut texts = Vec::new();
     let rec = sitl::inprocess::fly_with(world, stack, 240 * 200, |t, st, status| {
         if let Some(s) = status {
-            for e in st.take_events() {
-                if let NavEvent::Text(sev, txt) = e {
-                    texts.push((t, sev, txt));
-                }
-            }
+            take_texts(st, t, &mut texts);
             return stage != 9 || s.phase.is_armed();
         }
         let p = st.estimate().state.pos_ned_m;
         match stage {
             0 if t >= 1.0 && st.estimate().is_valid() => {
-                st.command(Command::Arm).unwrap();
-                st.command(Command::Takeoff {
-                    altitude_m: Some(ALT_M),
-                })
-                .unwrap();
+                arm_and_take_off(st, Some(ALT_M));
                 stage = 1;
             }
             1 if st.phase() == Phase::Hold => {
@@ -330,20 +329,12 @@ fn flow_kill(world: WorldConfig, stack: StackConfig, hold_s: f64) -> FlowKill {
     let steps = ((hold_s + 90.0) * 200.0) as u64;
     let rec = sitl::inprocess::fly_with(world, stack, steps, |t, st, status| {
         if let Some(s) = status {
-            for e in st.take_events() {
-                if let NavEvent::Text(sev, txt) = e {
-                    texts.push((t, sev, txt));
-                }
-            }
+            take_texts(st, t, &mut texts);
             return stage != 3 || s.phase.is_armed();
         }
         match stage {
             0 if t >= 1.0 && st.estimate().is_valid() => {
-                st.command(Command::Arm).unwrap();
-                st.command(Command::Takeoff {
-                    altitude_m: Some(8.0),
-                })
-                .unwrap();
+                arm_and_take_off(st, Some(8.0));
                 stage = 1;
             }
             1 if st.phase() == Phase::Hold => {
@@ -493,8 +484,7 @@ fn commands_beyond_the_envelope_are_refused_with_a_message_naming_the_limit() {
             return stage < 2;
         }
         if stage == 0 && t >= 1.0 && st.estimate().is_valid() {
-            st.command(Command::Arm).unwrap();
-            st.command(Command::Takeoff { altitude_m: None }).unwrap();
+            arm_and_take_off(st, None);
             stage = 1;
         } else if stage == 1 && st.phase() == Phase::Hold {
             let orbit = |speed| {
@@ -578,8 +568,7 @@ fn goto_tour(world: WorldConfig, stack: StackConfig, laps: usize) -> (Vec<String
             };
             match stage {
                 0 if t >= 1.0 && st.estimate().is_valid() => {
-                    st.command(Command::Arm).unwrap();
-                    st.command(Command::Takeoff { altitude_m: None }).unwrap();
+                    arm_and_take_off(st, None);
                     stage = 1;
                 }
                 1 if st.phase() == Phase::Hold => {
