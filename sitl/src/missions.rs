@@ -81,11 +81,7 @@ fn item(seq: u16, frame: MavFrame, command: MavCmd, param: [f32; 4], xyz: (f64, 
 /// The items of mission `s`, in GLOBAL_RELATIVE_ALT (frame 3, as MAVSDK sends), positions
 /// from the home `h`.
 pub fn mission(s: Mission, h: &HomeConfig) -> Vec<Item> {
-    let frame = LocalFrame::new(GeoPoint {
-        lat_deg: h.lat_deg,
-        lon_deg: h.lon_deg,
-        alt_amsl_m: h.alt_amsl_m,
-    });
+    let frame = LocalFrame::new(GeoPoint::from(*h));
     let geo = |n: f64, e: f64| {
         let g = frame.to_geo([n, e, 0.0]);
         (g.lat_deg, g.lon_deg)
@@ -168,11 +164,7 @@ pub fn fly_in_process(
     use autopilot::link::gcs::mission_glue::{Anchor, nav_mission};
     let home = stack.home;
     let items = mission(s, &home);
-    let frame = LocalFrame::new(GeoPoint {
-        lat_deg: home.lat_deg,
-        lon_deg: home.lon_deg,
-        alt_amsl_m: home.alt_amsl_m,
-    });
+    let frame = LocalFrame::new(GeoPoint::from(home));
     let default_speed = stack.guidance.cruise_speed_m_s;
     let mut started = false;
     let mut was_armed = false;

@@ -263,12 +263,8 @@ impl FlightStack {
             NavCommand::Basic(Command::Takeoff { altitude_m }) => {
                 let min_m = self.config.commander.takeoff_altitude_m;
                 let (alt, note) = takeoff_altitude(altitude_m, min_m);
-                let max_m = self.config.commander.max_altitude_m;
-                if alt.is_finite() && alt > max_m {
-                    self.events.push(NavEvent::Text(
-                        Severity::Warning,
-                        format!("Takeoff refused: {alt:.1} m above the {max_m:.1} m limit"),
-                    ));
+                if let Some(text) = self.envelope().refusal("Takeoff", Some(alt), None, None) {
+                    self.events.push(NavEvent::Text(Severity::Warning, text));
                     return Err(Refusal::BadParameter);
                 }
                 let cmd = NavCommand::Basic(Command::Takeoff {
@@ -296,12 +292,17 @@ impl FlightStack {
         Ok(())
     }
 
-    /// Why `cmd` asks for more than the flight envelope allows, as the operator's message.
-    fn envelope_refusal(&self, cmd: &NavCommand) -> Option<String> {
-        let envelope = Envelope {
+    /// The flight envelope of the configuration.
+    fn envelope(&self) -> Envelope {
+        Envelope {
             max_height_m: self.config.commander.max_altitude_m,
             max_speed_m_s: self.config.guidance.max_speed_m_s,
-        };
+        }
+    }
+
+    /// Why `cmd` asks for more than the flight envelope allows, as the operator's message.
+    fn envelope_refusal(&self, cmd: &NavCommand) -> Option<String> {
+        let envelope = self.envelope();
         let home_z = self.navigator.home_ned_m()[2];
         let height = |down: Option<f64>| down.map(|z| home_z - z);
         match cmd {

@@ -546,11 +546,7 @@ impl Estimator {
         }
         // Only once flow or GNSS aided this flight and were lost (not in the take-off's first
         // moments before the flow's first sample).
-        let lost_in_flight = [self.fused.flow_s, self.fused.gps_s]
-            .into_iter()
-            .flatten()
-            .any(|t| self.landing.constrained_s.is_none_or(|l| t > l));
-        if !lost_in_flight {
+        if !(self.in_this_flight(self.fused.flow_s) || self.in_this_flight(self.fused.gps_s)) {
             return;
         }
         let mut accepted = false;
@@ -579,6 +575,11 @@ impl Estimator {
 
     fn recent(&self, t: Option<f64>) -> bool {
         self.recent_within(t, self.config.aiding_timeout_s)
+    }
+
+    /// True when `t` came after the landed constraints last applied (in this flight).
+    fn in_this_flight(&self, t: Option<f64>) -> bool {
+        t.is_some_and(|t| self.landing.constrained_s.is_none_or(|l| t > l))
     }
 
     fn recent_within(&self, t: Option<f64>, age_s: f64) -> bool {
@@ -795,10 +796,7 @@ impl Estimator {
         // Back in range after flying on the baro (not after a landing): blend the sonar in
         // over SONAR_BLEND_S, its variance inflated by (SONAR_BLEND_STD_M·(1 − age/T))², so
         // that the baro's error is taken out gradually, not as a step.
-        let lost_in_flight = self.fused.sonar_s.is_some_and(|t| {
-            self.time_s - t > c.aiding_timeout_s && self.landing.constrained_s.is_none_or(|l| l < t)
-        });
-        if lost_in_flight {
+        if self.in_this_flight(self.fused.sonar_s) && !self.recent(self.fused.sonar_s) {
             self.sonar_back_s = Some(self.time_s);
         }
         let blend = self

@@ -397,11 +397,7 @@ mod tests {
     fn do_orbit_reads_its_altitude_as_amsl_in_every_global_frame_as_px4_does() {
         let st = stack();
         let home = st.config().home;
-        let origin = LocalFrame::new(GeoPoint {
-            lat_deg: home.lat_deg,
-            lon_deg: home.lon_deg,
-            alt_amsl_m: home.alt_amsl_m,
-        });
+        let origin = LocalFrame::new(GeoPoint::from(home));
         // MAVSDK's do_orbit(absolute_altitude_m = home + 1) sends frame GLOBAL_RELATIVE_ALT.
         let amsl = (home.alt_amsl_m + 1.0) as f32;
         for frame in [
@@ -439,11 +435,7 @@ mod tests {
     fn do_reposition_reads_its_altitude_as_amsl_in_a_relative_frame_too() {
         let st = stack();
         let home = st.config().home;
-        let origin = LocalFrame::new(GeoPoint {
-            lat_deg: home.lat_deg,
-            lon_deg: home.lon_deg,
-            alt_amsl_m: home.alt_amsl_m,
-        });
+        let origin = LocalFrame::new(GeoPoint::from(home));
         let cmd = int_at(
             MavCmd::MAV_CMD_DO_REPOSITION,
             MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,

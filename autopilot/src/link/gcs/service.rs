@@ -138,11 +138,7 @@ impl Service {
             params: ParamService::new(config.system_id, COMPONENT_ID),
             links,
             missions,
-            frame: LocalFrame::new(GeoPoint {
-                lat_deg: home.lat_deg,
-                lon_deg: home.lon_deg,
-                alt_amsl_m: home.alt_amsl_m,
-            }),
+            frame: LocalFrame::new(GeoPoint::from(home)),
             recent: VecDeque::new(),
             next_heartbeat_ms: 0.0,
             last_heartbeat: None,
