@@ -390,8 +390,9 @@ fn flow_kill(world: WorldConfig, stack: StackConfig, hold_s: f64) -> FlowKill {
 fn losing_the_flow_at_8_m_without_gnss_levels_the_vehicle_and_lands_it_gently() {
     // Seeds 1–6, 5 s after reaching 8 m: the failsafe lands within 2.5 s of the failure, at
     // no more than 0.7 m/s, within 15° of level, without a gain-bound trip. Where it lands
-    // depends on how well the rotor drag tells the velocity (measured below; the 2 m the
-    // issue asks for is met by the median, not by every seed).
+    // depends on how well the rotor drag tells the velocity and on the IMU's bias walk
+    // (measured below: 0.65–2.79 m, median 1.31 m; the 2 m the issue asks for is met by 5
+    // of these 6 seeds, see docs/estimation.md).
     let mut drifts = Vec::new();
     for seed in 1..=6 {
         let (mut world, stack) = common::sitl_config();
@@ -426,8 +427,8 @@ fn losing_the_flow_at_8_m_without_gnss_levels_the_vehicle_and_lands_it_gently() 
         "touchdown from the failure point: median {median:.2} m, worst {:.2} m",
         drifts[5]
     );
-    assert!(median <= 2.0, "{drifts:?}");
-    assert!(drifts[5] <= 5.0, "{drifts:?}");
+    assert!(median <= 1.5, "{drifts:?}");
+    assert!(drifts[5] <= 3.0, "{drifts:?}");
 }
 
 #[test]

@@ -59,7 +59,7 @@ pub struct CommanderConfig {
 }
 
 fn default_blind_descent_speed() -> f64 {
-    0.5
+    0.6
 }
 
 impl Default for CommanderConfig {
@@ -519,18 +519,26 @@ impl Commander {
             }
             Phase::Hold | Phase::Track => MotorPolicy::Fly(self.reference),
             Phase::Landing => {
-                let speed = if self.blind {
-                    c.blind_descent_speed_m_s
+                // Blind, the descent speeds up at the climb's acceleration: a step to the
+                // faster speed would overshoot it on the barometer's height.
+                let (speed, accel) = if self.blind {
+                    let now = self.reference.vel_ned_m_s[2].max(0.0);
+                    let speed = (now + c.climb_accel_m_s2 * dt).min(c.blind_descent_speed_m_s);
+                    (speed, (speed - now) / dt.max(1e-6))
                 } else {
-                    c.descent_speed_m_s
+                    (c.descent_speed_m_s, self.reference.acc_ned_m_s2[2])
                 };
                 let z = self.reference.pos_ned_m[2] + speed * dt;
                 if z < self.ground_z_ned_m {
                     self.reference.pos_ned_m[2] = z;
                     self.reference.vel_ned_m_s[2] = speed;
+                    self.reference.acc_ned_m_s2[2] = accel;
                 } else {
                     self.reference.pos_ned_m[2] = self.ground_z_ned_m;
                     self.reference.vel_ned_m_s[2] = 0.0;
+                    if self.blind {
+                        self.reference.acc_ned_m_s2[2] = 0.0;
+                    }
                 }
                 let height = self.ground_z_ned_m - state.pos_ned_m[2];
                 if height < c.touchdown_height_m

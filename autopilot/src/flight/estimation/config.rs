@@ -146,7 +146,7 @@ impl Default for EstimatorConfig {
             landed_pos_std_m: 0.005,
             landed_settle_s: 0.3,
             drag_1_s: 0.159,
-            drag_std_m_s2: 0.05,
+            drag_std_m_s2: 0.1,
             aiding_timeout_s: 0.5,
             max_dead_reckoning_s: 1.0,
             valid_tilt_std_rad: 0.05,
@@ -192,7 +192,7 @@ landed_vel_std_m_s = 0.01
 landed_pos_std_m = 0.005
 landed_settle_s = 0.3
 drag_1_s = 0.159
-drag_std_m_s2 = 0.05
+drag_std_m_s2 = 0.1
 aiding_timeout_s = 0.5
 max_dead_reckoning_s = 1.0
 valid_tilt_std_rad = 0.05

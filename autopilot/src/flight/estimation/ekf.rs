@@ -224,6 +224,69 @@ impl Ekf {
         self.p[(i, i)] = variance.max(MIN_VARIANCE);
     }
 
+    /// Start estimating the accelerometer bias along body x and y at `bias_frd_m_s2` (std
+    /// `std_m_s2`) from a filter that did not: until now the tilt absorbed that bias (the
+    /// hover cannot tell them apart), so the attitude moves with it and keeps the specific
+    /// force's NED direction, R̂(f − b̂), where it was. From δv' = −[R̂(f − b̂)]× δθ − R̂ δb
+    /// with R̂(f − b̂) ≈ −g·ẑ: δθ_N = (R̂ δb)_E / g, δθ_E = −(R̂ δb)_N / g. The covariance
+    /// carries the same coupling, so an error of the bias is one of the tilt as well.
+    pub fn open_accel_bias_xy(
+        &mut self,
+        bias_frd_m_s2: [f64; 2],
+        std_m_s2: f64,
+        gravity_m_s2: f64,
+    ) {
+        let r = self.x.att.to_rotation_matrix().into_inner();
+        // Tilt per unit bias along body x and y (columns).
+        let tilt_per_bias = |axis: usize| {
+            let u = r.column(axis);
+            Vector3::new(u.y / gravity_m_s2, -u.x / gravity_m_s2, 0.0)
+        };
+        let m = [tilt_per_bias(0), tilt_per_bias(1)];
+        let mut dx = Row::zeros();
+        for axis in 0..2 {
+            let step = bias_frd_m_s2[axis] - self.x.accel_bias_frd_m_s2[axis];
+            dx[idx::ACCEL_BIAS + axis] = step;
+            for j in 0..3 {
+                dx[idx::ATT + j] += m[axis][j] * step;
+            }
+        }
+        self.inject(&dx);
+        let var = std_m_s2 * std_m_s2;
+        for (axis, tilt) in m.iter().enumerate() {
+            let b = idx::ACCEL_BIAS + axis;
+            for j in 0..N {
+                self.p[(b, j)] = 0.0;
+                self.p[(j, b)] = 0.0;
+            }
+            self.p[(b, b)] = var;
+            for (j, t) in tilt.iter().enumerate() {
+                self.p[(idx::ATT + j, b)] = t * var;
+                self.p[(b, idx::ATT + j)] = t * var;
+            }
+        }
+        for i in 0..3 {
+            for j in 0..3 {
+                self.p[(idx::ATT + i, idx::ATT + j)] +=
+                    var * (m[0][i] * m[0][j] + m[1][i] * m[1][j]);
+            }
+        }
+        self.condition();
+    }
+
+    /// Stop estimating the accelerometer bias along body x and y: the estimate stays as a
+    /// fixed correction, uncorrelated with the rest.
+    pub fn close_accel_bias_xy(&mut self) {
+        for axis in 0..2 {
+            let b = idx::ACCEL_BIAS + axis;
+            for j in 0..N {
+                self.p[(b, j)] = 0.0;
+                self.p[(j, b)] = 0.0;
+            }
+        }
+        self.clamp_diagonal();
+    }
+
     /// Move the nominal state by the error estimate `dx`.
     fn inject(&mut self, dx: &Row) {
         let dth = Vector3::new(dx[idx::ATT], dx[idx::ATT + 1], dx[idx::ATT + 2]);

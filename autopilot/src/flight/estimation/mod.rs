@@ -71,6 +71,8 @@ const SONAR_PAIR_S: f64 = 0.06;
 const DRAG_SAMPLES: u32 = 20;
 /// Low-pass gain per drag mean of the bias calibration (a 5 s time constant at 10 Hz).
 const DRAG_BIAS_GAIN: f64 = 0.02;
+/// Standard deviation of the calibrated drag bias when the filter takes it over, m/s².
+const DRAG_BIAS_STD_M_S2: f64 = 0.02;
 /// The sonar, back in range after it was lost in flight, is blended in over this long, s.
 const SONAR_BLEND_S: f64 = 2.0;
 /// … starting with this much extra standard deviation, m.
@@ -179,6 +181,8 @@ struct DragAccumulator {
     sum_frd_m_s2: Vector3<f64>,
     samples: u32,
     bias_frd_m_s2: [Option<f64>; 2],
+    /// The filter estimates the x, y bias (opened at a loss of flow and GNSS in flight).
+    open: bool,
 }
 
 impl DragAccumulator {
@@ -523,11 +527,15 @@ impl Estimator {
     /// since the thrust acts along body z. The mean over [`DRAG_SAMPLES`] IMU samples is
     /// fused as a measurement of the body velocity, in flight and only without flow or
     /// GNSS; while they aid, the same mean calibrates the bias (f + k·v̂_body, low-passed).
+    /// At the loss the calibrated bias becomes the filter's x, y accelerometer-bias states
+    /// ([`Ekf::open_accel_bias_xy`]), which the drag mean then keeps up with as the bias
+    /// walks; they are closed again on the ground.
     /// Without it a level, blind descent dead-reckons a tilt error that nothing observes.
     fn fuse_drag(&mut self, accel: &Vector3<f64>) {
         let c = self.config;
         if self.landing.constrained || c.drag_1_s <= 0.0 {
             self.drag.clear();
+            self.close_drag_bias();
             return;
         }
         let Some(f) = self.drag.add(accel) else {
@@ -549,14 +557,18 @@ impl Estimator {
         if !(self.in_this_flight(self.fused.flow_s) || self.in_this_flight(self.fused.gps_s)) {
             return;
         }
+        if !self.drag.open {
+            self.open_drag_bias();
+        }
         let mut accepted = false;
         for axis in 0..2 {
             let Some(now) = self.nominal() else { return };
             let r = now.att.to_rotation_matrix().into_inner();
             let v_body = r.transpose() * now.vel_ned_m_s;
-            let bias = self.drag.bias_frd_m_s2[axis].unwrap_or(0.0);
+            let bias = now.accel_bias_frd_m_s2[axis];
             let innovation = (f[axis] - bias) + c.drag_1_s * v_body[axis];
-            let h = flow_row(&r, &now.vel_ned_m_s, axis) * (-c.drag_1_s);
+            let mut h = flow_row(&r, &now.vel_ned_m_s, axis) * (-c.drag_1_s);
+            h[idx::ACCEL_BIAS + axis] = 1.0;
             if self.fuse_gated(
                 Gate::Drag,
                 &h,
@@ -571,6 +583,39 @@ impl Estimator {
         if accepted {
             self.fused.drag_s = Some(self.time_s);
         }
+    }
+
+    /// Hand the calibrated drag bias to the filter as estimated states, so that its drift
+    /// in the blind flight is seen (the gyro keeps the tilt, the drag then tells the bias).
+    fn open_drag_bias(&mut self) {
+        let c = self.config;
+        self.drag.open = true;
+        if c.init_accel_bias_xy_std_m_s2 > 0.0 {
+            return;
+        }
+        let Some(ekf) = self.ekf.as_mut() else { return };
+        let bias =
+            [0, 1].map(|a| self.drag.bias_frd_m_s2[a].unwrap_or(ekf.x.accel_bias_frd_m_s2[a]));
+        ekf.open_accel_bias_xy(bias, DRAG_BIAS_STD_M_S2, c.gravity_m_s2);
+        let walk = c.accel_bias_walk_m_s3_sqrt_hz.powi(2);
+        self.noise.accel_bias[0] = walk;
+        self.noise.accel_bias[1] = walk;
+    }
+
+    /// Back to the configured x, y bias estimation (on the ground).
+    fn close_drag_bias(&mut self) {
+        if !self.drag.open {
+            return;
+        }
+        self.drag.open = false;
+        if self.config.init_accel_bias_xy_std_m_s2 > 0.0 {
+            return;
+        }
+        if let Some(ekf) = self.ekf.as_mut() {
+            ekf.close_accel_bias_xy();
+        }
+        self.noise.accel_bias[0] = 0.0;
+        self.noise.accel_bias[1] = 0.0;
     }
 
     fn recent(&self, t: Option<f64>) -> bool {

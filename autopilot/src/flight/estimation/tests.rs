@@ -648,3 +648,73 @@ fn monte_carlo_over_20_flights_gives_the_figures_of_the_estimation_doc() {
         estimator_s / steps_run as f64 * 1e6
     );
 }
+
+#[test]
+fn taking_over_the_accelerometer_bias_keeps_the_specific_force_direction_and_couples_the_tilt() {
+    use super::ekf::{Ekf, N, Nominal, Row, idx};
+    let g = 9.80665;
+    let att = UnitQuaternion::from_euler_angles(0.01, -0.02, 2.0);
+    let x = Nominal {
+        att,
+        vel_ned_m_s: Vector3::zeros(),
+        pos_ned_m: Vector3::zeros(),
+        gyro_bias_frd_rad_s: Vector3::zeros(),
+        accel_bias_frd_m_s2: Vector3::zeros(),
+        baro_offset_m: 0.0,
+    };
+    let mut std = Row::from_element(0.01);
+    std[idx::ACCEL_BIAS] = 0.0;
+    std[idx::ACCEL_BIAS + 1] = 0.0;
+    let mut ekf = Ekf::new(x, &std);
+    // A hover: the specific force is the thrust, up along body −z.
+    let f = Vector3::new(0.0, 0.0, -g);
+    let before = (ekf.x.att * f).normalize();
+    let opened_from = ekf.clone();
+    let bias = [0.03, -0.02];
+    ekf.open_accel_bias_xy(bias, 0.02, g);
+    assert_eq!(ekf.x.accel_bias_frd_m_s2.x, 0.03);
+    assert_eq!(ekf.x.accel_bias_frd_m_s2.y, -0.02);
+    let after = (ekf.x.att * (f - ekf.x.accel_bias_frd_m_s2)).normalize();
+    // Second order in b/g (1e-5 rad here).
+    assert!(
+        (after - before).norm() < 1e-5,
+        "{}",
+        (after - before).norm()
+    );
+    // The attitude moved by about |b|/g.
+    let moved = ekf.x.att.angle_to(&att);
+    assert!((moved - 0.036 / g).abs() < 1e-4, "{moved}");
+    // The bias states are open and coupled to the tilt: the uncertainty of the NED
+    // horizontal specific force, −[R̂f]×δθ − R̂δb, is what it was before (uncoupled, a
+    // 0.02 m/s² bias would add 4e-4 (m/s²)²).
+    for axis in 0..2 {
+        assert!((ekf.std(idx::ACCEL_BIAS + axis) - 0.02).abs() < 1e-12);
+    }
+    for row in 0..2 {
+        let after = horizontal_force_variance(&ekf, &f, row);
+        let before = horizontal_force_variance(&opened_from, &f, row);
+        assert!((after - before).abs() < 2e-6, "{before} -> {after}");
+    }
+    // Closing them leaves the value and drops the uncertainty.
+    ekf.close_accel_bias_xy();
+    assert_eq!(ekf.x.accel_bias_frd_m_s2.x, 0.03);
+    for j in 0..N {
+        if j != idx::ACCEL_BIAS {
+            assert_eq!(ekf.p[(idx::ACCEL_BIAS, j)], 0.0);
+        }
+    }
+}
+
+/// Variance of the NED north (`row` 0) or east (1) specific force R̂(f − b̂) of `ekf`.
+fn horizontal_force_variance(ekf: &super::ekf::Ekf, f: &Vector3<f64>, row: usize) -> f64 {
+    use super::ekf::{Row, idx, skew};
+    let r = ekf.x.att.to_rotation_matrix().into_inner();
+    let f_ned = r * (f - ekf.x.accel_bias_frd_m_s2);
+    let s = skew(&f_ned);
+    let mut j = Row::zeros();
+    for k in 0..3 {
+        j[idx::ATT + k] = -s[(row, k)];
+        j[idx::ACCEL_BIAS + k] = -r[(row, k)];
+    }
+    (ekf.p * j).dot(&j)
+}
