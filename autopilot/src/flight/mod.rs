@@ -12,6 +12,7 @@ pub mod guidance;
 pub mod injection;
 pub mod navigator;
 pub mod nominal;
+pub mod offboard;
 pub mod sensors;
 pub mod stack;
 pub mod types;
