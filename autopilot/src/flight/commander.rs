@@ -205,6 +205,9 @@ pub enum Refusal {
     /// The target lies outside the geofence.
     #[error("outside the geofence")]
     OutsideFence,
+    /// Offboard without a live setpoint stream (> 2 Hz for 1 s).
+    #[error("no offboard setpoint stream")]
+    NoSetpointStream,
 }
 
 /// The commander's state.

@@ -11,7 +11,9 @@
 
 mod config;
 
-pub use config::{BatteryAction, EstimatorAction, FailsafeConfig, FenceAction, LinkLossAction};
+pub use config::{
+    BatteryAction, EstimatorAction, FailsafeConfig, FenceAction, LinkLossAction, OffboardLossAction,
+};
 
 use super::navigator::Severity;
 
@@ -51,10 +53,12 @@ pub enum Kind {
     Adaptation,
     /// The sensor stream (the simulator) stopped: nothing more can be flown.
     SensorStreamLoss,
+    /// The Offboard setpoints stopped while in Offboard.
+    OffboardLoss,
 }
 
 impl Kind {
-    const ALL: [Kind; 9] = [
+    const ALL: [Kind; 10] = [
         Kind::GcsLoss,
         Kind::BatteryLow,
         Kind::BatteryCritical,
@@ -64,6 +68,7 @@ impl Kind {
         Kind::Estimator,
         Kind::Adaptation,
         Kind::SensorStreamLoss,
+        Kind::OffboardLoss,
     ];
 
     fn bit(self) -> u16 {
@@ -136,6 +141,9 @@ pub struct Observation {
     pub gcs_heartbeat_s: Option<f64>,
     /// An APID channel stopped adapting this step (its name).
     pub adaptation_stopped: Option<&'static str>,
+    /// In Offboard: how long since the last valid setpoint, s (infinite if none came);
+    /// None outside Offboard.
+    pub offboard_silence_s: Option<f64>,
 }
 
 /// The failsafe monitor.
@@ -273,6 +281,32 @@ impl Monitor {
             );
         } else {
             self.active.set(Kind::GcsLoss, false);
+        }
+
+        // Offboard setpoints lost (PX4 COM_OF_LOSS_T, COM_OBL_RC_ACT): once per loss; it
+        // ends when the vehicle leaves Offboard (the action makes it) or a setpoint comes.
+        match o.offboard_silence_s {
+            Some(age) if age > c.offboard_loss_timeout_s => {
+                if !self.active.contains(Kind::OffboardLoss) {
+                    let action = match c.offboard_loss_action {
+                        OffboardLossAction::Return => Action::Return,
+                        OffboardLossAction::Land => Action::Land,
+                        OffboardLossAction::Terminate | OffboardLossAction::Disarm => {
+                            Action::Terminate
+                        }
+                        _ => Action::Hold,
+                    };
+                    let age = if age.is_finite() { age } else { 0.0 };
+                    out.push(Trigger {
+                        kind: Kind::OffboardLoss,
+                        action: Some(action),
+                        severity: Severity::Critical,
+                        text: format!("offboard setpoints lost for {age:.1} s: {action:?}"),
+                    });
+                }
+                self.active.set(Kind::OffboardLoss, true);
+            }
+            _ => self.active.set(Kind::OffboardLoss, false),
         }
 
         // Battery: low warns, critical acts, emergency lands (never cleared: no recharge).
@@ -454,7 +488,44 @@ mod tests {
             home_height_m: 1.0,
             gcs_heartbeat_s: Some(now_s),
             adaptation_stopped: None,
+            offboard_silence_s: None,
         }
+    }
+
+    #[test]
+    fn offboard_setpoints_lost_beyond_com_of_loss_t_fire_the_action_once() {
+        let mut m = Monitor::new(FailsafeConfig {
+            offboard_loss_action: OffboardLossAction::Land,
+            ..FailsafeConfig::default()
+        });
+        let at = |age: Option<f64>| Observation {
+            offboard_silence_s: age,
+            ..flying(10.0)
+        };
+        assert!(m.update(&at(Some(0.9))).is_empty());
+        assert!(
+            m.update(&at(Some(1.0))).is_empty(),
+            "PX4: more than COM_OF_LOSS_T"
+        );
+        let fired = m.update(&at(Some(1.05)));
+        assert_eq!(fired.len(), 1);
+        assert_eq!(fired[0].kind, Kind::OffboardLoss);
+        assert_eq!(fired[0].action, Some(Action::Land));
+        assert_eq!(fired[0].text, "offboard setpoints lost for 1.1 s: Land");
+        assert!(m.update(&at(Some(2.0))).is_empty(), "once per loss");
+        // Out of Offboard (the action flew) it ends without a message; PX4's Position (0)
+        // is flown as Hold.
+        assert!(m.update(&at(None)).is_empty());
+        assert!(!m.active().contains(Kind::OffboardLoss));
+        let mut m = Monitor::new(FailsafeConfig::default());
+        let fired = m.update(&at(Some(f64::INFINITY)));
+        assert_eq!(fired[0].action, Some(Action::Hold));
+        assert_eq!(
+            OffboardLossAction::from_px4_code(7),
+            Some(OffboardLossAction::Disarm)
+        );
+        assert_eq!(OffboardLossAction::from_px4_code(8), None);
+        assert_eq!(OffboardLossAction::Return.px4_code(), 3);
     }
 
     #[test]

@@ -131,6 +131,8 @@ pub struct Context<'a> {
     pub state: &'a VehicleState,
     /// The limits.
     pub envelope: Envelope,
+    /// Home's NED z, m (heights are from home).
+    pub home_down_m: f64,
 }
 
 fn finite_or_none(v: [Option<f64>; 3]) -> Result<[Option<f64>; 3], Rejection> {
@@ -262,7 +264,7 @@ pub fn check(traj: &Trajectory, ctx: &Context<'_>) -> Result<(), Rejection> {
             return Err(Rejection::Unpaired);
         }
     }
-    let height = traj.pos_ned_m[2].map(|z| -z);
+    let height = traj.pos_ned_m[2].map(|z| ctx.home_down_m - z);
     let speed = match traj.vel_ned_m_s {
         [Some(n), Some(e), _] => Some(n.hypot(e)),
         _ => None,
@@ -437,6 +439,11 @@ impl ProofOfLife {
         }
     }
 
+    /// How long no setpoint came up to `now_s`, s (infinite when none ever came).
+    pub fn silence_s(&self, now_s: f64) -> f64 {
+        self.last_s.map_or(f64::INFINITY, |t| now_s - t)
+    }
+
     /// True when no setpoint came for `timeout_s` (PX4 `COM_OF_LOSS_T`) up to `now_s`.
     pub fn lost(&self, now_s: f64, timeout_s: f64) -> bool {
         self.last_s.is_none_or(|t| now_s - t > timeout_s)
@@ -486,6 +493,7 @@ mod tests {
             &Context {
                 state: s,
                 envelope: ENVELOPE,
+                home_down_m: 0.0,
             },
         )
     }

@@ -26,6 +26,7 @@ use super::navigator::{
     MissionItem, MissionState, Mode, NavCommand, NavEvent, NavOutput, Navigator, Severity,
 };
 use super::nominal::NominalModel;
+use super::offboard::{self, LocalFrame, LocalTarget, ProofOfLife, Rejection};
 use super::sensors::SensorFrame;
 use super::types::{PositionReference, VehicleState};
 
@@ -172,6 +173,10 @@ pub struct FlightStack {
     gcs_heartbeat_s: Option<f64>,
     /// Failsafe messages not yet taken by the links.
     events: Vec<NavEvent>,
+    /// The Offboard setpoint stream's proof of life.
+    offboard_life: ProofOfLife,
+    /// The last Offboard rejection said (each is said once, until a setpoint is flown).
+    offboard_rejection: Option<String>,
 }
 
 fn battery_model(config: &StackConfig) -> BatteryModel {
@@ -204,6 +209,8 @@ impl FlightStack {
             injection: Injection::default(),
             gcs_heartbeat_s: None,
             events: Vec::new(),
+            offboard_life: ProofOfLife::default(),
+            offboard_rejection: None,
             config,
         }
     }
@@ -254,6 +261,13 @@ impl FlightStack {
         {
             return Err(Refusal::OutsideFence);
         }
+        if cmd == NavCommand::SetMode(Mode::Offboard) && !self.offboard_life.ready(self.now_s()) {
+            self.events.push(NavEvent::Text(
+                Severity::Warning,
+                "Offboard refused: no setpoint stream".to_string(),
+            ));
+            return Err(Refusal::NoSetpointStream);
+        }
         if let Some(text) = self.envelope_refusal(&cmd) {
             self.events.push(NavEvent::Text(Severity::Warning, text));
             return Err(Refusal::BadParameter);
@@ -290,6 +304,45 @@ impl FlightStack {
             ));
         }
         Ok(())
+    }
+
+    /// A SET_POSITION_TARGET_LOCAL_NED (decoded by the link) in `frame`: checked and
+    /// resolved against the estimate ([`offboard::resolve_local`]); a valid one keeps the
+    /// stream alive and is flown in Offboard. A rejected one is said once (STATUSTEXT) and
+    /// changes nothing.
+    pub fn offboard_local(
+        &mut self,
+        frame: LocalFrame,
+        target: &LocalTarget,
+    ) -> Result<(), Rejection> {
+        let est = self.estimator.estimate();
+        let ctx = offboard::Context {
+            state: &est.state,
+            envelope: self.envelope(),
+            home_down_m: self.navigator.home_ned_m()[2],
+        };
+        match offboard::resolve_local(frame, target, &ctx) {
+            Ok(traj) => {
+                self.offboard_life.heard(self.now_s());
+                self.offboard_rejection = None;
+                self.navigator.set_offboard_setpoint(traj);
+                Ok(())
+            }
+            Err(r) => {
+                let text = r.text();
+                if self.offboard_rejection.as_deref() != Some(text.as_str()) {
+                    self.events
+                        .push(NavEvent::Text(Severity::Warning, text.clone()));
+                    self.offboard_rejection = Some(text);
+                }
+                Err(r)
+            }
+        }
+    }
+
+    /// Simulated time of the last step, s.
+    fn now_s(&self) -> f64 {
+        self.last_time_us.map_or(0.0, |t| t as f64 * 1e-6)
     }
 
     /// The flight envelope of the configuration.
@@ -525,6 +578,8 @@ impl FlightStack {
             home_height_m: home[2] - pos[2],
             gcs_heartbeat_s: self.gcs_heartbeat_s,
             adaptation_stopped: self.controller.take_adaptation_stopped(),
+            offboard_silence_s: (self.navigator.mode() == Mode::Offboard && phase.is_armed())
+                .then(|| self.offboard_life.silence_s(now_s)),
         };
         for t in self.failsafes.update(&obs) {
             self.events.push(NavEvent::Text(t.severity, t.text));

@@ -41,6 +41,56 @@ impl LinkLossAction {
     }
 }
 
+/// What the vehicle does when the Offboard setpoints stop (PX4 COM_OBL_RC_ACT). Without
+/// sticks, PX4's Position, Altitude, Manual and Hold all keep the vehicle where it is: they
+/// are flown as Hold (the number is kept for the parameter).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum OffboardLossAction {
+    /// Position mode (0, PX4's default).
+    #[default]
+    Position,
+    /// Altitude mode (1).
+    Altitude,
+    /// Manual / Stabilized (2).
+    Manual,
+    /// Return to launch (3).
+    Return,
+    /// Land (4).
+    Land,
+    /// Hold (5).
+    Hold,
+    /// Flight termination (6).
+    Terminate,
+    /// Disarm (7).
+    Disarm,
+}
+
+impl OffboardLossAction {
+    const ALL: [Self; 8] = [
+        Self::Position,
+        Self::Altitude,
+        Self::Manual,
+        Self::Return,
+        Self::Land,
+        Self::Hold,
+        Self::Terminate,
+        Self::Disarm,
+    ];
+
+    /// PX4's COM_OBL_RC_ACT number.
+    pub fn px4_code(self) -> i32 {
+        self as i32
+    }
+
+    /// From PX4's COM_OBL_RC_ACT number.
+    pub fn from_px4_code(code: i32) -> Option<Self> {
+        usize::try_from(code)
+            .ok()
+            .and_then(|i| Self::ALL.get(i).copied())
+    }
+}
+
 /// What the vehicle does on low battery (PX4 COM_LOW_BAT_ACT).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -192,6 +242,11 @@ pub struct FailsafeConfig {
     pub estimator_action: EstimatorAction,
     /// Allow MAV_CMD_INJECT_FAILURE (PX4 SYS_FAILURE_EN; off by default).
     pub failure_injection: bool,
+    /// Offboard setpoints missing this long in Offboard count as lost, s (PX4
+    /// COM_OF_LOSS_T, 1 s, range 0–60).
+    pub offboard_loss_timeout_s: f64,
+    /// What to do then (PX4 COM_OBL_RC_ACT).
+    pub offboard_loss_action: OffboardLossAction,
 }
 
 impl Default for FailsafeConfig {
@@ -211,6 +266,8 @@ impl Default for FailsafeConfig {
             estimator_timeout_s: 1.0,
             estimator_action: EstimatorAction::Land,
             failure_injection: false,
+            offboard_loss_timeout_s: 1.0,
+            offboard_loss_action: OffboardLossAction::Position,
         }
     }
 }
@@ -224,6 +281,12 @@ impl FailsafeConfig {
             self.gcs_loss_timeout_s,
             5.0,
             300.0,
+        )?;
+        v.within(
+            "failsafe.offboard_loss_timeout_s",
+            self.offboard_loss_timeout_s,
+            0.0,
+            60.0,
         )?;
         v.within(
             "failsafe.battery_capacity_mah",

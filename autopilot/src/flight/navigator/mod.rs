@@ -37,6 +37,7 @@ use super::guidance::{
     GuidanceConfig, OrbitFollower, OrbitTrim, ProfileLimits, SpeedProfile, TurnDirection,
     WaypointFollower,
 };
+use super::offboard::{self, Trajectory};
 use super::types::{PositionReference, VehicleState};
 
 /// A flight mode, as a ground station selects it (PX4's auto sub-modes).
@@ -54,6 +55,9 @@ pub enum Mode {
     Return,
     /// Orbit a point (DO_ORBIT; PX4 shows it as POSCTL.ORBIT).
     Orbit,
+    /// Fly the client's setpoints (PX4 OFFBOARD, [`crate::flight::offboard`]); the flight
+    /// stack enters it only while the setpoint stream is alive.
+    Offboard,
 }
 
 /// One mission item in the local frame (converted from MAVLink by the link).
@@ -237,6 +241,8 @@ enum Purpose {
     TakeoffItem,
     /// Land here (a land item, or the end of a leg that lands).
     LandNow,
+    /// Offboard on the ground: its setpoint asked to climb.
+    OffboardTakeoff,
 }
 
 /// The commander's view and the output being built, passed through one call.
@@ -295,6 +301,8 @@ enum Stage {
     Landing,
     /// Holding at a point, nothing more to do.
     HoldAt { point: [f64; 3] },
+    /// Following the Offboard setpoints.
+    Offboard,
 }
 
 /// What follows a leg.
@@ -341,7 +349,15 @@ pub struct Navigator {
     home_ned_m: [f64; 3],
     now_s: f64,
     events: Vec<NavEvent>,
+    /// The latest valid Offboard setpoint (kept in any mode: the stream starts before the
+    /// switch).
+    offboard: Option<Trajectory>,
 }
+
+/// Horizontal speed of an Offboard position step, m/s [E].
+const OFFBOARD_SPEED_M_S: f64 = 2.0;
+/// Vertical speed of an Offboard position step, m/s (the envelope's descent limit).
+const OFFBOARD_VERTICAL_SPEED_M_S: f64 = super::envelope::MAX_DESCENT_M_S;
 
 /// At most this many events wait to be taken (older ones are dropped first).
 const MAX_EVENTS: usize = 256;
@@ -365,6 +381,7 @@ impl Navigator {
             home_ned_m: [0.0; 3],
             now_s: 0.0,
             events: Vec::new(),
+            offboard: None,
         }
     }
 
@@ -411,6 +428,11 @@ impl Navigator {
     /// The current cruise speed, m/s.
     pub fn cruise_speed_m_s(&self) -> f64 {
         self.cruise_m_s
+    }
+
+    /// The latest Offboard setpoint (checked by the flight stack), flown in Offboard.
+    pub fn set_offboard_setpoint(&mut self, traj: Trajectory) {
+        self.offboard = Some(traj);
     }
 
     /// Take the events since the last call.
@@ -576,6 +598,15 @@ impl Navigator {
                 }
                 Ok(())
             }
+            Purpose::OffboardTakeoff => {
+                match result {
+                    Ok(()) => self.stage = Stage::TakeoffWait,
+                    Err(e) => {
+                        self.text(Severity::Warning, format!("offboard take-off refused: {e}"))
+                    }
+                }
+                Ok(())
+            }
             Purpose::LandNow => {
                 match result {
                     Ok(()) | Err(Refusal::AlreadyThere) => self.stage = Stage::Landing,
@@ -654,6 +685,21 @@ impl Navigator {
                 }
                 self.set_mode(Mode::Return);
                 self.begin_return(cx);
+                Ok(())
+            }
+            Mode::Offboard => {
+                match phase {
+                    Phase::Hold | Phase::Track => {
+                        self.clear_carrot();
+                        self.stage = Stage::Offboard;
+                    }
+                    // On the ground it lifts off when a setpoint asks to climb; a take-off
+                    // under way goes on to the setpoints once it completes.
+                    Phase::Disarmed | Phase::Idle | Phase::Landed => self.stage = Stage::Idle,
+                    Phase::Takeoff => {}
+                    Phase::Landing => return Err(Refusal::NotFlying),
+                }
+                self.set_mode(Mode::Offboard);
                 Ok(())
             }
             Mode::Orbit => self.start_orbit(
@@ -789,6 +835,17 @@ impl Navigator {
             self.start_item(cx, state);
             return;
         }
+        if phase == Phase::Idle && self.mode == Mode::Offboard && self.stage == Stage::Idle {
+            if let Some(height_m) = self.offboard.and_then(|t| climb_request(&t, state)) {
+                cx.request(
+                    Command::Takeoff {
+                        altitude_m: height_m,
+                    },
+                    Purpose::OffboardTakeoff,
+                );
+            }
+            return;
+        }
         if phase == Phase::Idle && self.mode == Mode::Takeoff && self.stage == Stage::Idle {
             cx.request(
                 Command::Takeoff { altitude_m: None },
@@ -799,12 +856,21 @@ impl Navigator {
 
         match self.stage {
             Stage::Idle => {}
+            Stage::Offboard => {
+                if let Some(traj) = self.offboard {
+                    let r = self.offboard_reference(&cx.view.reference, &traj, dt);
+                    cx.track(r);
+                }
+            }
             Stage::TakeoffWait => {
                 if phase == Phase::Hold {
                     self.carrot = Some(cx.view.reference.pos_ned_m);
                     self.stage = Stage::Idle;
                     if self.mode == Mode::Takeoff {
                         self.set_mode(Mode::Hold);
+                    } else if self.mode == Mode::Offboard {
+                        self.clear_carrot();
+                        self.stage = Stage::Offboard;
                     } else {
                         self.verify_item(StageEnd::TakenOff, cx, state);
                     }
@@ -935,6 +1001,40 @@ impl Navigator {
         }
     }
 
+    /// The reference of an Offboard step ([`offboard::advance`]). A position on every axis
+    /// without a velocity is a point to go to: the reference flies there on the speed
+    /// profile at up to the envelope's speed (`max_speed_m_s`) and 1 m/s vertically, as
+    /// PX4's position controller limits the velocity a position step asks for.
+    fn offboard_reference(
+        &mut self,
+        from: &PositionReference,
+        traj: &Trajectory,
+        dt: f64,
+    ) -> PositionReference {
+        let mut r = offboard::advance(from, traj, dt);
+        if let ([Some(x), Some(y), Some(z)], [None, None, None]) =
+            (traj.pos_ned_m, traj.vel_ned_m_s)
+        {
+            let c = &self.config;
+            let limits = ProfileLimits {
+                speed_h_m_s: c.max_speed_m_s.min(OFFBOARD_SPEED_M_S),
+                speed_v_m_s: OFFBOARD_VERTICAL_SPEED_M_S,
+                accel_h_m_s2: c.accel_m_s2,
+                accel_v_m_s2: c.vertical_accel_m_s2,
+            };
+            let start = self.carrot.unwrap_or(from.pos_ned_m);
+            let p = SpeedProfile::step(start, self.carrot_vel_ned_m_s, [x, y, z], limits, dt);
+            self.carrot = Some(p.pos_ned_m);
+            self.carrot_vel_ned_m_s = p.vel_ned_m_s;
+            r.pos_ned_m = p.pos_ned_m;
+            r.vel_ned_m_s = p.vel_ned_m_s;
+            r.acc_ned_m_s2 = p.acc_ned_m_s2;
+        } else {
+            self.clear_carrot();
+        }
+        r
+    }
+
     /// Forget the carrot (the next stage starts from the reference or the vehicle).
     fn clear_carrot(&mut self) {
         self.carrot = None;
@@ -990,4 +1090,18 @@ impl Navigator {
             ..PositionReference::default()
         });
     }
+}
+
+/// On the ground in Offboard: the take-off a setpoint asks for, as the height above the
+/// vehicle (None = `MIS_TAKEOFF_ALT`), when it asks to climb: a position 0.3 m or more above
+/// the vehicle, or an upward velocity or acceleration.
+fn climb_request(traj: &Trajectory, state: &VehicleState) -> Option<Option<f64>> {
+    const CLIMB_M: f64 = 0.3;
+    if let Some(z) = traj.pos_ned_m[2] {
+        let height = state.pos_ned_m[2] - z;
+        return (height >= CLIMB_M).then_some(Some(height));
+    }
+    let up = traj.vel_ned_m_s[2].is_some_and(|v| v < -0.1)
+        || traj.acc_ned_m_s2[2].is_some_and(|a| a < -0.1);
+    up.then_some(None)
 }

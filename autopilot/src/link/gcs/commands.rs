@@ -352,7 +352,8 @@ pub fn refusal_result(r: Result<(), Refusal>) -> MavResult {
             | Refusal::NotArmed
             | Refusal::NotLanded
             | Refusal::NotFlying
-            | Refusal::OutsideFence,
+            | Refusal::OutsideFence
+            | Refusal::NoSetpointStream,
         ) => MavResult::MAV_RESULT_DENIED,
     }
 }

@@ -81,10 +81,12 @@ impl Snapshot {
 
 /// PX4's `custom_mode` of a mode in a phase (main mode << 16 | sub mode << 24;
 /// `spec/mavlink.md` §1.2): AUTO (4) with sub modes 2 takeoff, 3 loiter, 4 mission,
-/// 5 RTL, 6 land; an orbit is POSCTL (3) sub mode 1 (ORBIT).
+/// 5 RTL, 6 land; an orbit is POSCTL (3) sub mode 1 (ORBIT); OFFBOARD (6) has none (its
+/// lift-off from the ground included, as PX4 shows it).
 pub fn px4_custom_mode(mode: Mode, phase: Phase) -> u32 {
     let auto = |sub: u32| (4u32 << 16) | (sub << 24);
     match (mode, phase) {
+        (Mode::Offboard, _) => 6u32 << 16,
         (Mode::Mission, _) => auto(4),
         (Mode::Return, _) => auto(5),
         (Mode::Orbit, _) => (3u32 << 16) | (1u32 << 24),
@@ -102,6 +104,7 @@ pub fn mode_from_px4(main: u32, sub: u32) -> Option<Mode> {
         (4, 4) => Some(Mode::Mission),
         (4, 5) => Some(Mode::Return),
         (4, 6) => Some(Mode::Land),
+        (6, _) => Some(Mode::Offboard),
         _ => None,
     }
 }
