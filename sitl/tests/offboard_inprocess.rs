@@ -14,20 +14,6 @@ use autopilot::flight::stack::FlightStack;
 /// Setpoint period, s (10 Hz, as MAVSDK's examples stream).
 const PERIOD_S: f64 = 0.1;
 
-fn position(p: [f64; 3]) -> LocalTarget {
-    LocalTarget {
-        pos_m: p.map(Some),
-        ..LocalTarget::default()
-    }
-}
-
-fn velocity(v: [f64; 3]) -> LocalTarget {
-    LocalTarget {
-        vel_m_s: v.map(Some),
-        ..LocalTarget::default()
-    }
-}
-
 /// One segment of the session: the setpoint, from when (s after Offboard began).
 struct Segment {
     from_s: f64,
@@ -161,7 +147,7 @@ fn offboard_flies_a_position_square_at_5_m_and_a_velocity_leg_with_each_law() {
         .map(|(k, c)| Segment {
             from_s: 15.0 * k as f64,
             frame: LocalFrame::LocalNed,
-            target: position(*c),
+            target: LocalTarget::position(*c),
         })
         .collect();
     segments.insert(
@@ -169,7 +155,7 @@ fn offboard_flies_a_position_square_at_5_m_and_a_velocity_leg_with_each_law() {
         Segment {
             from_s: f64::NEG_INFINITY,
             frame: LocalFrame::LocalNed,
-            target: position([0.0, 0.0, 0.0]),
+            target: LocalTarget::position([0.0, 0.0, 0.0]),
         },
     );
     segments[1].from_s = 0.5;
@@ -185,7 +171,7 @@ fn offboard_flies_a_position_square_at_5_m_and_a_velocity_leg_with_each_law() {
     segments.push(Segment {
         from_s: 64.0,
         frame: LocalFrame::LocalNed,
-        target: velocity([0.0, 0.0, 0.0]),
+        target: LocalTarget::velocity([0.0, 0.0, 0.0]),
     });
     for law in [
         ControllerKind::Apid,
@@ -236,12 +222,12 @@ fn offboard_setpoints_that_stop_trigger_the_loss_action_after_com_of_loss_t() {
         Segment {
             from_s: f64::NEG_INFINITY,
             frame: LocalFrame::LocalNed,
-            target: position([0.0, 0.0, 0.0]),
+            target: LocalTarget::position([0.0, 0.0, 0.0]),
         },
         Segment {
             from_s: 0.5,
             frame: LocalFrame::LocalNed,
-            target: position([0.0, 0.0, -2.0]),
+            target: LocalTarget::position([0.0, 0.0, -2.0]),
         },
     ];
     let s = session(ControllerKind::Apid, &segments, 15.0, 20.0);

@@ -65,6 +65,24 @@ pub struct LocalTarget {
     pub yaw_rate_rad_s: Option<f64>,
 }
 
+impl LocalTarget {
+    /// A position-only target (MAVSDK's `set_position_ned`).
+    pub fn position(p_m: [f64; 3]) -> Self {
+        Self {
+            pos_m: p_m.map(Some),
+            ..Self::default()
+        }
+    }
+
+    /// A velocity-only target (MAVSDK's `set_velocity_ned`, `set_velocity_body`).
+    pub fn velocity(v_m_s: [f64; 3]) -> Self {
+        Self {
+            vel_m_s: v_m_s.map(Some),
+            ..Self::default()
+        }
+    }
+}
+
 /// A trajectory setpoint in the local NED frame (PX4's `trajectory_setpoint`): each axis
 /// holds a position, a velocity or an acceleration, and the ones given beside a position are
 /// its feed-forward.
@@ -469,17 +487,11 @@ mod tests {
     }
 
     fn position(p: [f64; 3]) -> LocalTarget {
-        LocalTarget {
-            pos_m: p.map(Some),
-            ..LocalTarget::default()
-        }
+        LocalTarget::position(p)
     }
 
     fn velocity(v: [f64; 3]) -> LocalTarget {
-        LocalTarget {
-            vel_m_s: v.map(Some),
-            ..LocalTarget::default()
-        }
+        LocalTarget::velocity(v)
     }
 
     fn resolve(
