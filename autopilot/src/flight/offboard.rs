@@ -119,6 +119,8 @@ pub enum Rejection {
     Envelope(String),
     /// An attitude target without an attitude or rates, or a thrust outside 0..1.
     Attitude(&'static str),
+    /// A coordinate frame the message cannot be flown in (its MAV_FRAME number).
+    Frame(u8),
 }
 
 impl Rejection {
@@ -138,6 +140,7 @@ impl Rejection {
             Self::PositionDropped => "Offboard: BODY_NED has no position".to_string(),
             Self::Envelope(text) => text.clone(),
             Self::Attitude(why) => format!("Offboard attitude invalid: {why}"),
+            Self::Frame(frame) => format!("Offboard setpoint: frame {frame} unsupported"),
         }
     }
 }
@@ -630,6 +633,7 @@ mod tests {
             Rejection::PositionDropped,
             Rejection::Attitude("quaternion not unit"),
             Rejection::Attitude("no attitude or rates"),
+            Rejection::Frame(255),
         ] {
             assert!(r.text().len() <= 50, "{}", r.text());
         }

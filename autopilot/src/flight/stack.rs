@@ -329,14 +329,20 @@ impl FlightStack {
                 Ok(())
             }
             Err(r) => {
-                let text = r.text();
-                if self.offboard_rejection.as_deref() != Some(text.as_str()) {
-                    self.events
-                        .push(NavEvent::Text(Severity::Warning, text.clone()));
-                    self.offboard_rejection = Some(text);
-                }
+                self.offboard_refuse(&r);
                 Err(r)
             }
+        }
+    }
+
+    /// A setpoint that cannot be flown (decoded or checked): said once (STATUSTEXT) until
+    /// a setpoint is flown again; nothing else changes.
+    pub fn offboard_refuse(&mut self, r: &Rejection) {
+        let text = r.text();
+        if self.offboard_rejection.as_deref() != Some(text.as_str()) {
+            self.events
+                .push(NavEvent::Text(Severity::Warning, text.clone()));
+            self.offboard_rejection = Some(text);
         }
     }
 

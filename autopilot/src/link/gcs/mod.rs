@@ -14,6 +14,7 @@ pub mod codec;
 pub mod commands;
 pub mod mission_glue;
 pub mod service;
+pub mod setpoints;
 pub mod signing;
 pub mod telemetry;
 

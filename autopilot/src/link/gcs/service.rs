@@ -22,6 +22,7 @@ use mavlink::{MavHeader, MessageData as _};
 use super::codec::{COMPONENT_ID, Encoder, Inbound, decode_datagram, unsupported_ack_frame};
 use super::commands::{self, Action, Cmd, CommandKey, inject_failure, refusal_result};
 use super::mission_glue::{Anchor, nav_mission};
+use super::setpoints;
 use super::telemetry::{self, LinkProfile, Schedule, Snapshot, Stream};
 use crate::flight::commander::Phase;
 use crate::flight::guidance::geo::{GeoPoint, LocalFrame};
@@ -307,6 +308,28 @@ impl Service {
                 if self.addressed_to_us(c.target_system, c.target_component) {
                     let cmd = Cmd::from_int(c);
                     self.on_command(link, peer, sender, cmd, now_ms, stack, out);
+                }
+            }
+            // Offboard setpoints (PX4: any valid one keeps the stream alive, in any mode).
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(m) => {
+                if self.addressed_to_us(m.target_system, m.target_component) {
+                    match setpoints::local_ned(m) {
+                        Ok((frame, target)) => {
+                            let _ = stack.offboard_local(frame, &target);
+                        }
+                        Err(r) => stack.offboard_refuse(&r),
+                    }
+                }
+            }
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(m) => {
+                if self.addressed_to_us(m.target_system, m.target_component) {
+                    match setpoints::global_int(m, &self.frame) {
+                        Ok(target) => {
+                            let frame = crate::flight::offboard::LocalFrame::LocalNed;
+                            let _ = stack.offboard_local(frame, &target);
+                        }
+                        Err(r) => stack.offboard_refuse(&r),
+                    }
                 }
             }
             MavMessage::PING(p) => {
