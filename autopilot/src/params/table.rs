@@ -25,7 +25,9 @@ use std::sync::LazyLock;
 use crate::flight::control::apid::{ApidChannelParams, PidGains};
 use crate::flight::control::{Axis, ControllerKind};
 use crate::flight::envelope;
-use crate::flight::failsafe::{BatteryAction, EstimatorAction, FenceAction, LinkLossAction};
+use crate::flight::failsafe::{
+    BatteryAction, EstimatorAction, FenceAction, LinkLossAction, OffboardLossAction,
+};
 use crate::flight::stack::StackConfig;
 
 /// Longest parameter name, characters (MAVLink's 16-byte `param_id`).
@@ -602,7 +604,7 @@ fn controller_from_code(code: f64) -> Option<ControllerKind> {
     }
 }
 
-fn general() -> [ParamDef; 10] {
+fn general() -> [ParamDef; 12] {
     [
         ParamDef {
             name: "CTRL_LAW",
@@ -691,6 +693,32 @@ fn general() -> [ParamDef; 10] {
             set: |c, x| {
                 if let Some(a) = LinkLossAction::from_px4_code(x as i32) {
                     c.failsafe.gcs_loss_action = a;
+                }
+            },
+        },
+        ParamDef {
+            name: "COM_OF_LOSS_T",
+            kind: ParamType::Real32,
+            unit: "s",
+            description: "offboard setpoints missing this long = lost",
+            while_armed: true,
+            range: Range::closed(0.0, 60.0),
+            get: |c| c.failsafe.offboard_loss_timeout_s,
+            set: |c, x| c.failsafe.offboard_loss_timeout_s = x,
+        },
+        ParamDef {
+            name: "COM_OBL_RC_ACT",
+            kind: ParamType::Int32,
+            unit: "",
+            description: "action on lost offboard setpoints (0, 1, 2, 5: hold)",
+            while_armed: true,
+            range: Range::closed(0.0, 7.0).codes(
+                "0 position, 1 altitude, 2 manual, 3 return, 4 land, 5 hold, 6 terminate, 7 disarm",
+            ),
+            get: |c| f64::from(c.failsafe.offboard_loss_action.px4_code()),
+            set: |c, x| {
+                if let Some(a) = OffboardLossAction::from_px4_code(x as i32) {
+                    c.failsafe.offboard_loss_action = a;
                 }
             },
         },
