@@ -33,8 +33,8 @@ struct Session {
     mode_at_end: Option<Mode>,
 }
 
-/// Arm, stream the first segment's setpoint, switch to Offboard after 0.5 s (refused) and
-/// 1.2 s (accepted) of stream, then fly `segments`; stop streaming at `stop_s` (after the
+/// Arm and switch to Offboard before any setpoint (refused), stream the first segment's
+/// setpoint and switch after 1.2 s of stream (accepted), then fly `segments`; stop streaming at `stop_s` (after the
 /// Offboard start) and run on to `end_s`.
 fn session(law: ControllerKind, segments: &[Segment], stop_s: f64, end_s: f64) -> Session {
     let (world, mut stack) = common::sitl_config();
@@ -60,6 +60,8 @@ fn session(law: ControllerKind, segments: &[Segment], stop_s: f64, end_s: f64) -
             if t >= 1.0 && st.estimate().is_valid() {
                 st.command(Command::Arm).unwrap();
                 armed_at = Some(t);
+                // Before any setpoint: refused.
+                s.early_switch = Some(st.navigate(NavCommand::SetMode(Mode::Offboard)));
             }
             return true;
         }
@@ -73,9 +75,6 @@ fn session(law: ControllerKind, segments: &[Segment], stop_s: f64, end_s: f64) -
                 .find(|g| g.from_s <= rel)
                 .unwrap_or(&segments[0]);
             let _ = st.offboard_local(seg.frame, &seg.target);
-        }
-        if s.early_switch.is_none() && since_arm >= 0.5 {
-            s.early_switch = Some(st.navigate(NavCommand::SetMode(Mode::Offboard)));
         }
         if s.switch.is_none() && since_arm >= 1.2 {
             let r = st.navigate(NavCommand::SetMode(Mode::Offboard));

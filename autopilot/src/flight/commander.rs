@@ -205,7 +205,7 @@ pub enum Refusal {
     /// The target lies outside the geofence.
     #[error("outside the geofence")]
     OutsideFence,
-    /// Offboard without a live setpoint stream (> 2 Hz for 1 s).
+    /// Offboard without a live setpoint stream (no valid setpoint in the last 0.5 s).
     #[error("no offboard setpoint stream")]
     NoSetpointStream,
 }

@@ -25,11 +25,13 @@ use super::control::wrap_pi;
 use super::envelope::{Envelope, MAX_CLIMB_M_S, MAX_DESCENT_M_S};
 use super::types::{PositionReference, VehicleState};
 
-/// Setpoints this far apart or more end the proof of life (PX4: "> 2 Hz"), s.
+/// Offboard may be entered while the last valid setpoint is younger than this (the
+/// "> 2 Hz" proof of life), s. PX4's commander makes Offboard available as soon as a setpoint
+/// is recent (`offboardCheck`: any control flag and data recent; the hysteresis of
+/// `_offboard_available` delays only its loss, by COM_OF_LOSS_T), and MAVSDK's examples
+/// call `offboard.start()` right after their first `set_position_ned`: so no longer stream
+/// is asked for, although PX4's guide speaks of "more than a second".
 pub const MAX_GAP_S: f64 = 0.5;
-/// The stream must have lived this long before Offboard is entered (PX4: "for more than a
-/// second"), s.
-pub const MIN_STREAM_S: f64 = 1.0;
 /// Highest horizontal acceleration feed-forward accepted, m/s²: the speed profile's 2 m/s²
 /// and a margin, inside the 5.4 m/s² of the tilt limit (as the orbit's).
 pub const MAX_ACCEL_M_S2: f64 = super::envelope::MAX_ORBIT_ACCEL_M_S2;
@@ -435,8 +437,6 @@ pub fn resolve_attitude(target: &AttitudeTarget) -> Result<AttitudeSetpoint, Rej
 /// The offboard stream's proof of life: any valid setpoint message counts, as in PX4.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ProofOfLife {
-    /// Start of the current unbroken stream, s.
-    since_s: Option<f64>,
     /// Last setpoint, s.
     last_s: Option<f64>,
 }
@@ -444,20 +444,13 @@ pub struct ProofOfLife {
 impl ProofOfLife {
     /// A setpoint arrived at `now_s`.
     pub fn heard(&mut self, now_s: f64) {
-        let broken = self.last_s.is_none_or(|t| now_s - t >= MAX_GAP_S);
-        if broken {
-            self.since_s = Some(now_s);
-        }
         self.last_s = Some(now_s);
     }
 
-    /// True when the stream has run unbroken (> 2 Hz) for [`MIN_STREAM_S`] up to `now_s`:
-    /// Offboard may be entered.
+    /// True when a setpoint came less than [`MAX_GAP_S`] before `now_s`: Offboard may be
+    /// entered.
     pub fn ready(&self, now_s: f64) -> bool {
-        match (self.since_s, self.last_s) {
-            (Some(since), Some(last)) => now_s - last < MAX_GAP_S && last - since >= MIN_STREAM_S,
-            _ => false,
-        }
+        self.last_s.is_some_and(|t| now_s - t < MAX_GAP_S)
     }
 
     /// How long no setpoint came up to `now_s`, s (infinite when none ever came).
@@ -727,26 +720,19 @@ mod tests {
     }
 
     #[test]
-    fn offboard_needs_a_second_of_stream_above_2_hz_and_loses_it_after_the_timeout() {
+    fn offboard_needs_a_recent_setpoint_and_loses_it_after_the_timeout() {
         let mut life = ProofOfLife::default();
         assert!(!life.ready(0.0));
         assert!(life.lost(0.0, 1.0));
-        // 10 Hz for 0.9 s: not yet.
-        for k in 0..10 {
-            life.heard(f64::from(k) * 0.1);
-        }
-        assert!(!life.ready(0.9));
+        assert!(life.silence_s(0.0).is_infinite());
+        // One setpoint (MAVSDK's set_position_ned, then start()): ready at once.
         life.heard(1.0);
         assert!(life.ready(1.0));
-        // A 0.5 s gap (2 Hz) breaks it: the second starts again.
-        life.heard(1.5);
+        assert!(life.ready(1.49));
+        // Older than 0.5 s (below 2 Hz): not ready; lost after COM_OF_LOSS_T.
         assert!(!life.ready(1.5));
-        for k in 1..=10 {
-            life.heard(1.5 + f64::from(k) * 0.1);
-        }
-        assert!(life.ready(2.5));
-        assert!(!life.lost(3.5, 1.0));
-        assert!(life.lost(3.51, 1.0));
-        assert!(!life.ready(3.0));
+        assert!(!life.lost(2.0, 1.0));
+        assert!(life.lost(2.01, 1.0));
+        assert!((life.silence_s(2.25) - 1.25).abs() < 1e-12);
     }
 }
