@@ -104,6 +104,26 @@ def test_a_stopped_setpoint_stream_holds_after_com_of_loss_t(vehicle):
     v.wait("2 m up", lambda: v.ned is not None and v.ned[2] > 1.9, 30.0)
     v.hold_for(3.0, 10.0)
     assert abs(v.ned[2] - 2.0) < 0.2 and abs(v.ned[0]) < 0.3 and abs(v.ned[1]) < 0.3, v.ned
+    # Bad setpoints between the good ones: each refused once with its reason, none flown.
+    bad = [
+        (mavlink.MAV_FRAME_LOCAL_NED, POSITION_ONLY, (0.0, 0.0, -12.0),
+         "Offboard refused: 12.0 m above the 10.0 m limit"),
+        (mavlink.MAV_FRAME_GLOBAL_INT, POSITION_ONLY, (0.0, 0.0, -2.0),
+         "Offboard setpoint: frame 5 unsupported"),
+        # Acceleration as a force (bit 10), positions and velocities ignored.
+        (mavlink.MAV_FRAME_LOCAL_NED, 0b1110_0011_1111, (0.0, 0.0, 0.0),
+         "Offboard setpoint: force not supported"),
+    ]
+    for frame, mask, (n, e, d), want in bad:
+        for _ in range(3):
+            v.mav.mav.set_position_target_local_ned_send(
+                v.time_ms or 0, v.ts, 1, frame, mask, n, e, d, 0, 0, 0, 1.0, 0, 0, 0, 0)
+            v.poll(0.1)
+        v.wait(repr(want), lambda want=want: any(t == want for _, _, t in v.texts), 5.0)
+        assert sum(t == want for _, _, t in v.texts) == 1, v.texts
+    v.hold_for(1.0, 5.0)
+    assert v.mode == MODE_OFFBOARD
+    assert abs(v.ned[2] - 2.0) < 0.2 and abs(v.ned[0]) < 0.3 and abs(v.ned[1]) < 0.3, v.ned
     v.setpoint = None
     stopped_ms = v.last_sent_ms
     v.wait("Hold after the loss", lambda: v.mode == MODE_HOLD, 10.0)

@@ -154,6 +154,9 @@ pub struct StackOutput {
     pub status: Status,
 }
 
+/// An Offboard rejection is said again only after this long, s.
+const REJECTION_REPEAT_S: f64 = 10.0;
+
 /// The flight stack.
 #[derive(Debug, Clone)]
 pub struct FlightStack {
@@ -175,8 +178,9 @@ pub struct FlightStack {
     events: Vec<NavEvent>,
     /// The Offboard setpoint stream's proof of life.
     offboard_life: ProofOfLife,
-    /// The last Offboard rejection said (each is said once, until a setpoint is flown).
-    offboard_rejection: Option<String>,
+    /// Offboard rejections said, with when (s): each is said at most once per
+    /// [`REJECTION_REPEAT_S`].
+    offboard_said: Vec<(String, f64)>,
 }
 
 fn battery_model(config: &StackConfig) -> BatteryModel {
@@ -210,7 +214,7 @@ impl FlightStack {
             gcs_heartbeat_s: None,
             events: Vec::new(),
             offboard_life: ProofOfLife::default(),
-            offboard_rejection: None,
+            offboard_said: Vec::new(),
             config,
         }
     }
@@ -324,7 +328,6 @@ impl FlightStack {
         match offboard::resolve_local(frame, target, &ctx) {
             Ok(traj) => {
                 self.offboard_life.heard(self.now_s());
-                self.offboard_rejection = None;
                 self.navigator.set_offboard_setpoint(traj);
                 Ok(())
             }
@@ -335,14 +338,18 @@ impl FlightStack {
         }
     }
 
-    /// A setpoint that cannot be flown (decoded or checked): said once (STATUSTEXT) until
-    /// a setpoint is flown again; nothing else changes.
+    /// A setpoint that cannot be flown (decoded or checked): its reason is said
+    /// (STATUSTEXT) at most once per [`REJECTION_REPEAT_S`], however fast the stream
+    /// repeats it; nothing else changes.
     pub fn offboard_refuse(&mut self, r: &Rejection) {
+        let now = self.now_s();
+        self.offboard_said
+            .retain(|(_, t)| now - t < REJECTION_REPEAT_S && now >= *t);
         let text = r.text();
-        if self.offboard_rejection.as_deref() != Some(text.as_str()) {
+        if !self.offboard_said.iter().any(|(said, _)| *said == text) {
             self.events
                 .push(NavEvent::Text(Severity::Warning, text.clone()));
-            self.offboard_rejection = Some(text);
+            self.offboard_said.push((text, now));
         }
     }
 
