@@ -39,7 +39,8 @@ fn check(name: &str, counts: &HashMap<u32, u32>, profile: LinkProfile, window_s:
     let bound = |hz: f64| 1.2 * hz * window_s + 1.0;
     for s in Stream::ALL {
         let hz = profile.default_rate_hz(s);
-        if hz < 1.0 || s == Stream::Gains {
+        // The gains are counted below; the position target is sent in flight only.
+        if hz < 1.0 || s == Stream::Gains || s == Stream::PositionTarget {
             continue;
         }
         let got = f64::from(counts.get(&s.message_id()).copied().unwrap_or(0));

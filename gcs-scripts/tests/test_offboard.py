@@ -34,10 +34,14 @@ MAX_SETPOINTS = 2000
 
 
 class Streamer(Vehicle):
-    """A Vehicle that streams `setpoint` (north, east, down, m; None = silent) while it polls."""
+    """A Vehicle that streams `setpoint` (north, east, down, m; None = silent) while it polls,
+    and keeps the latest POSITION_TARGET_LOCAL_NED (the reference flown)."""
+
+    TYPES = Vehicle.TYPES + ["POSITION_TARGET_LOCAL_NED"]
 
     def __init__(self, mav):
         super().__init__(mav)
+        self.target = None
         self.setpoint: tuple[float, float, float] | None = None
         self.sent = 0
         self.last_sent_ms: int | None = None
@@ -60,6 +64,11 @@ class Streamer(Vehicle):
             if left <= 0:
                 return
             super().poll(min(left, PERIOD_S / 2))
+
+    def _take(self, m) -> None:
+        if m.get_type() == "POSITION_TARGET_LOCAL_NED":
+            self.target = m
+        super()._take(m)
 
     def set_mode(self, main: int):
         return self.command_long(mavlink.MAV_CMD_DO_SET_MODE,
@@ -104,6 +113,10 @@ def test_a_stopped_setpoint_stream_holds_after_com_of_loss_t(vehicle):
     v.wait("2 m up", lambda: v.ned is not None and v.ned[2] > 1.9, 30.0)
     v.hold_for(3.0, 10.0)
     assert abs(v.ned[2] - 2.0) < 0.2 and abs(v.ned[0]) < 0.3 and abs(v.ned[1]) < 0.3, v.ned
+    # The reference flown comes back (PX4's POSITION_TARGET_LOCAL_NED, LOCAL_NED).
+    t = v.target
+    assert t is not None and t.coordinate_frame == mavlink.MAV_FRAME_LOCAL_NED, t
+    assert abs(t.z + 2.0) < 0.01 and abs(t.x) < 0.01 and abs(t.y) < 0.01, t
     # Bad setpoints between the good ones: each refused once with its reason, none flown.
     bad = [
         (mavlink.MAV_FRAME_LOCAL_NED, POSITION_ONLY, (0.0, 0.0, -12.0),

@@ -566,6 +566,7 @@ impl Service {
             Stream::Home => vec![telemetry::home_position(snap, &self.frame)],
             Stream::ExtendedSysState => vec![telemetry::extended_sys_state(snap)],
             Stream::Gains => telemetry::gains(snap),
+            Stream::PositionTarget => telemetry::position_target(snap).into_iter().collect(),
         }
     }
 

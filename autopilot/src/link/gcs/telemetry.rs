@@ -12,9 +12,10 @@ use mavlink::dialects::common::{
     EXTENDED_SYS_STATE_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA,
     LOCAL_POSITION_NED_DATA, MISSION_CURRENT_DATA, MISSION_ITEM_REACHED_DATA, MavAutopilot,
     MavBatteryChargeState, MavBatteryFault, MavBatteryFunction, MavBatteryMode, MavBatteryType,
-    MavLandedState, MavMessage, MavModeFlag, MavProtocolCapability, MavSeverity, MavState,
-    MavSysStatusSensor, MavSysStatusSensorExtended, MavType, MavVtolState,
-    MissionState as MavMissionState, NAMED_VALUE_FLOAT_DATA, STATUSTEXT_DATA, SYS_STATUS_DATA,
+    MavFrame, MavLandedState, MavMessage, MavModeFlag, MavProtocolCapability, MavSeverity,
+    MavState, MavSysStatusSensor, MavSysStatusSensorExtended, MavType, MavVtolState,
+    MissionState as MavMissionState, NAMED_VALUE_FLOAT_DATA, POSITION_TARGET_LOCAL_NED_DATA,
+    PositionTargetTypemask, STATUSTEXT_DATA, SYS_STATUS_DATA,
 };
 
 use crate::flight::commander::Phase;
@@ -293,6 +294,33 @@ fn mm(m: f64) -> i32 {
         .clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32
 }
 
+/// POSITION_TARGET_LOCAL_NED: the reference the position loop flies (Offboard's resolved
+/// setpoint, a mission's carrot), every field used; None on the ground.
+pub fn position_target(s: &Snapshot) -> Option<MavMessage> {
+    let r = s.status?.reference?;
+    let [x, y, z] = r.pos_ned_m.map(|v| v as f32);
+    let [vx, vy, vz] = r.vel_ned_m_s.map(|v| v as f32);
+    let [afx, afy, afz] = r.acc_ned_m_s2.map(|v| v as f32);
+    Some(MavMessage::POSITION_TARGET_LOCAL_NED(
+        POSITION_TARGET_LOCAL_NED_DATA {
+            time_boot_ms: s.time_boot_ms(),
+            x,
+            y,
+            z,
+            vx,
+            vy,
+            vz,
+            afx,
+            afy,
+            afz,
+            yaw: r.yaw_rad as f32,
+            yaw_rate: r.yaw_rate_rad_s as f32,
+            type_mask: PositionTargetTypemask::empty(),
+            coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        },
+    ))
+}
+
 /// GLOBAL_POSITION_INT: the estimate projected from home.
 pub fn global_position(s: &Snapshot, frame: &LocalFrame) -> Option<MavMessage> {
     let st = s.status?.estimate.state;
@@ -488,11 +516,13 @@ pub enum Stream {
     ExtendedSysState,
     /// NAMED_VALUE_FLOAT (251): the APID gains, all channels per period.
     Gains,
+    /// POSITION_TARGET_LOCAL_NED (85): the position reference flown (in flight only).
+    PositionTarget,
 }
 
 impl Stream {
     /// Every stream.
-    pub const ALL: [Stream; 10] = [
+    pub const ALL: [Stream; 11] = [
         Stream::SysStatus,
         Stream::Attitude,
         Stream::AttitudeQuaternion,
@@ -503,6 +533,7 @@ impl Stream {
         Stream::Home,
         Stream::ExtendedSysState,
         Stream::Gains,
+        Stream::PositionTarget,
     ];
 
     /// The MAVLink message id.
@@ -518,6 +549,7 @@ impl Stream {
             Stream::Home => HOME_POSITION_DATA::ID,
             Stream::ExtendedSysState => EXTENDED_SYS_STATE_DATA::ID,
             Stream::Gains => NAMED_VALUE_FLOAT_DATA::ID,
+            Stream::PositionTarget => POSITION_TARGET_LOCAL_NED_DATA::ID,
         }
     }
 
@@ -547,6 +579,9 @@ impl LinkProfile {
             (LinkProfile::Normal, Stream::GlobalPosition) => 5.0,
             (LinkProfile::Normal, Stream::ExtendedSysState) => 1.0,
             (LinkProfile::Normal, Stream::Gains) => 2.0,
+            // PX4's mavlink_main: 1.5 Hz normal, 10 Hz onboard.
+            (LinkProfile::Normal, Stream::PositionTarget) => 1.5,
+            (LinkProfile::Onboard, Stream::PositionTarget) => 10.0,
             (LinkProfile::Onboard, Stream::SysStatus) => 5.0,
             (LinkProfile::Onboard, Stream::Attitude) => 100.0,
             (LinkProfile::Onboard, Stream::AttitudeQuaternion) => 50.0,
