@@ -31,6 +31,8 @@ struct Session {
     trace: Vec<(f64, [f64; 3], [f64; 3])>,
     texts: Vec<String>,
     mode_at_end: Option<Mode>,
+    /// (time after Offboard began, truth yaw, rad) every step.
+    yaw: Vec<(f64, f64)>,
 }
 
 /// Arm and switch to Offboard before any setpoint (refused), stream the first segment's
@@ -101,9 +103,26 @@ fn session(law: ControllerKind, segments: &[Segment], stop_s: f64, end_s: f64) -
                 _ => [0.0; 3],
             };
             s.trace.push((t - t0, r.pos_ned_m, v));
+            s.yaw.push((t - t0, r.euler_rad[2]));
         }
     });
     s
+}
+
+/// On the ground until Offboard, then up to NED z `down_m` above the take-off point.
+fn lift_off(down_m: f64) -> Vec<Segment> {
+    vec![
+        Segment {
+            from_s: f64::NEG_INFINITY,
+            frame: LocalFrame::LocalNed,
+            target: LocalTarget::position([0.0, 0.0, 0.0]),
+        },
+        Segment {
+            from_s: 0.5,
+            frame: LocalFrame::LocalNed,
+            target: LocalTarget::position([0.0, 0.0, down_m]),
+        },
+    ]
 }
 
 /// Truth position error to `p` over the window [a, b] s after Offboard began, worst, m.
@@ -217,19 +236,7 @@ fn offboard_flies_a_position_square_at_5_m_and_a_velocity_leg_with_each_law() {
 
 #[test]
 fn offboard_setpoints_that_stop_trigger_the_loss_action_after_com_of_loss_t() {
-    let segments = [
-        Segment {
-            from_s: f64::NEG_INFINITY,
-            frame: LocalFrame::LocalNed,
-            target: LocalTarget::position([0.0, 0.0, 0.0]),
-        },
-        Segment {
-            from_s: 0.5,
-            frame: LocalFrame::LocalNed,
-            target: LocalTarget::position([0.0, 0.0, -2.0]),
-        },
-    ];
-    let s = session(ControllerKind::Apid, &segments, 15.0, 20.0);
+    let s = session(ControllerKind::Apid, &lift_off(-2.0), 15.0, 20.0);
     assert_eq!(s.switch, Some(Ok(())), "{:?}", s.texts);
     assert!(
         s.texts
@@ -242,4 +249,56 @@ fn offboard_setpoints_that_stop_trigger_the_loss_action_after_com_of_loss_t() {
     // It holds where it was: 2 m up.
     let e = worst_error_m(&s, [0.0, 0.0, -2.0], 17.0, 20.0);
     assert!(e <= 0.2, "{e} m");
+}
+
+#[test]
+fn a_body_frame_velocity_with_a_yaw_rate_flies_a_circle_forward() {
+    // MAVSDK's set_velocity_body (BODY_NED, velocity and yaw rate): 1 m/s forward turning at
+    // 0.3 rad/s, 3 m up, then stop.
+    let turn = LocalTarget {
+        yaw_rate_rad_s: Some(0.3),
+        ..LocalTarget::velocity([1.0, 0.0, 0.0])
+    };
+    let mut segments = lift_off(-3.0);
+    segments.extend([
+        Segment {
+            from_s: 15.0,
+            frame: LocalFrame::BodyNed,
+            target: turn,
+        },
+        Segment {
+            from_s: 25.0,
+            frame: LocalFrame::LocalNed,
+            target: LocalTarget::velocity([0.0, 0.0, 0.0]),
+        },
+    ]);
+    let s = session(ControllerKind::Apid, &segments, 30.0, 30.0);
+    assert_eq!(s.switch, Some(Ok(())), "{:?}", s.texts);
+    let (a, b) = (17.0, 25.0);
+    let w: Vec<_> = s
+        .trace
+        .iter()
+        .filter(|(t, _, _)| *t >= a && *t <= b)
+        .collect();
+    let path_m: f64 = w
+        .windows(2)
+        .map(|p| (p[1].1[0] - p[0].1[0]).hypot(p[1].1[1] - p[0].1[1]))
+        .sum();
+    let speed = path_m / (b - a);
+    let y: Vec<_> = s.yaw.iter().filter(|(t, _)| *t >= a && *t <= b).collect();
+    let turned: f64 = y
+        .windows(2)
+        .map(|p| autopilot::flight::control::wrap_pi(p[1].1 - p[0].1))
+        .sum();
+    let rate = turned / (b - a);
+    let worst_z = w
+        .iter()
+        .map(|(_, q, _)| (q[2] + 3.0).abs())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "body velocity: {speed:.3} m/s along the path, yaw rate {rate:.3} rad/s, height within {worst_z:.3} m"
+    );
+    assert!((speed - 1.0).abs() <= 0.3, "{speed} m/s");
+    assert!((rate - 0.3).abs() <= 0.06, "{rate} rad/s");
+    assert!(worst_z <= 0.1, "{worst_z} m");
 }

@@ -11,7 +11,7 @@
 //! - every axis needs a position, a velocity or an acceleration, and north and east come in
 //!   pairs (both positions or neither, and so on);
 //! - MAV_FRAME_BODY_NED rotates the velocity and the acceleration from the body (FRD) to
-//!   NED with the attitude, and drops the position;
+//!   NED, and drops the position (the rotation here is by the heading; see `body_to_ned`);
 //! - yaw and yaw rate are each used when given; without either the heading is held.
 //!
 //! Beyond PX4, MAV_FRAME_LOCAL_OFFSET_NED (a position offset from the vehicle, in NED) and
@@ -170,10 +170,12 @@ fn any(v: &[Option<f64>; 3]) -> bool {
     v.iter().any(Option::is_some)
 }
 
-/// Body (FRD) to NED with the estimated attitude (ZYX Euler angles).
+/// Body (FRD) to NED for a body-frame velocity or acceleration: by the heading alone.
+/// PX4's receiver rotates by the whole attitude, which turns the tilt that flying forward
+/// needs into a vertical speed: a 1 m/s forward turn lost 0.29 m of height in 8 s that way
+/// here. With the heading, "forward" stays level, as `set_velocity_body` users expect.
 fn body_to_ned(state: &VehicleState) -> Rotation3<f64> {
-    let [roll, pitch, yaw] = state.euler_rad;
-    Rotation3::from_euler_angles(roll, pitch, yaw)
+    Rotation3::from_euler_angles(0.0, 0.0, state.euler_rad[2])
 }
 
 /// Rotate the given components of a body vector to NED; the ones not given count as 0, as
