@@ -27,8 +27,8 @@ struct Session {
     early_switch: Option<Result<(), Refusal>>,
     /// The switch after it.
     switch: Option<Result<(), Refusal>>,
-    /// (time after Offboard began, truth position, truth velocity) every step.
-    trace: Vec<(f64, [f64; 3], [f64; 3])>,
+    /// (time after Offboard began, truth position) every step.
+    trace: Vec<(f64, [f64; 3])>,
     texts: Vec<String>,
     mode_at_end: Option<Mode>,
     /// (time after Offboard began, truth yaw, rad) every step.
@@ -36,8 +36,8 @@ struct Session {
 }
 
 /// Arm and switch to Offboard before any setpoint (refused), stream the first segment's
-/// setpoint and switch after 1.2 s of stream (accepted), then fly `segments`; stop streaming at `stop_s` (after the
-/// Offboard start) and run on to `end_s`.
+/// setpoint and switch after 1.2 s of stream (accepted), then fly `segments`; stop
+/// streaming at `stop_s` (after the Offboard start) and run on to `end_s`.
 fn session(law: ControllerKind, segments: &[Segment], stop_s: f64, end_s: f64) -> Session {
     let (world, mut stack) = common::sitl_config();
     stack.controller = law;
@@ -95,14 +95,7 @@ fn session(law: ControllerKind, segments: &[Segment], stop_s: f64, end_s: f64) -
         if let Some(t0) = offboard_at
             && t >= t0
         {
-            let v = match s.trace.last() {
-                Some((tp, pp, _)) if t > tp + t0 => {
-                    let dt = t - (tp + t0);
-                    [0, 1, 2].map(|i| (r.pos_ned_m[i] - pp[i]) / dt)
-                }
-                _ => [0.0; 3],
-            };
-            s.trace.push((t - t0, r.pos_ned_m, v));
+            s.trace.push((t - t0, r.pos_ned_m));
             s.yaw.push((t - t0, r.euler_rad[2]));
         }
     });
@@ -129,8 +122,8 @@ fn lift_off(down_m: f64) -> Vec<Segment> {
 fn worst_error_m(s: &Session, p: [f64; 3], a: f64, b: f64) -> f64 {
     s.trace
         .iter()
-        .filter(|(t, _, _)| *t >= a && *t <= b)
-        .map(|(_, q, _)| {
+        .filter(|(t, _)| *t >= a && *t <= b)
+        .map(|(_, q)| {
             let dz = if p[2].is_nan() { 0.0 } else { q[2] - p[2] };
             ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + dz * dz).sqrt()
         })
@@ -139,11 +132,7 @@ fn worst_error_m(s: &Session, p: [f64; 3], a: f64, b: f64) -> f64 {
 
 /// Mean truth velocity over [a, b] s after Offboard began (from the positions), m/s.
 fn mean_velocity(s: &Session, a: f64, b: f64) -> [f64; 3] {
-    let w: Vec<_> = s
-        .trace
-        .iter()
-        .filter(|(t, _, _)| *t >= a && *t <= b)
-        .collect();
+    let w: Vec<_> = s.trace.iter().filter(|(t, _)| *t >= a && *t <= b).collect();
     let (first, last) = (w[0], w[w.len() - 1]);
     [0, 1, 2].map(|i| (last.1[i] - first.1[i]) / (last.0 - first.0))
 }
@@ -275,11 +264,7 @@ fn a_body_frame_velocity_with_a_yaw_rate_flies_a_circle_forward() {
     let s = session(ControllerKind::Apid, &segments, 30.0, 30.0);
     assert_eq!(s.switch, Some(Ok(())), "{:?}", s.texts);
     let (a, b) = (17.0, 25.0);
-    let w: Vec<_> = s
-        .trace
-        .iter()
-        .filter(|(t, _, _)| *t >= a && *t <= b)
-        .collect();
+    let w: Vec<_> = s.trace.iter().filter(|(t, _)| *t >= a && *t <= b).collect();
     let path_m: f64 = w
         .windows(2)
         .map(|p| (p[1].1[0] - p[0].1[0]).hypot(p[1].1[1] - p[0].1[1]))
@@ -293,7 +278,7 @@ fn a_body_frame_velocity_with_a_yaw_rate_flies_a_circle_forward() {
     let rate = turned / (b - a);
     let worst_z = w
         .iter()
-        .map(|(_, q, _)| (q[2] + 3.0).abs())
+        .map(|(_, q)| (q[2] + 3.0).abs())
         .fold(0.0, f64::max);
     eprintln!(
         "body velocity: {speed:.3} m/s along the path, yaw rate {rate:.3} rad/s, height within {worst_z:.3} m"

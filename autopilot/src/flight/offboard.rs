@@ -455,14 +455,10 @@ impl ProofOfLife {
         self.last_s.is_some_and(|t| now_s - t < MAX_GAP_S)
     }
 
-    /// How long no setpoint came up to `now_s`, s (infinite when none ever came).
+    /// How long no setpoint came up to `now_s`, s (infinite when none ever came); the
+    /// failsafe compares it with `COM_OF_LOSS_T`.
     pub fn silence_s(&self, now_s: f64) -> f64 {
         self.last_s.map_or(f64::INFINITY, |t| now_s - t)
-    }
-
-    /// True when no setpoint came for `timeout_s` (PX4 `COM_OF_LOSS_T`) up to `now_s`.
-    pub fn lost(&self, now_s: f64, timeout_s: f64) -> bool {
-        self.last_s.is_none_or(|t| now_s - t > timeout_s)
     }
 }
 
@@ -725,7 +721,7 @@ mod tests {
     fn offboard_needs_a_recent_setpoint_and_loses_it_after_the_timeout() {
         let mut life = ProofOfLife::default();
         assert!(!life.ready(0.0));
-        assert!(life.lost(0.0, 1.0));
+        assert!(life.silence_s(0.0) > 1.0);
         assert!(life.silence_s(0.0).is_infinite());
         // One setpoint (MAVSDK's set_position_ned, then start()): ready at once.
         life.heard(1.0);
@@ -733,8 +729,8 @@ mod tests {
         assert!(life.ready(1.49));
         // Older than 0.5 s (below 2 Hz): not ready; lost after COM_OF_LOSS_T.
         assert!(!life.ready(1.5));
-        assert!(!life.lost(2.0, 1.0));
-        assert!(life.lost(2.01, 1.0));
+        assert!(life.silence_s(2.0) <= 1.0);
+        assert!(life.silence_s(2.01) > 1.0);
         assert!((life.silence_s(2.25) - 1.25).abs() < 1e-12);
     }
 }
