@@ -39,8 +39,12 @@ fn check(name: &str, counts: &HashMap<u32, u32>, profile: LinkProfile, window_s:
     let bound = |hz: f64| 1.2 * hz * window_s + 1.0;
     for s in Stream::ALL {
         let hz = profile.default_rate_hz(s);
-        // The gains are counted below; the position target is sent in flight only.
-        if hz < 1.0 || s == Stream::Gains || s == Stream::PositionTarget {
+        // The gains are counted below; the targets are sent in flight only.
+        let in_flight_only = matches!(
+            s,
+            Stream::PositionTarget | Stream::PositionTargetGlobal | Stream::AttitudeTarget
+        );
+        if hz < 1.0 || s == Stream::Gains || in_flight_only {
             continue;
         }
         let got = f64::from(counts.get(&s.message_id()).copied().unwrap_or(0));

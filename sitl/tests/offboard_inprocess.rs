@@ -8,7 +8,7 @@ mod common;
 use autopilot::ControllerKind;
 use autopilot::flight::commander::{Command, Refusal};
 use autopilot::flight::navigator::{Mode, NavCommand, NavEvent};
-use autopilot::flight::offboard::{LocalFrame, LocalTarget};
+use autopilot::flight::offboard::{AttitudeTarget, LocalFrame, LocalTarget};
 use autopilot::flight::stack::FlightStack;
 
 /// Setpoint period, s (10 Hz, as MAVSDK's examples stream).
@@ -33,12 +33,32 @@ struct Session {
     mode_at_end: Option<Mode>,
     /// (time after Offboard began, truth yaw, rad) every step.
     yaw: Vec<(f64, f64)>,
+    /// (time after Offboard began, truth roll, pitch, yaw, rad) every step.
+    euler: Vec<(f64, [f64; 3])>,
 }
 
 /// Arm and switch to Offboard before any setpoint (refused), stream the first segment's
 /// setpoint and switch after 1.2 s of stream (accepted), then fly `segments`; stop
 /// streaming at `stop_s` (after the Offboard start) and run on to `end_s`.
 fn session(law: ControllerKind, segments: &[Segment], stop_s: f64, end_s: f64) -> Session {
+    let send = |rel: f64, st: &mut FlightStack| {
+        let seg = segments
+            .iter()
+            .rev()
+            .find(|g| g.from_s <= rel)
+            .unwrap_or(&segments[0]);
+        let _ = st.offboard_local(seg.frame, &seg.target);
+    };
+    session_with(law, send, stop_s, end_s)
+}
+
+/// [`session`] with the setpoints sent by `send(time after Offboard began, stack)`.
+fn session_with(
+    law: ControllerKind,
+    mut send: impl FnMut(f64, &mut FlightStack),
+    stop_s: f64,
+    end_s: f64,
+) -> Session {
     let (world, mut stack) = common::sitl_config();
     stack.controller = law;
     let mut s = Session::default();
@@ -71,12 +91,7 @@ fn session(law: ControllerKind, segments: &[Segment], stop_s: f64, end_s: f64) -
         let rel = offboard_at.map_or(0.0, |t0| t - t0);
         if t >= next_send && offboard_at.is_none_or(|_| rel < stop_s) {
             next_send = t + PERIOD_S;
-            let seg = segments
-                .iter()
-                .rev()
-                .find(|g| g.from_s <= rel)
-                .unwrap_or(&segments[0]);
-            let _ = st.offboard_local(seg.frame, &seg.target);
+            send(rel, st);
         }
         if s.switch.is_none() && since_arm >= 1.2 {
             let r = st.navigate(NavCommand::SetMode(Mode::Offboard));
@@ -97,6 +112,7 @@ fn session(law: ControllerKind, segments: &[Segment], stop_s: f64, end_s: f64) -
         {
             s.trace.push((t - t0, r.pos_ned_m));
             s.yaw.push((t - t0, r.euler_rad[2]));
+            s.euler.push((t - t0, r.euler_rad));
         }
     });
     s
@@ -286,4 +302,84 @@ fn a_body_frame_velocity_with_a_yaw_rate_flies_a_circle_forward() {
     assert!((speed - 1.0).abs() <= 0.3, "{speed} m/s");
     assert!((rate - 0.3).abs() <= 0.06, "{rate} rad/s");
     assert!(worst_z <= 0.1, "{worst_z} m");
+}
+
+#[test]
+fn attitude_setpoints_go_to_the_attitude_laws_and_are_held_within_3_degrees() {
+    // MAVSDK's offboard_attitude flow, at Mambo thrusts: up 3 m on a position setpoint,
+    // then SET_ATTITUDE_TARGET (quaternion + thrust) steps of roll ±8° and pitch 8° of 1.5 s
+    // each at the thrust that keeps the height, level, then a position setpoint again.
+    let hover = {
+        let (_, c) = common::sitl_config();
+        c.nominal.hover_thrust()
+    };
+    let steps: [(f64, [f64; 2]); 4] = [
+        (15.0, [8.0, 0.0]),
+        (16.5, [-8.0, 0.0]),
+        (18.0, [0.0, 8.0]),
+        (19.5, [0.0, 0.0]),
+    ];
+    let lift = lift_off(-3.0);
+    let send = |rel: f64, st: &mut FlightStack| {
+        let step = steps.iter().rev().find(|(from, _)| *from <= rel);
+        match step {
+            Some((_, [roll, pitch])) if rel < 21.0 => {
+                let (r, p) = (roll.to_radians(), pitch.to_radians());
+                let q = nalgebra::UnitQuaternion::from_euler_angles(r, p, 0.0);
+                let target = AttitudeTarget {
+                    q: Some([q.w, q.i, q.j, q.k]),
+                    rates_frd_rad_s: [None; 3],
+                    thrust: Some(hover / (r.cos() * p.cos())),
+                };
+                st.offboard_attitude(&target).unwrap();
+            }
+            Some(_) => {
+                let stop = LocalTarget {
+                    vel_m_s: [Some(0.0), Some(0.0), None],
+                    pos_m: [None, None, Some(-3.0)],
+                    ..LocalTarget::default()
+                };
+                let _ = st.offboard_local(LocalFrame::LocalNed, &stop);
+            }
+            None => {
+                let seg = lift.iter().rev().find(|g| g.from_s <= rel).unwrap();
+                let _ = st.offboard_local(seg.frame, &seg.target);
+            }
+        }
+    };
+    for law in [
+        ControllerKind::Apid,
+        ControllerKind::Sta,
+        ControllerKind::Tanh,
+    ] {
+        let s = session_with(law, send, 30.0, 30.0);
+        assert_eq!(s.switch, Some(Ok(())), "{law}: {:?}", s.texts);
+        for (from, [roll, pitch]) in steps {
+            // From 0.5 s after the step to its end.
+            let worst = s
+                .euler
+                .iter()
+                .filter(|(t, _)| *t >= from + 0.5 && *t <= from + 1.5)
+                .map(|(_, e)| {
+                    (e[0].to_degrees() - roll)
+                        .abs()
+                        .max((e[1].to_degrees() - pitch).abs())
+                })
+                .fold(0.0, f64::max);
+            eprintln!(
+                "{law}: attitude step roll {roll}°, pitch {pitch}°: worst error {worst:.2}° after 0.5 s"
+            );
+            assert!(worst <= 3.0, "{law}: step {roll}/{pitch}: {worst}°");
+        }
+        // Back on a position setpoint: it holds where it stopped, still in Offboard.
+        assert_eq!(s.mode_at_end, Some(Mode::Offboard), "{law}");
+        let z = s.trace.iter().rev().find(|(t, _)| *t <= 28.0).unwrap().1[2];
+        eprintln!("{law}: height after the attitude steps {:.2} m", -z);
+        assert!((z + 3.0).abs() < 0.5, "{law}: height {z}");
+        assert!(
+            !s.texts.iter().any(|t| t.contains("gains at bound")),
+            "{law}: {:?}",
+            s.texts
+        );
+    }
 }

@@ -208,6 +208,9 @@ pub enum Refusal {
     /// Offboard without a live setpoint stream (no valid setpoint in the last 0.5 s).
     #[error("no offboard setpoint stream")]
     NoSetpointStream,
+    /// A manual mode (or arming in one) without live manual control input.
+    #[error("no manual control input")]
+    NoManualInput,
 }
 
 /// The commander's state.
@@ -425,6 +428,7 @@ impl Commander {
                     self.reference.pos_ned_m[2] = state.pos_ned_m[2].min(self.ground_z_ned_m);
                     self.reference.vel_ned_m_s = [0.0; 3];
                     self.reference.acc_ned_m_s2 = [0.0; 3];
+                    self.reference.attitude = None;
                     self.enter(Phase::Landing);
                     Ok(())
                 }

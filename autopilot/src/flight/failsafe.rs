@@ -12,7 +12,8 @@
 mod config;
 
 pub use config::{
-    BatteryAction, EstimatorAction, FailsafeConfig, FenceAction, LinkLossAction, OffboardLossAction,
+    BatteryAction, EstimatorAction, FailsafeConfig, FenceAction, LinkLossAction, ManualLossAction,
+    OffboardLossAction,
 };
 
 use super::navigator::Severity;
@@ -55,10 +56,12 @@ pub enum Kind {
     SensorStreamLoss,
     /// The Offboard setpoints stopped while in Offboard.
     OffboardLoss,
+    /// Manual control stopped while in a manual mode.
+    ManualLoss,
 }
 
 impl Kind {
-    const ALL: [Kind; 10] = [
+    const ALL: [Kind; 11] = [
         Kind::GcsLoss,
         Kind::BatteryLow,
         Kind::BatteryCritical,
@@ -69,6 +72,7 @@ impl Kind {
         Kind::Adaptation,
         Kind::SensorStreamLoss,
         Kind::OffboardLoss,
+        Kind::ManualLoss,
     ];
 
     fn bit(self) -> u16 {
@@ -144,6 +148,8 @@ pub struct Observation {
     /// In Offboard: how long since the last valid setpoint, s (infinite if none came);
     /// None outside Offboard.
     pub offboard_silence_s: Option<f64>,
+    /// In a manual mode and armed: how long no manual control came, s (None otherwise).
+    pub manual_silence_s: Option<f64>,
 }
 
 /// The failsafe monitor.
@@ -285,29 +291,36 @@ impl Monitor {
 
         // Offboard setpoints lost (PX4 COM_OF_LOSS_T, COM_OBL_RC_ACT): once per loss; it
         // ends when the vehicle leaves Offboard (the action makes it) or a setpoint comes.
-        match o.offboard_silence_s {
-            Some(age) if age > c.offboard_loss_timeout_s => {
-                if !self.active.contains(Kind::OffboardLoss) {
-                    let action = match c.offboard_loss_action {
-                        OffboardLossAction::Return => Action::Return,
-                        OffboardLossAction::Land => Action::Land,
-                        OffboardLossAction::Terminate | OffboardLossAction::Disarm => {
-                            Action::Terminate
-                        }
-                        _ => Action::Hold,
-                    };
-                    let age = if age.is_finite() { age } else { 0.0 };
-                    out.push(Trigger {
-                        kind: Kind::OffboardLoss,
-                        action: Some(action),
-                        severity: Severity::Critical,
-                        text: format!("offboard setpoints lost for {age:.1} s: {action:?}"),
-                    });
-                }
-                self.active.set(Kind::OffboardLoss, true);
-            }
-            _ => self.active.set(Kind::OffboardLoss, false),
-        }
+        let offboard_action = match c.offboard_loss_action {
+            OffboardLossAction::Return => Action::Return,
+            OffboardLossAction::Land => Action::Land,
+            OffboardLossAction::Terminate | OffboardLossAction::Disarm => Action::Terminate,
+            _ => Action::Hold,
+        };
+        self.stream_loss(
+            Kind::OffboardLoss,
+            o.offboard_silence_s,
+            c.offboard_loss_timeout_s,
+            offboard_action,
+            "offboard setpoints",
+            &mut out,
+        );
+        // Manual control lost in a manual mode (PX4 COM_RC_LOSS_T, NAV_RCL_ACT), the same way.
+        let manual_action = match c.manual_loss_action {
+            ManualLossAction::Disabled => Action::Warn,
+            ManualLossAction::Hold => Action::Hold,
+            ManualLossAction::Return => Action::Return,
+            ManualLossAction::Land => Action::Land,
+            ManualLossAction::Terminate | ManualLossAction::Disarm => Action::Terminate,
+        };
+        self.stream_loss(
+            Kind::ManualLoss,
+            o.manual_silence_s,
+            c.manual_loss_timeout_s,
+            manual_action,
+            "manual control",
+            &mut out,
+        );
 
         // Battery: low warns, critical acts, emergency lands (never cleared: no recharge).
         let r = o.battery_remaining;
@@ -451,6 +464,35 @@ impl Monitor {
     }
 
     /// A failsafe that, once fired, stays active until disarm.
+    /// A client's stream (`what`) silent for `silence_s` (None: not watched) beyond
+    /// `timeout_s`: `action` once per loss, active until the stream comes back or is no
+    /// longer watched.
+    fn stream_loss(
+        &mut self,
+        kind: Kind,
+        silence_s: Option<f64>,
+        timeout_s: f64,
+        action: Action,
+        what: &str,
+        out: &mut Vec<Trigger>,
+    ) {
+        match silence_s {
+            Some(age) if age > timeout_s => {
+                if !self.active.contains(kind) {
+                    let age = if age.is_finite() { age } else { 0.0 };
+                    out.push(Trigger {
+                        kind,
+                        action: Some(action),
+                        severity: Severity::Critical,
+                        text: format!("{what} lost for {age:.1} s: {action:?}"),
+                    });
+                }
+                self.active.set(kind, true);
+            }
+            _ => self.active.set(kind, false),
+        }
+    }
+
     fn latch(
         &mut self,
         out: &mut Vec<Trigger>,
@@ -489,6 +531,7 @@ mod tests {
             gcs_heartbeat_s: Some(now_s),
             adaptation_stopped: None,
             offboard_silence_s: None,
+            manual_silence_s: None,
         }
     }
 
@@ -500,6 +543,7 @@ mod tests {
         });
         let at = |age: Option<f64>| Observation {
             offboard_silence_s: age,
+            manual_silence_s: None,
             ..flying(10.0)
         };
         assert!(m.update(&at(Some(0.9))).is_empty());

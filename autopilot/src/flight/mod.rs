@@ -10,6 +10,7 @@ pub mod estimation;
 pub mod failsafe;
 pub mod guidance;
 pub mod injection;
+pub mod manual;
 pub mod navigator;
 pub mod nominal;
 pub mod offboard;

@@ -72,6 +72,17 @@ pub struct ModelCoefficients {
 }
 
 impl NominalModel {
+    /// Collective thrust of four rotors at full command, N: what an Offboard or manual
+    /// thrust of 1 asks for (PX4's normalised thrust with a linear thrust model).
+    pub fn full_thrust_n(&self) -> f64 {
+        4.0 * self.rotor_thrust_max_n
+    }
+
+    /// The fraction of full thrust that hovers (PX4 `MPC_THR_HOVER`).
+    pub fn hover_thrust(&self) -> f64 {
+        (self.mass_kg * self.gravity_m_s2 / self.full_thrust_n()).clamp(0.0, 1.0)
+    }
+
     /// Load and validate a nominal-model file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let m: Self = load_toml(path)?;

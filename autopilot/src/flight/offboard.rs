@@ -398,6 +398,15 @@ pub enum AttitudeSetpoint {
     },
 }
 
+impl AttitudeSetpoint {
+    /// The collective thrust, 0..1 of full.
+    pub fn thrust(&self) -> f64 {
+        match *self {
+            Self::Attitude { thrust, .. } | Self::Rates { thrust, .. } => thrust,
+        }
+    }
+}
+
 /// Check and convert a SET_ATTITUDE_TARGET (PX4: the attitude when given, else the rates).
 /// The thrust is the fraction of the full collective thrust, as PX4's normalised thrust:
 /// the Mambo hovers at 1/2.1 = 0.48 of it.

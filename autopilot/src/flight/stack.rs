@@ -22,11 +22,12 @@ use super::estimation::{Estimate, Estimator, EstimatorConfig};
 use super::failsafe::{self, Action, FailsafeConfig, Monitor, Observation};
 use super::guidance::{GuidanceConfig, HomeConfig};
 use super::injection::{Injection, Mode as FailureMode, Sensor};
+use super::manual::Sticks;
 use super::navigator::{
     MissionItem, MissionState, Mode, NavCommand, NavEvent, NavOutput, Navigator, Severity,
 };
 use super::nominal::NominalModel;
-use super::offboard::{self, LocalFrame, LocalTarget, ProofOfLife, Rejection};
+use super::offboard::{self, AttitudeTarget, LocalFrame, LocalTarget, ProofOfLife, Rejection};
 use super::sensors::SensorFrame;
 use super::types::{PositionReference, VehicleState};
 
@@ -181,6 +182,8 @@ pub struct FlightStack {
     /// Offboard rejections said, with when (s): each is said at most once per
     /// [`REJECTION_REPEAT_S`].
     offboard_said: Vec<(String, f64)>,
+    /// The manual-control stream's proof of life.
+    manual_life: ProofOfLife,
 }
 
 fn battery_model(config: &StackConfig) -> BatteryModel {
@@ -215,8 +218,17 @@ impl FlightStack {
             events: Vec::new(),
             offboard_life: ProofOfLife::default(),
             offboard_said: Vec::new(),
+            manual_life: ProofOfLife::default(),
             config,
         }
+        .with_thrust_model()
+    }
+
+    fn with_thrust_model(mut self) -> Self {
+        let n = &self.config.nominal;
+        self.navigator
+            .set_thrust_model(n.full_thrust_n(), n.hover_thrust());
+        self
     }
 
     /// The configuration.
@@ -271,6 +283,26 @@ impl FlightStack {
                 "Offboard refused: no setpoint stream".to_string(),
             ));
             return Err(Refusal::NoSetpointStream);
+        }
+        if let NavCommand::SetMode(mode) = cmd
+            && mode.manual().is_some()
+            && !self.manual_life.ready(self.now_s())
+        {
+            self.events.push(NavEvent::Text(
+                Severity::Warning,
+                format!("{mode:?} mode refused: no manual control"),
+            ));
+            return Err(Refusal::NoManualInput);
+        }
+        if cmd == NavCommand::Basic(Command::Arm)
+            && self.navigator.mode().manual().is_some()
+            && !self.manual_life.ready(self.now_s())
+        {
+            self.events.push(NavEvent::Text(
+                Severity::Warning,
+                "Arming denied: no manual control input".to_string(),
+            ));
+            return Err(Refusal::NoManualInput);
         }
         if let Some(text) = self.envelope_refusal(&cmd) {
             self.events.push(NavEvent::Text(Severity::Warning, text));
@@ -336,6 +368,29 @@ impl FlightStack {
                 Err(r)
             }
         }
+    }
+
+    /// A SET_ATTITUDE_TARGET (decoded by the link): checked ([`offboard::resolve_attitude`]);
+    /// a valid one keeps the stream alive and is flown in Offboard by the attitude laws.
+    pub fn offboard_attitude(&mut self, target: &AttitudeTarget) -> Result<(), Rejection> {
+        match offboard::resolve_attitude(target) {
+            Ok(setpoint) => {
+                self.offboard_life.heard(self.now_s());
+                self.navigator.set_offboard_attitude(setpoint);
+                Ok(())
+            }
+            Err(r) => {
+                self.offboard_refuse(&r);
+                Err(r)
+            }
+        }
+    }
+
+    /// A MANUAL_CONTROL's sticks (decoded by the link): they keep the manual-control
+    /// stream alive and are flown in the manual modes.
+    pub fn manual_control(&mut self, sticks: Sticks) {
+        self.manual_life.heard(self.now_s());
+        self.navigator.set_sticks(sticks);
     }
 
     /// A setpoint that cannot be flown (decoded or checked): its reason is said
@@ -593,6 +648,8 @@ impl FlightStack {
             adaptation_stopped: self.controller.take_adaptation_stopped(),
             offboard_silence_s: (self.navigator.mode() == Mode::Offboard && phase.is_armed())
                 .then(|| self.offboard_life.silence_s(now_s)),
+            manual_silence_s: (self.navigator.mode().manual().is_some() && phase.is_armed())
+                .then(|| self.manual_life.silence_s(now_s)),
         };
         for t in self.failsafes.update(&obs) {
             self.events.push(NavEvent::Text(t.severity, t.text));

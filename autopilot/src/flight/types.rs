@@ -30,6 +30,21 @@ pub struct PositionReference {
     pub yaw_rate_rad_s: f64,
     /// Yaw acceleration, rad/s².
     pub yaw_acc_rad_s2: f64,
+    /// Roll and pitch given directly (Offboard attitude setpoints, the manual attitude
+    /// modes) instead of by the position loop; None = the position loop (Eq. 12) flies.
+    pub attitude: Option<AttitudeCommand>,
+}
+
+/// Roll and pitch references for the attitude laws, with the collective thrust or the
+/// altitude channel.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AttitudeCommand {
+    /// Roll reference φd, rad.
+    pub roll_rad: f64,
+    /// Pitch reference θd, rad.
+    pub pitch_rad: f64,
+    /// Collective thrust U1, N; None = the altitude channel tracks the reference's z.
+    pub thrust_n: Option<f64>,
 }
 
 /// What the controller commands each step.

@@ -26,7 +26,8 @@ use crate::flight::control::apid::{ApidChannelParams, PidGains};
 use crate::flight::control::{Axis, ControllerKind};
 use crate::flight::envelope;
 use crate::flight::failsafe::{
-    BatteryAction, EstimatorAction, FenceAction, LinkLossAction, OffboardLossAction,
+    BatteryAction, EstimatorAction, FenceAction, LinkLossAction, ManualLossAction,
+    OffboardLossAction,
 };
 use crate::flight::stack::StackConfig;
 
@@ -411,9 +412,10 @@ impl ParamTable {
 }
 
 static TABLE: LazyLock<Vec<ParamDef>> = LazyLock::new(|| {
-    let mut t = Vec::with_capacity(90);
+    let mut t = Vec::with_capacity(100);
     t.extend(general());
     t.extend(failsafe_params());
+    t.extend(manual_params());
     for ch in [
         apid_x(),
         apid_y(),
@@ -602,6 +604,77 @@ fn controller_from_code(code: f64) -> Option<ControllerKind> {
         2 => Some(ControllerKind::Tanh),
         _ => None,
     }
+}
+
+/// The manual modes (PX4's names; their Mambo defaults are in `GuidanceConfig`).
+fn manual_params() -> [ParamDef; 6] {
+    [
+        ParamDef {
+            name: "MPC_VEL_MANUAL",
+            kind: ParamType::Real32,
+            unit: "m/s",
+            description: "Position mode: full-stick horizontal speed",
+            while_armed: true,
+            range: Range::closed(0.0, envelope::MAX_SPEED_M_S),
+            get: |c| c.guidance.manual_speed_m_s,
+            set: |c, x| c.guidance.manual_speed_m_s = x,
+        },
+        ParamDef {
+            name: "MPC_MAN_TILT_MAX",
+            kind: ParamType::Real32,
+            unit: "deg",
+            description: "Altitude, Stabilized: full-stick tilt",
+            while_armed: true,
+            range: Range::closed(0.0, 34.0),
+            get: |c| c.guidance.manual_tilt_rad.to_degrees(),
+            set: |c, x| c.guidance.manual_tilt_rad = x.to_radians(),
+        },
+        ParamDef {
+            name: "MPC_MAN_Y_MAX",
+            kind: ParamType::Real32,
+            unit: "deg/s",
+            description: "manual modes: full-stick yaw rate",
+            while_armed: true,
+            range: Range::closed(0.0, 360.0),
+            get: |c| c.guidance.manual_yaw_rate_rad_s.to_degrees(),
+            set: |c, x| c.guidance.manual_yaw_rate_rad_s = x.to_radians(),
+        },
+        ParamDef {
+            name: "MPC_HOLD_DZ",
+            kind: ParamType::Real32,
+            unit: "",
+            description: "stick dead zone",
+            while_armed: true,
+            range: Range::closed(0.0, 0.9),
+            get: |c| c.guidance.manual_deadzone,
+            set: |c, x| c.guidance.manual_deadzone = x,
+        },
+        ParamDef {
+            name: "COM_RC_LOSS_T",
+            kind: ParamType::Real32,
+            unit: "s",
+            description: "manual control missing this long = lost",
+            while_armed: true,
+            range: Range::closed(0.0, 35.0),
+            get: |c| c.failsafe.manual_loss_timeout_s,
+            set: |c, x| c.failsafe.manual_loss_timeout_s = x,
+        },
+        ParamDef {
+            name: "NAV_RCL_ACT",
+            kind: ParamType::Int32,
+            unit: "",
+            description: "action on lost manual control (in a manual mode)",
+            while_armed: true,
+            range: Range::closed(0.0, 6.0)
+                .codes("0 disabled, 1 hold, 2 return, 3 land, 5 terminate, 6 disarm"),
+            get: |c| f64::from(c.failsafe.manual_loss_action.px4_code()),
+            set: |c, x| {
+                if let Some(a) = ManualLossAction::from_px4_code(x as i32) {
+                    c.failsafe.manual_loss_action = a;
+                }
+            },
+        },
+    ]
 }
 
 fn general() -> [ParamDef; 12] {

@@ -442,11 +442,18 @@ impl Controller {
             r_ddot: reference.acc_ned_m_s2[i],
         };
 
-        // Altitude first: Eq. 12 uses this step's U1.
-        let u_z = self.laws[Axis::Z as usize].update(pos_input(2), dt_s);
-        let mut u1 = match self.mapping {
-            Mapping::Force => (m * g - u_z) / tilt,
-            Mapping::Accel | Mapping::ModelInverse => m * (g - u_z) / tilt,
+        // Altitude first: Eq. 12 uses this step's U1. A commanded thrust replaces it (the
+        // altitude law is then not stepped, so it learns nothing while it does not fly).
+        let commanded_thrust = reference.attitude.and_then(|a| a.thrust_n);
+        let mut u1 = match commanded_thrust {
+            Some(thrust_n) => thrust_n,
+            None => {
+                let u_z = self.laws[Axis::Z as usize].update(pos_input(2), dt_s);
+                match self.mapping {
+                    Mapping::Force => (m * g - u_z) / tilt,
+                    Mapping::Accel | Mapping::ModelInverse => m * (g - u_z) / tilt,
+                }
+            }
         };
         let mut u1_limited = false;
         if let Some(l) = limits {
@@ -463,7 +470,17 @@ impl Controller {
             u1_limited = true;
         }
 
-        let (phi_d, theta_d) = if self.level {
+        let clamp_tilt = |a: f64| {
+            if a.is_finite() {
+                a.clamp(-self.outer.max_tilt_rad, self.outer.max_tilt_rad)
+            } else {
+                0.0
+            }
+        };
+        let (phi_d, theta_d) = if let Some(a) = reference.attitude {
+            // Attitude given: straight to the attitude laws, the x, y channels rest.
+            (clamp_tilt(a.roll_rad), clamp_tilt(a.pitch_rad))
+        } else if self.level {
             // No position to hold: damp the estimated velocity (the rotor-drag-aided one),
             // within a few degrees of level.
             let [vn, ve, _] = state.vel_ned_m_s;

@@ -91,6 +91,52 @@ impl OffboardLossAction {
     }
 }
 
+/// What the vehicle does when manual control stops in a manual mode (PX4 NAV_RCL_ACT).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ManualLossAction {
+    /// Nothing (0).
+    Disabled,
+    /// Hold position (1).
+    Hold,
+    /// Return to launch (2, PX4's default).
+    #[default]
+    Return,
+    /// Land (3).
+    Land,
+    /// Flight termination (5).
+    Terminate,
+    /// Lockdown: disarm (6).
+    Disarm,
+}
+
+impl ManualLossAction {
+    /// PX4's NAV_RCL_ACT number.
+    pub fn px4_code(self) -> i32 {
+        match self {
+            Self::Disabled => 0,
+            Self::Hold => 1,
+            Self::Return => 2,
+            Self::Land => 3,
+            Self::Terminate => 5,
+            Self::Disarm => 6,
+        }
+    }
+
+    /// From PX4's NAV_RCL_ACT number (4, the old "terminate", is not offered).
+    pub fn from_px4_code(code: i32) -> Option<Self> {
+        match code {
+            0 => Some(Self::Disabled),
+            1 => Some(Self::Hold),
+            2 => Some(Self::Return),
+            3 => Some(Self::Land),
+            5 => Some(Self::Terminate),
+            6 => Some(Self::Disarm),
+            _ => None,
+        }
+    }
+}
+
 /// What the vehicle does on low battery (PX4 COM_LOW_BAT_ACT).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -247,6 +293,11 @@ pub struct FailsafeConfig {
     pub offboard_loss_timeout_s: f64,
     /// What to do then (PX4 COM_OBL_RC_ACT).
     pub offboard_loss_action: OffboardLossAction,
+    /// Manual control missing this long in a manual mode counts as lost, s (PX4
+    /// COM_RC_LOSS_T, 0.5 s, range 0–35).
+    pub manual_loss_timeout_s: f64,
+    /// What to do then (PX4 NAV_RCL_ACT).
+    pub manual_loss_action: ManualLossAction,
 }
 
 impl Default for FailsafeConfig {
@@ -268,6 +319,8 @@ impl Default for FailsafeConfig {
             failure_injection: false,
             offboard_loss_timeout_s: 1.0,
             offboard_loss_action: OffboardLossAction::Position,
+            manual_loss_timeout_s: 0.5,
+            manual_loss_action: ManualLossAction::Return,
         }
     }
 }
@@ -287,6 +340,12 @@ impl FailsafeConfig {
             self.offboard_loss_timeout_s,
             0.0,
             60.0,
+        )?;
+        v.within(
+            "failsafe.manual_loss_timeout_s",
+            self.manual_loss_timeout_s,
+            0.0,
+            35.0,
         )?;
         v.within(
             "failsafe.battery_capacity_mah",

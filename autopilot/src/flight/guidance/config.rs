@@ -42,6 +42,25 @@ pub struct GuidanceConfig {
     pub vertical_accel_m_s2: f64,
     /// Return-to-launch: climb to this altitude above home first, m (PX4 RTL_RETURN_ALT).
     pub rtl_return_alt_m: f64,
+    /// Position mode's full-stick speed, m/s (PX4 MPC_VEL_MANUAL; PX4's 10 m/s is no Mambo
+    /// speed) [E].
+    pub manual_speed_m_s: f64,
+    /// Full-stick climb rate of Position and Altitude, m/s (PX4 MPC_Z_VEL_MAX_UP) [E].
+    pub manual_climb_m_s: f64,
+    /// Full-stick descent rate, m/s (PX4 MPC_Z_VEL_MAX_DN) [E].
+    pub manual_descent_m_s: f64,
+    /// Full-stick yaw rate, rad/s (PX4 MPC_MAN_Y_MAX, 150°/s there; 90°/s here) [E].
+    pub manual_yaw_rate_rad_s: f64,
+    /// Full-stick tilt of Altitude and Stabilized, rad (PX4 MPC_MAN_TILT_MAX; 35° there,
+    /// 20° here) [E].
+    pub manual_tilt_rad: f64,
+    /// Position mode's acceleration and braking, m/s² (PX4 MPC_ACC_HOR; 1 m/s² here: at
+    /// the missions' 2 m/s² the SMC-STA overshot the stick speed by 11 %) [E].
+    pub manual_accel_m_s2: f64,
+    /// Stick dead zone, 0..1 (PX4 MPC_HOLD_DZ, 0.1).
+    pub manual_deadzone: f64,
+    /// Stick expo, 0..1 (PX4 MPC_XY_MAN_EXPO, MPC_Z_MAN_EXPO, MPC_YAW_EXPO: 0.6).
+    pub manual_expo: f64,
 }
 
 impl Default for GuidanceConfig {
@@ -62,6 +81,14 @@ impl Default for GuidanceConfig {
             accel_m_s2: 2.0,
             vertical_accel_m_s2: 1.0,
             rtl_return_alt_m: 1.5,
+            manual_speed_m_s: 2.0,
+            manual_climb_m_s: 1.0,
+            manual_descent_m_s: 0.7,
+            manual_yaw_rate_rad_s: std::f64::consts::FRAC_PI_2,
+            manual_tilt_rad: 20f64.to_radians(),
+            manual_accel_m_s2: 1.0,
+            manual_deadzone: 0.1,
+            manual_expo: 0.6,
         }
     }
 }
@@ -112,6 +139,34 @@ impl GuidanceConfig {
             0.0,
             envelope::MAX_DESCENT_M_S,
         )?;
+        v.within(
+            "guidance.manual_speed_m_s",
+            self.manual_speed_m_s,
+            0.0,
+            envelope::MAX_SPEED_M_S,
+        )?;
+        v.within(
+            "guidance.manual_climb_m_s",
+            self.manual_climb_m_s,
+            0.0,
+            envelope::MAX_CLIMB_M_S,
+        )?;
+        v.within(
+            "guidance.manual_descent_m_s",
+            self.manual_descent_m_s,
+            0.0,
+            envelope::MAX_DESCENT_M_S,
+        )?;
+        v.within(
+            "guidance.manual_yaw_rate_rad_s",
+            self.manual_yaw_rate_rad_s,
+            0.0,
+            std::f64::consts::TAU,
+        )?;
+        v.within("guidance.manual_tilt_rad", self.manual_tilt_rad, 0.0, 0.6)?;
+        v.positive("guidance.manual_accel_m_s2", self.manual_accel_m_s2)?;
+        v.within("guidance.manual_deadzone", self.manual_deadzone, 0.0, 0.9)?;
+        v.within("guidance.manual_expo", self.manual_expo, 0.0, 1.0)?;
         if self.cruise_speed_m_s > self.max_speed_m_s {
             return Err(v.fail(
                 "guidance.cruise_speed_m_s",

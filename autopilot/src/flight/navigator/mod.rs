@@ -37,8 +37,9 @@ use super::guidance::{
     GuidanceConfig, OrbitFollower, OrbitTrim, ProfileLimits, SpeedProfile, TurnDirection,
     WaypointFollower,
 };
-use super::offboard::{self, Trajectory};
-use super::types::{PositionReference, VehicleState};
+use super::manual::{ManualLimits, ManualMode, ManualReference, Sticks, expo_deadzone};
+use super::offboard::{self, AttitudeSetpoint, Trajectory};
+use super::types::{AttitudeCommand, PositionReference, VehicleState};
 
 /// A flight mode, as a ground station selects it (PX4's auto sub-modes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -58,6 +59,25 @@ pub enum Mode {
     /// Fly the client's setpoints (PX4 OFFBOARD, [`crate::flight::offboard`]); the flight
     /// stack enters it only while the setpoint stream is alive.
     Offboard,
+    /// PX4 POSCTL: the sticks ask for a velocity, the point is held when they are centred
+    /// ([`crate::flight::manual`]).
+    Position,
+    /// PX4 ALTCTL: the sticks tilt, the altitude is held.
+    Altitude,
+    /// PX4 STABILIZED: the sticks tilt, the throttle is the thrust.
+    Stabilized,
+}
+
+impl Mode {
+    /// The manual mode this is, if it is one (these need manual control input).
+    pub fn manual(self) -> Option<ManualMode> {
+        match self {
+            Mode::Position => Some(ManualMode::Position),
+            Mode::Altitude => Some(ManualMode::Altitude),
+            Mode::Stabilized => Some(ManualMode::Stabilized),
+            _ => None,
+        }
+    }
 }
 
 /// One mission item in the local frame (converted from MAVLink by the link).
@@ -241,8 +261,8 @@ enum Purpose {
     TakeoffItem,
     /// Land here (a land item, or the end of a leg that lands).
     LandNow,
-    /// Offboard on the ground: its setpoint asked to climb.
-    OffboardTakeoff,
+    /// Offboard or a manual mode on the ground: the setpoint or the throttle asked to climb.
+    SetpointTakeoff,
 }
 
 /// The commander's view and the output being built, passed through one call.
@@ -303,6 +323,8 @@ enum Stage {
     HoldAt { point: [f64; 3] },
     /// Following the Offboard setpoints.
     Offboard,
+    /// Flying the sticks of a manual mode.
+    Manual(ManualReference),
 }
 
 /// What follows a leg.
@@ -351,13 +373,44 @@ pub struct Navigator {
     events: Vec<NavEvent>,
     /// The latest valid Offboard setpoint (kept in any mode: the stream starts before the
     /// switch).
-    offboard: Option<Trajectory>,
+    offboard: Option<OffboardSetpoint>,
+    /// The attitude reference that Offboard body rates turn (roll, pitch, yaw, rad); None
+    /// until rates are flown.
+    offboard_att_rad: Option<[f64; 3]>,
+    /// The roll and pitch references of the last step with a given attitude, rad (None
+    /// while the position loop flies): given attitudes are slewed from them.
+    attitude_slew_rad: Option<[f64; 2]>,
+    /// The latest sticks (centred until MANUAL_CONTROL comes).
+    sticks: Sticks,
+    /// Full collective thrust, N, and the hovering fraction of it.
+    thrust: (f64, f64),
 }
+
+/// An Offboard setpoint as the navigator keeps it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum OffboardSetpoint {
+    /// SET_POSITION_TARGET_*: the position loop flies it.
+    Trajectory(Trajectory),
+    /// SET_ATTITUDE_TARGET: the attitude laws fly it.
+    Attitude(AttitudeSetpoint),
+}
+
+/// Highest roll or pitch that Offboard body rates may turn the reference to, rad (the
+/// controller clamps it again to its tilt limit).
+const RATES_MAX_TILT_RAD: f64 = 0.6;
+/// A given roll or pitch (Offboard attitude, Altitude and Stabilized sticks) is slewed at
+/// this rate, rad/s [E]: a 16° step put straight into the APID roll law saturated the rotors
+/// and drove its gains to their bound (PX4 limits the rates its attitude loop asks for
+/// too, MC_ROLLRATE_MAX).
+const ATTITUDE_SLEW_RAD_S: f64 = 1.0;
 
 /// Horizontal speed of an Offboard position step, m/s [E].
 const OFFBOARD_SPEED_M_S: f64 = 2.0;
 /// Vertical speed of an Offboard position step, m/s (the envelope's descent limit).
 const OFFBOARD_VERTICAL_SPEED_M_S: f64 = super::envelope::MAX_DESCENT_M_S;
+
+/// Stabilized mode's thrust at zero throttle, fraction of full (PX4 MPC_MANTHR_MIN).
+const MANUAL_THRUST_MIN: f64 = 0.08;
 
 /// At most this many events wait to be taken (older ones are dropped first).
 const MAX_EVENTS: usize = 256;
@@ -382,6 +435,40 @@ impl Navigator {
             now_s: 0.0,
             events: Vec::new(),
             offboard: None,
+            offboard_att_rad: None,
+            attitude_slew_rad: None,
+            sticks: Sticks::default(),
+            thrust: (1.0, 0.5),
+        }
+    }
+
+    /// The thrust model of the airframe: full collective thrust, N, and the fraction of it
+    /// that hovers; Offboard and Stabilized thrusts (0..1) are fractions of the first.
+    pub fn set_thrust_model(&mut self, full_thrust_n: f64, hover_fraction: f64) {
+        self.thrust = (full_thrust_n, hover_fraction);
+    }
+
+    /// The latest manual-control sticks (checked by the flight stack).
+    pub fn set_sticks(&mut self, sticks: Sticks) {
+        self.sticks = sticks;
+    }
+
+    /// The manual modes' limits from the settings and the thrust model.
+    fn manual_limits(&self) -> ManualLimits {
+        let c = &self.config;
+        ManualLimits {
+            speed_m_s: c.manual_speed_m_s,
+            climb_m_s: c.manual_climb_m_s,
+            descent_m_s: c.manual_descent_m_s,
+            yaw_rate_rad_s: c.manual_yaw_rate_rad_s,
+            tilt_rad: c.manual_tilt_rad,
+            deadzone: c.manual_deadzone,
+            expo: c.manual_expo,
+            accel_m_s2: c.manual_accel_m_s2,
+            vertical_accel_m_s2: c.vertical_accel_m_s2,
+            thrust_min: MANUAL_THRUST_MIN,
+            thrust_hover: self.thrust.1,
+            full_thrust_n: self.thrust.0,
         }
     }
 
@@ -432,7 +519,12 @@ impl Navigator {
 
     /// The latest Offboard setpoint (checked by the flight stack), flown in Offboard.
     pub fn set_offboard_setpoint(&mut self, traj: Trajectory) {
-        self.offboard = Some(traj);
+        self.offboard = Some(OffboardSetpoint::Trajectory(traj));
+    }
+
+    /// The latest Offboard attitude setpoint (checked by the flight stack).
+    pub fn set_offboard_attitude(&mut self, setpoint: AttitudeSetpoint) {
+        self.offboard = Some(OffboardSetpoint::Attitude(setpoint));
     }
 
     /// Take the events since the last call.
@@ -598,12 +690,10 @@ impl Navigator {
                 }
                 Ok(())
             }
-            Purpose::OffboardTakeoff => {
+            Purpose::SetpointTakeoff => {
                 match result {
                     Ok(()) => self.stage = Stage::TakeoffWait,
-                    Err(e) => {
-                        self.text(Severity::Warning, format!("offboard take-off refused: {e}"))
-                    }
+                    Err(e) => self.text(Severity::Warning, format!("take-off refused: {e}")),
                 }
                 Ok(())
             }
@@ -700,6 +790,21 @@ impl Navigator {
                     Phase::Landing => return Err(Refusal::NotFlying),
                 }
                 self.set_mode(Mode::Offboard);
+                Ok(())
+            }
+            Mode::Position | Mode::Altitude | Mode::Stabilized => {
+                match phase {
+                    Phase::Hold | Phase::Track => {
+                        self.clear_carrot();
+                        self.stage = Stage::Manual(ManualReference::start(&cx.view.reference));
+                    }
+                    // On the ground it takes off when the throttle is pushed up; a take-off
+                    // under way goes on to the sticks once it completes.
+                    Phase::Disarmed | Phase::Idle | Phase::Landed => self.stage = Stage::Idle,
+                    Phase::Takeoff => {}
+                    Phase::Landing => return Err(Refusal::NotFlying),
+                }
+                self.set_mode(mode);
                 Ok(())
             }
             Mode::Orbit => self.start_orbit(
@@ -817,6 +922,32 @@ impl Navigator {
 
     fn step(&mut self, now_s: f64, state: &VehicleState, cx: &mut Cx) {
         let dt = (now_s - self.now_s).clamp(0.0, 0.1);
+        self.guide(now_s, dt, state, cx);
+        self.slew_attitude(cx, state, dt);
+    }
+
+    /// Slew a given roll and pitch of this step's reference at [`ATTITUDE_SLEW_RAD_S`] from
+    /// the last step's (from the vehicle's attitude when the first comes).
+    fn slew_attitude(&mut self, cx: &mut Cx, state: &VehicleState, dt: f64) {
+        let Some(mut r) = cx.out.track else {
+            return;
+        };
+        let Some(mut a) = r.attitude else {
+            self.attitude_slew_rad = None;
+            return;
+        };
+        let prev = self
+            .attitude_slew_rad
+            .unwrap_or([state.euler_rad[0], state.euler_rad[1]]);
+        let max = ATTITUDE_SLEW_RAD_S * dt;
+        a.roll_rad = prev[0] + (a.roll_rad - prev[0]).clamp(-max, max);
+        a.pitch_rad = prev[1] + (a.pitch_rad - prev[1]).clamp(-max, max);
+        self.attitude_slew_rad = Some([a.roll_rad, a.pitch_rad]);
+        r.attitude = Some(a);
+        cx.track(r);
+    }
+
+    fn guide(&mut self, now_s: f64, dt: f64, state: &VehicleState, cx: &mut Cx) {
         self.now_s = now_s;
         let phase = cx.view.phase;
 
@@ -836,12 +967,29 @@ impl Navigator {
             return;
         }
         if phase == Phase::Idle && self.mode == Mode::Offboard && self.stage == Stage::Idle {
-            if let Some(height_m) = self.offboard.and_then(|t| climb_request(&t, state)) {
+            let climb = match self.offboard {
+                Some(OffboardSetpoint::Trajectory(t)) => climb_request(&t, state),
+                Some(OffboardSetpoint::Attitude(a)) => {
+                    (a.thrust() > self.thrust.1 + THRUST_CLIMB_MARGIN).then_some(None)
+                }
+                None => None,
+            };
+            if let Some(height_m) = climb {
                 cx.request(
                     Command::Takeoff {
                         altitude_m: height_m,
                     },
-                    Purpose::OffboardTakeoff,
+                    Purpose::SetpointTakeoff,
+                );
+            }
+            return;
+        }
+        if phase == Phase::Idle && self.mode.manual().is_some() && self.stage == Stage::Idle {
+            let l = self.manual_limits();
+            if expo_deadzone(self.sticks.throttle, l.expo, l.deadzone) > THROTTLE_CLIMB {
+                cx.request(
+                    Command::Takeoff { altitude_m: None },
+                    Purpose::SetpointTakeoff,
                 );
             }
             return;
@@ -856,9 +1004,23 @@ impl Navigator {
 
         match self.stage {
             Stage::Idle => {}
-            Stage::Offboard => {
-                if let Some(traj) = self.offboard {
+            Stage::Offboard => match self.offboard {
+                Some(OffboardSetpoint::Trajectory(traj)) => {
+                    self.offboard_att_rad = None;
                     let r = self.offboard_reference(&cx.view.reference, &traj, dt);
+                    cx.track(r);
+                }
+                Some(OffboardSetpoint::Attitude(a)) => {
+                    let r = self.attitude_reference(&a, state, dt);
+                    cx.track(r);
+                }
+                None => {}
+            },
+            Stage::Manual(mut m) => {
+                if let Some(mode) = self.mode.manual() {
+                    let l = self.manual_limits();
+                    let r = m.step(mode, &self.sticks, &l, state, dt);
+                    self.stage = Stage::Manual(m);
                     cx.track(r);
                 }
             }
@@ -871,6 +1033,9 @@ impl Navigator {
                     } else if self.mode == Mode::Offboard {
                         self.clear_carrot();
                         self.stage = Stage::Offboard;
+                    } else if self.mode.manual().is_some() {
+                        self.clear_carrot();
+                        self.stage = Stage::Manual(ManualReference::start(&cx.view.reference));
                     } else {
                         self.verify_item(StageEnd::TakenOff, cx, state);
                     }
@@ -1012,6 +1177,7 @@ impl Navigator {
         dt: f64,
     ) -> PositionReference {
         let mut r = offboard::advance(from, traj, dt);
+        r.attitude = None;
         if let ([Some(x), Some(y), Some(z)], [None, None, None]) =
             (traj.pos_ned_m, traj.vel_ned_m_s)
         {
@@ -1033,6 +1199,53 @@ impl Navigator {
             self.clear_carrot();
         }
         r
+    }
+
+    /// The reference of an Offboard attitude step: the attitude (or the one the body rates
+    /// turn, small-angle: Euler rates = body rates) and the thrust go straight to the
+    /// attitude laws; the position part is where the vehicle is, so that a mode taking over
+    /// holds there.
+    fn attitude_reference(
+        &mut self,
+        a: &AttitudeSetpoint,
+        state: &VehicleState,
+        dt: f64,
+    ) -> PositionReference {
+        self.clear_carrot();
+        let (euler, yaw_rate, thrust) = match *a {
+            AttitudeSetpoint::Attitude {
+                euler_rad,
+                yaw_rate_rad_s,
+                thrust,
+            } => {
+                self.offboard_att_rad = None;
+                (euler_rad, yaw_rate_rad_s.unwrap_or(0.0), thrust)
+            }
+            AttitudeSetpoint::Rates {
+                rates_frd_rad_s,
+                thrust,
+            } => {
+                let att = self.offboard_att_rad.get_or_insert(state.euler_rad);
+                for i in 0..2 {
+                    att[i] = (att[i] + rates_frd_rad_s[i] * dt)
+                        .clamp(-RATES_MAX_TILT_RAD, RATES_MAX_TILT_RAD);
+                }
+                att[2] = super::control::wrap_pi(att[2] + rates_frd_rad_s[2] * dt);
+                (*att, rates_frd_rad_s[2], thrust)
+            }
+        };
+        PositionReference {
+            pos_ned_m: state.pos_ned_m,
+            vel_ned_m_s: state.vel_ned_m_s,
+            yaw_rad: euler[2],
+            yaw_rate_rad_s: yaw_rate,
+            attitude: Some(AttitudeCommand {
+                roll_rad: euler[0],
+                pitch_rad: euler[1],
+                thrust_n: Some(thrust * self.thrust.0),
+            }),
+            ..PositionReference::default()
+        }
     }
 
     /// Forget the carrot (the next stage starts from the reference or the vehicle).
@@ -1091,6 +1304,12 @@ impl Navigator {
         });
     }
 }
+
+/// On the ground in Offboard, an attitude setpoint asks to climb with this much thrust above
+/// the hover fraction.
+const THRUST_CLIMB_MARGIN: f64 = 0.05;
+/// On the ground in a manual mode, the shaped throttle stick above this takes off.
+const THROTTLE_CLIMB: f64 = 0.3;
 
 /// On the ground in Offboard: the take-off a setpoint asks for, as the height above the
 /// vehicle (None = `MIS_TAKEOFF_ALT`), when it asks to climb: a position 0.3 m or more above

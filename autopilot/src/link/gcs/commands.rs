@@ -353,7 +353,8 @@ pub fn refusal_result(r: Result<(), Refusal>) -> MavResult {
             | Refusal::NotLanded
             | Refusal::NotFlying
             | Refusal::OutsideFence
-            | Refusal::NoSetpointStream,
+            | Refusal::NoSetpointStream
+            | Refusal::NoManualInput,
         ) => MavResult::MAV_RESULT_DENIED,
     }
 }

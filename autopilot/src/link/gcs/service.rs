@@ -332,6 +332,25 @@ impl Service {
                     }
                 }
             }
+            MavMessage::SET_ATTITUDE_TARGET(m) => {
+                if self.addressed_to_us(m.target_system, m.target_component) {
+                    match setpoints::attitude(m) {
+                        Ok(target) => {
+                            let _ = stack.offboard_attitude(&target);
+                        }
+                        Err(r) => stack.offboard_refuse(&r),
+                    }
+                }
+            }
+            // Manual control (PX4: target 0 or our system; an axis out of range drops the
+            // message, as a garbled RC frame is dropped).
+            MavMessage::MANUAL_CONTROL(m) => {
+                if (m.target == 0 || m.target == self.config.system_id)
+                    && let Some(sticks) = setpoints::sticks(m)
+                {
+                    stack.manual_control(sticks);
+                }
+            }
             MavMessage::PING(p) => {
                 if p.target_system == 0 && p.target_component == 0 {
                     let m = MavMessage::PING(PING_DATA {
@@ -567,6 +586,10 @@ impl Service {
             Stream::ExtendedSysState => vec![telemetry::extended_sys_state(snap)],
             Stream::Gains => telemetry::gains(snap),
             Stream::PositionTarget => telemetry::position_target(snap).into_iter().collect(),
+            Stream::PositionTargetGlobal => telemetry::position_target_global(snap, &self.frame)
+                .into_iter()
+                .collect(),
+            Stream::AttitudeTarget => telemetry::attitude_target(snap).into_iter().collect(),
         }
     }
 

@@ -5,12 +5,14 @@
 //! GLOBAL_RELATIVE_ALT_INT's is above home.
 
 use mavlink::dialects::common::{
-    MavFrame, PositionTargetTypemask as Mask, SET_POSITION_TARGET_GLOBAL_INT_DATA,
+    AttitudeTargetTypemask as AttMask, MANUAL_CONTROL_DATA, MavFrame,
+    PositionTargetTypemask as Mask, SET_ATTITUDE_TARGET_DATA, SET_POSITION_TARGET_GLOBAL_INT_DATA,
     SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 
 use crate::flight::guidance::geo::{GeoPoint, LocalFrame as Projection};
-use crate::flight::offboard::{LocalFrame, LocalTarget, Rejection};
+use crate::flight::manual::Sticks;
+use crate::flight::offboard::{AttitudeTarget, LocalFrame, LocalTarget, Rejection};
 
 /// `value` unless `ignore` is set in `mask` or it is NaN.
 fn field(mask: Mask, ignore: Mask, value: f32) -> Option<f64> {
@@ -109,6 +111,45 @@ pub fn global_int(
     Ok(t)
 }
 
+/// A SET_ATTITUDE_TARGET: the attitude unless bit 7 ignores it, each body rate unless its
+/// bit does, the thrust unless bit 6 does (NaN counts as ignored). A 3D body thrust (bit 5)
+/// is a VTOL's: refused.
+pub fn attitude(m: &SET_ATTITUDE_TARGET_DATA) -> Result<AttitudeTarget, Rejection> {
+    let mask = m.type_mask;
+    if mask.contains(AttMask::ATTITUDE_TARGET_TYPEMASK_THRUST_BODY_SET) {
+        return Err(Rejection::Attitude("3D body thrust unsupported"));
+    }
+    let get =
+        |ignore: AttMask, v: f32| (!mask.contains(ignore) && !v.is_nan()).then_some(f64::from(v));
+    let q = (!mask.contains(AttMask::ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE)
+        && m.q.iter().all(|v| !v.is_nan()))
+    .then(|| m.q.map(f64::from));
+    Ok(AttitudeTarget {
+        q,
+        rates_frd_rad_s: [
+            get(
+                AttMask::ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE,
+                m.body_roll_rate,
+            ),
+            get(
+                AttMask::ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE,
+                m.body_pitch_rate,
+            ),
+            get(
+                AttMask::ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE,
+                m.body_yaw_rate,
+            ),
+        ],
+        thrust: get(AttMask::ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE, m.thrust),
+    })
+}
+
+/// A MANUAL_CONTROL's sticks ([`Sticks::from_manual_control`]); None when an axis is out
+/// of its range.
+pub fn sticks(m: &MANUAL_CONTROL_DATA) -> Option<Sticks> {
+    Sticks::from_manual_control(m.x, m.y, m.z, m.r)
+}
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
@@ -191,5 +232,37 @@ mod tests {
             ..m
         };
         assert_eq!(global_int(&no_z, &projection).unwrap().pos_m, [None; 3]);
+    }
+
+    #[test]
+    fn an_attitude_target_keeps_what_its_mask_does_not_ignore() {
+        // MAVSDK's set_attitude: the rates ignored (bits 0-2), the quaternion and thrust used.
+        let m = SET_ATTITUDE_TARGET_DATA {
+            q: [1.0, 0.0, 0.0, 0.0],
+            body_roll_rate: 3.0,
+            thrust: 0.47,
+            type_mask: AttMask::ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+                | AttMask::ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+                | AttMask::ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE,
+            ..SET_ATTITUDE_TARGET_DATA::default()
+        };
+        let t = attitude(&m).unwrap();
+        assert_eq!(t.q, Some([1.0, 0.0, 0.0, 0.0]));
+        assert_eq!(t.rates_frd_rad_s, [None; 3]);
+        assert!((t.thrust.unwrap() - 0.47).abs() < 1e-6);
+        // MAVSDK's set_attitude_rate: the attitude ignored (bit 7).
+        let rates = SET_ATTITUDE_TARGET_DATA {
+            body_yaw_rate: 0.5,
+            type_mask: AttMask::ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE,
+            ..m
+        };
+        let t = attitude(&rates).unwrap();
+        assert_eq!(t.q, None);
+        assert_eq!(t.rates_frd_rad_s, [Some(3.0), Some(0.0), Some(0.5)]);
+        let body = SET_ATTITUDE_TARGET_DATA {
+            type_mask: AttMask::ATTITUDE_TARGET_TYPEMASK_THRUST_BODY_SET,
+            ..m
+        };
+        assert!(attitude(&body).is_err());
     }
 }

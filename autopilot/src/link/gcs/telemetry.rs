@@ -8,13 +8,14 @@ use std::collections::BTreeMap;
 use mavlink::MessageData as _;
 
 use mavlink::dialects::common::{
-    ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, AUTOPILOT_VERSION_DATA, BATTERY_STATUS_DATA,
-    EXTENDED_SYS_STATE_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA,
-    LOCAL_POSITION_NED_DATA, MISSION_CURRENT_DATA, MISSION_ITEM_REACHED_DATA, MavAutopilot,
-    MavBatteryChargeState, MavBatteryFault, MavBatteryFunction, MavBatteryMode, MavBatteryType,
-    MavFrame, MavLandedState, MavMessage, MavModeFlag, MavProtocolCapability, MavSeverity,
-    MavState, MavSysStatusSensor, MavSysStatusSensorExtended, MavType, MavVtolState,
-    MissionState as MavMissionState, NAMED_VALUE_FLOAT_DATA, POSITION_TARGET_LOCAL_NED_DATA,
+    ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, ATTITUDE_TARGET_DATA, AUTOPILOT_VERSION_DATA,
+    AttitudeTargetTypemask, BATTERY_STATUS_DATA, EXTENDED_SYS_STATE_DATA, GLOBAL_POSITION_INT_DATA,
+    HEARTBEAT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA, MISSION_CURRENT_DATA,
+    MISSION_ITEM_REACHED_DATA, MavAutopilot, MavBatteryChargeState, MavBatteryFault,
+    MavBatteryFunction, MavBatteryMode, MavBatteryType, MavFrame, MavLandedState, MavMessage,
+    MavModeFlag, MavProtocolCapability, MavSeverity, MavState, MavSysStatusSensor,
+    MavSysStatusSensorExtended, MavType, MavVtolState, MissionState as MavMissionState,
+    NAMED_VALUE_FLOAT_DATA, POSITION_TARGET_GLOBAL_INT_DATA, POSITION_TARGET_LOCAL_NED_DATA,
     PositionTargetTypemask, STATUSTEXT_DATA, SYS_STATUS_DATA,
 };
 
@@ -46,6 +47,8 @@ pub struct Snapshot {
     pub failsafes: failsafe::Active,
     /// The most severe failsafe action taken since arming.
     pub failsafe_action: Option<failsafe::Action>,
+    /// Full collective thrust, N (ATTITUDE_TARGET's thrust is U1 over it).
+    pub full_thrust_n: f64,
 }
 
 impl Snapshot {
@@ -71,6 +74,7 @@ impl Snapshot {
             gains,
             failsafes: stack.failsafes(),
             failsafe_action: stack.failsafe_action(),
+            full_thrust_n: stack.config().nominal.full_thrust_n(),
         }
     }
 
@@ -91,6 +95,9 @@ pub fn px4_custom_mode(mode: Mode, phase: Phase) -> u32 {
         (Mode::Mission, _) => auto(4),
         (Mode::Return, _) => auto(5),
         (Mode::Orbit, _) => (3u32 << 16) | (1u32 << 24),
+        (Mode::Position, _) => 3u32 << 16,
+        (Mode::Altitude, _) => 2u32 << 16,
+        (Mode::Stabilized, _) => 7u32 << 16,
         (_, Phase::Takeoff) | (Mode::Takeoff, _) => auto(2),
         (_, Phase::Landing) | (Mode::Land, _) => auto(6),
         _ => auto(3),
@@ -106,6 +113,9 @@ pub fn mode_from_px4(main: u32, sub: u32) -> Option<Mode> {
         (4, 5) => Some(Mode::Return),
         (4, 6) => Some(Mode::Land),
         (6, _) => Some(Mode::Offboard),
+        (3, 0) => Some(Mode::Position),
+        (2, _) => Some(Mode::Altitude),
+        (7, _) => Some(Mode::Stabilized),
         _ => None,
     }
 }
@@ -133,10 +143,18 @@ pub fn system_status(s: &Snapshot) -> MavState {
 
 /// HEARTBEAT.
 pub fn heartbeat(s: &Snapshot) -> MavMessage {
+    // PX4's flags: the auto modes and Offboard are AUTO | GUIDED | STABILIZE; the manual
+    // modes MANUAL_INPUT | STABILIZE, Position also GUIDED.
     let mut base_mode = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        | MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED
-        | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
-        | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED;
+        | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED;
+    base_mode |= match s.mode {
+        Mode::Position => {
+            MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+                | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED
+        }
+        Mode::Altitude | Mode::Stabilized => MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED,
+        _ => MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED,
+    };
     if s.phase.is_armed() {
         base_mode |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
     }
@@ -319,6 +337,61 @@ pub fn position_target(s: &Snapshot) -> Option<MavMessage> {
             coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
         },
     ))
+}
+
+/// POSITION_TARGET_GLOBAL_INT: the same reference as [`position_target`], its position
+/// projected from home (altitude AMSL, MAV_FRAME_GLOBAL_INT); None on the ground.
+pub fn position_target_global(s: &Snapshot, frame: &LocalFrame) -> Option<MavMessage> {
+    let r = s.status?.reference?;
+    let g = frame.to_geo(r.pos_ned_m);
+    let [vx, vy, vz] = r.vel_ned_m_s.map(|v| v as f32);
+    let [afx, afy, afz] = r.acc_ned_m_s2.map(|v| v as f32);
+    #[allow(deprecated)] // the _INT frame is what PX4 sends and clients read
+    let coordinate_frame = MavFrame::MAV_FRAME_GLOBAL_INT;
+    Some(MavMessage::POSITION_TARGET_GLOBAL_INT(
+        POSITION_TARGET_GLOBAL_INT_DATA {
+            time_boot_ms: s.time_boot_ms(),
+            lat_int: deg_e7(g.lat_deg),
+            lon_int: deg_e7(g.lon_deg),
+            alt: g.alt_amsl_m as f32,
+            vx,
+            vy,
+            vz,
+            afx,
+            afy,
+            afz,
+            yaw: r.yaw_rad as f32,
+            yaw_rate: r.yaw_rate_rad_s as f32,
+            type_mask: PositionTargetTypemask::empty(),
+            coordinate_frame,
+        },
+    ))
+}
+
+/// ATTITUDE_TARGET: the attitude reference the attitude laws fly (Eq. 12's, or an Offboard
+/// or manual one), the yaw-rate reference, and the thrust U1 as a fraction of full; the roll
+/// and pitch rates are not references here (bits 0, 1 set). None on the ground.
+pub fn attitude_target(s: &Snapshot) -> Option<MavMessage> {
+    let st = s.status?;
+    let r = st.reference?;
+    let [roll, pitch, yaw] = st.att_ref_rad?;
+    let q = nalgebra::UnitQuaternion::from_euler_angles(roll, pitch, yaw);
+    let q = [q.w, q.i, q.j, q.k].map(|v| v as f32);
+    let thrust = if s.full_thrust_n > 0.0 {
+        (st.u[0] / s.full_thrust_n).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    Some(MavMessage::ATTITUDE_TARGET(ATTITUDE_TARGET_DATA {
+        time_boot_ms: s.time_boot_ms(),
+        q,
+        body_roll_rate: 0.0,
+        body_pitch_rate: 0.0,
+        body_yaw_rate: r.yaw_rate_rad_s as f32,
+        thrust: thrust as f32,
+        type_mask: AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+            | AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE,
+    }))
 }
 
 /// GLOBAL_POSITION_INT: the estimate projected from home.
@@ -518,11 +591,15 @@ pub enum Stream {
     Gains,
     /// POSITION_TARGET_LOCAL_NED (85): the position reference flown (in flight only).
     PositionTarget,
+    /// POSITION_TARGET_GLOBAL_INT (87): the same, projected (in flight only).
+    PositionTargetGlobal,
+    /// ATTITUDE_TARGET (83): the attitude reference and thrust (in flight only).
+    AttitudeTarget,
 }
 
 impl Stream {
     /// Every stream.
-    pub const ALL: [Stream; 11] = [
+    pub const ALL: [Stream; 13] = [
         Stream::SysStatus,
         Stream::Attitude,
         Stream::AttitudeQuaternion,
@@ -534,6 +611,8 @@ impl Stream {
         Stream::ExtendedSysState,
         Stream::Gains,
         Stream::PositionTarget,
+        Stream::PositionTargetGlobal,
+        Stream::AttitudeTarget,
     ];
 
     /// The MAVLink message id.
@@ -550,6 +629,8 @@ impl Stream {
             Stream::ExtendedSysState => EXTENDED_SYS_STATE_DATA::ID,
             Stream::Gains => NAMED_VALUE_FLOAT_DATA::ID,
             Stream::PositionTarget => POSITION_TARGET_LOCAL_NED_DATA::ID,
+            Stream::PositionTargetGlobal => POSITION_TARGET_GLOBAL_INT_DATA::ID,
+            Stream::AttitudeTarget => ATTITUDE_TARGET_DATA::ID,
         }
     }
 
@@ -582,6 +663,10 @@ impl LinkProfile {
             // PX4's mavlink_main: 1.5 Hz normal, 10 Hz onboard.
             (LinkProfile::Normal, Stream::PositionTarget) => 1.5,
             (LinkProfile::Onboard, Stream::PositionTarget) => 10.0,
+            (LinkProfile::Normal, Stream::PositionTargetGlobal) => 1.0,
+            (LinkProfile::Onboard, Stream::PositionTargetGlobal) => 10.0,
+            (LinkProfile::Normal, Stream::AttitudeTarget) => 2.0,
+            (LinkProfile::Onboard, Stream::AttitudeTarget) => 10.0,
             (LinkProfile::Onboard, Stream::SysStatus) => 5.0,
             (LinkProfile::Onboard, Stream::Attitude) => 100.0,
             (LinkProfile::Onboard, Stream::AttitudeQuaternion) => 50.0,
