@@ -72,6 +72,26 @@ pub fn log_paths(dir: &Path) -> (PathBuf, PathBuf) {
     (dir.join("autopilot.csv"), dir.join("simulator.csv"))
 }
 
+/// Start the pair of `options` for a flight logged into `out_dir`, with a ground station
+/// bound to a port the OS chose that the autopilot sends to. Returns the pair, the ground
+/// station and the autopilot's and the simulator's log paths.
+pub(crate) fn launch_logged(
+    mut options: SitlOptions,
+    out_dir: &Path,
+) -> Result<(Sitl, Gcs, PathBuf, PathBuf), FlyError> {
+    std::fs::create_dir_all(out_dir).map_err(|source| LogError::Io {
+        path: out_dir.to_path_buf(),
+        source,
+    })?;
+    let (ap_log, sim_log) = log_paths(out_dir);
+    let gcs = Gcs::bind(0, options.gcs_addr())?;
+    options.gcs_remote = Some(gcs.local_addr()?);
+    options.autopilot_log = Some(ap_log.clone());
+    options.sim_log = Some(sim_log.clone());
+    let sitl = Sitl::start(options)?;
+    Ok((sitl, gcs, ap_log, sim_log))
+}
+
 /// Fly the hover with a started pair `sitl` and the GCS `gcs` (whose port the autopilot
 /// was given as `--gcs-remote`).
 pub fn fly_hover(

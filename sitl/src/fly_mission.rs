@@ -12,7 +12,7 @@ use mavlink::dialects::common::{MavCmd, MavMissionResult};
 use serde::Serialize;
 
 use crate::flight_log::{LogError, Table};
-use crate::fly::{FlyError, log_paths};
+use crate::fly::{FlyError, launch_logged};
 use crate::gcs::{Gcs, GcsError};
 use crate::launcher::{Sitl, SitlOptions};
 use crate::metrics::AxisValues;
@@ -55,21 +55,12 @@ pub struct MissionReport {
 /// Fly `s` with the processes of `options`; logs and figures go to `out_dir`.
 pub fn fly_mission(
     s: Mission,
-    mut options: SitlOptions,
+    options: SitlOptions,
     home: &HomeConfig,
     out_dir: &Path,
     wall_cap_s: f64,
 ) -> Result<MissionReport, FlyError> {
-    std::fs::create_dir_all(out_dir).map_err(|source| LogError::Io {
-        path: out_dir.to_path_buf(),
-        source,
-    })?;
-    let (ap_log, sim_log) = log_paths(out_dir);
-    let mut gcs = Gcs::bind(0, options.gcs_addr())?;
-    options.gcs_remote = Some(gcs.local_addr()?);
-    options.autopilot_log = Some(ap_log.clone());
-    options.sim_log = Some(sim_log.clone());
-    let mut sitl = Sitl::start(options)?;
+    let (mut sitl, mut gcs, ap_log, sim_log) = launch_logged(options, out_dir)?;
     let flown = drive(s, &mut sitl, &mut gcs, home, wall_cap_s);
     sitl.stop()?;
     let (finished, landed, flight_s, rtf) = flown?;
@@ -90,30 +81,7 @@ fn drive(
     wall_cap_s: f64,
 ) -> Result<(bool, bool, f64, f64), FlyError> {
     let cap = Duration::from_secs_f64(wall_cap_s);
-    gcs.heartbeat()?;
-    // First telemetry; a process that exits meanwhile (a bad flag or config) ends the wait.
-    let started = Instant::now();
-    loop {
-        let seen = gcs.wait_until("first telemetry", Duration::from_millis(500), |t| {
-            t.time_boot_ms.is_some_and(|ms| ms >= 500) && t.system_id.is_some()
-        });
-        match seen {
-            Ok(_) => break,
-            Err(GcsError::Timeout { .. }) if started.elapsed() < Duration::from_secs(30) => {
-                if let Some(status) = sitl.autopilot.try_wait().ok().flatten() {
-                    return Err(FlyError::Ended(format!(
-                        "the autopilot exited before its first telemetry: {status}"
-                    )));
-                }
-                if let Some(status) = sitl.simulator.try_wait().ok().flatten() {
-                    return Err(FlyError::Ended(format!(
-                        "the simulator exited before the first telemetry: {status}"
-                    )));
-                }
-            }
-            Err(e) => return Err(e.into()),
-        }
-    }
+    await_first_telemetry(sitl, gcs)?;
     gcs.set_rate(30, 50.0)?;
     let items = missions::mission(s, home);
     match gcs.upload_mission(&items, cap)? {
@@ -150,13 +118,42 @@ fn drive(
     ))
 }
 
-fn sim_s(gcs: &Gcs) -> f64 {
+/// Say hello and wait for the first telemetry; a process that exits meanwhile (a bad flag
+/// or config) ends the wait.
+pub(crate) fn await_first_telemetry(sitl: &mut Sitl, gcs: &mut Gcs) -> Result<(), FlyError> {
+    gcs.heartbeat()?;
+    let started = Instant::now();
+    loop {
+        let seen = gcs.wait_until("first telemetry", Duration::from_millis(500), |t| {
+            t.time_boot_ms.is_some_and(|ms| ms >= 500) && t.system_id.is_some()
+        });
+        match seen {
+            Ok(_) => break,
+            Err(GcsError::Timeout { .. }) if started.elapsed() < Duration::from_secs(30) => {
+                if let Some(status) = sitl.autopilot.try_wait().ok().flatten() {
+                    return Err(FlyError::Ended(format!(
+                        "the autopilot exited before its first telemetry: {status}"
+                    )));
+                }
+                if let Some(status) = sitl.simulator.try_wait().ok().flatten() {
+                    return Err(FlyError::Ended(format!(
+                        "the simulator exited before the first telemetry: {status}"
+                    )));
+                }
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
+    Ok(())
+}
+
+pub(crate) fn sim_s(gcs: &Gcs) -> f64 {
     f64::from(gcs.telemetry().time_boot_ms.unwrap_or(0)) * 1e-3
 }
 
 /// The flying part of the autopilot log as a trace: truth (from the simulator, relative to
 /// the start) against the references.
-fn trace(ap_log: &Path) -> Result<RunTrace, LogError> {
+pub(crate) fn trace(ap_log: &Path) -> Result<RunTrace, LogError> {
     let t = Table::read(ap_log)?;
     let col = |n: &str| t.numbers(n);
     let time = t.integers("time_us")?;

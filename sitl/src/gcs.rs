@@ -122,7 +122,8 @@ impl Gcs {
         self.telemetry
     }
 
-    fn send(&mut self, msg: &MavMessage) -> Result<(), GcsError> {
+    /// Send `msg` to the vehicle (setpoints, manual control).
+    pub fn send(&mut self, msg: &MavMessage) -> Result<(), GcsError> {
         let buf = self.encoder.encode(msg);
         self.socket.send_to(&buf, self.vehicle)?;
         Ok(())

@@ -40,6 +40,7 @@ pub mod campaign;
 pub mod flight_log;
 pub mod fly;
 pub mod fly_mission;
+pub mod fly_offboard;
 pub mod gcs;
 pub mod harness;
 pub mod hover_circle;

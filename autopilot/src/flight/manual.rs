@@ -119,7 +119,19 @@ pub struct ManualReference {
 }
 
 /// Position mode: the moving point is kept within this of the vehicle horizontally, m [E].
-const POSITION_LEASH_M: f64 = 0.15;
+pub const POSITION_LEASH_M: f64 = 0.15;
+
+/// Keep the moving point `pos` (NED, m) within `max_m` of the vehicle at `vehicle` (NED,
+/// m) horizontally: a point flown as a velocity then leads the vehicle by no more than that.
+pub fn leash_horizontal(pos: &mut [f64; 3], vehicle: &[f64; 3], max_m: f64) {
+    let lead = [pos[0] - vehicle[0], pos[1] - vehicle[1]];
+    let lead_m = lead[0].hypot(lead[1]);
+    if lead_m > max_m {
+        let k = max_m / lead_m;
+        pos[0] = vehicle[0] + lead[0] * k;
+        pos[1] = vehicle[1] + lead[1] * k;
+    }
+}
 
 /// Move `v` towards `goal` by at most `max_step`.
 fn slew(v: f64, goal: f64, max_step: f64) -> f64 {
@@ -197,16 +209,9 @@ impl ManualReference {
                     pos[i] += v * dt_s;
                     self.vel_ned_m_s[i] = v;
                 }
-                // The point leads the vehicle by at most the leash: a lag while speeding up
-                // is not caught up afterwards (PX4 flies the sticks as a velocity, without a
-                // point to catch up).
-                let lead = [pos[0] - state.pos_ned_m[0], pos[1] - state.pos_ned_m[1]];
-                let lead_m = lead[0].hypot(lead[1]);
-                if lead_m > POSITION_LEASH_M {
-                    let k = POSITION_LEASH_M / lead_m;
-                    pos[0] = state.pos_ned_m[0] + lead[0] * k;
-                    pos[1] = state.pos_ned_m[1] + lead[1] * k;
-                }
+                // A lag while speeding up is not caught up afterwards (PX4 flies the sticks
+                // as a velocity, without a point to catch up).
+                leash_horizontal(pos, &state.pos_ned_m, POSITION_LEASH_M);
                 pos[2] += vz * dt_s;
                 self.vel_ned_m_s[2] = vz;
                 r.pos_ned_m = *pos;

@@ -321,16 +321,72 @@ pub fn check(traj: &Trajectory, ctx: &Context<'_>) -> Result<(), Rejection> {
     Ok(())
 }
 
+/// How fast a velocity setpoint's step is flown, m/s²: the reference's velocity moves to a
+/// new velocity at no more than these (PX4's position controller limits the acceleration a
+/// velocity step asks for to MPC_ACC_HOR and MPC_ACC_UP_MAX as well).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VelocityStepLimits {
+    /// Horizontal, m/s² (north and east as one vector).
+    pub horizontal_m_s2: f64,
+    /// Vertical, m/s².
+    pub vertical_m_s2: f64,
+}
+
+/// Per axis with a velocity and no position: the velocity of this step and its acceleration
+/// when the step from the reference's velocity is more than the limits allow (None: fly
+/// the setpoint's velocity and acceleration as given).
+fn velocity_toward(
+    reference: &PositionReference,
+    traj: &Trajectory,
+    limits: &VelocityStepLimits,
+    dt_s: f64,
+) -> [Option<(f64, f64)>; 3] {
+    let mut out = [None; 3];
+    let velocity_only = |i: usize| traj.pos_ned_m[i].is_none() && traj.vel_ned_m_s[i].is_some();
+    let from = reference.vel_ned_m_s;
+    if velocity_only(0) && velocity_only(1) {
+        let goal = [
+            traj.vel_ned_m_s[0].unwrap_or(0.0),
+            traj.vel_ned_m_s[1].unwrap_or(0.0),
+        ];
+        let dv = [goal[0] - from[0], goal[1] - from[1]];
+        let norm = dv[0].hypot(dv[1]);
+        let max = limits.horizontal_m_s2 * dt_s;
+        if norm > max && dt_s > 0.0 {
+            for i in 0..2 {
+                let step = dv[i] * max / norm;
+                out[i] = Some((from[i] + step, step / dt_s));
+            }
+        }
+    }
+    if velocity_only(2) {
+        let dv = traj.vel_ned_m_s[2].unwrap_or(0.0) - from[2];
+        let max = limits.vertical_m_s2 * dt_s;
+        if dv.abs() > max && dt_s > 0.0 {
+            let step = dv.clamp(-max, max);
+            out[2] = Some((from[2] + step, step / dt_s));
+        }
+    }
+    out
+}
+
 /// The position reference of the next step for the trajectory `traj`, from this step's
 /// `reference` (the paper's position loop, Eq. 12, then tracks it with its feed-forward):
 /// per axis, a position is the reference with the velocity and acceleration given beside
 /// it as feed-forward (0 when not given); a velocity moves the reference at that speed
-/// (p ← p + v·dt) with the acceleration as feed-forward; an acceleration alone moves the
+/// (p ← p + v·dt) with the acceleration as feed-forward, a step in it taken at no more than
+/// `limits` (the acceleration then the feed-forward); an acceleration alone moves the
 /// velocity (v ← v + a·dt) and the reference with it. Yaw: a yaw is held with the yaw rate
 /// as feed-forward, a yaw rate alone turns the reference, neither keeps it.
-pub fn advance(reference: &PositionReference, traj: &Trajectory, dt_s: f64) -> PositionReference {
+pub fn advance(
+    reference: &PositionReference,
+    traj: &Trajectory,
+    limits: &VelocityStepLimits,
+    dt_s: f64,
+) -> PositionReference {
     let mut r = *reference;
-    for i in 0..3 {
+    let target = velocity_toward(reference, traj, limits, dt_s);
+    for (i, stepped) in target.into_iter().enumerate() {
         let acc = traj.acc_ned_m_s2[i];
         match (traj.pos_ned_m[i], traj.vel_ned_m_s[i]) {
             (Some(p), v) => {
@@ -339,9 +395,10 @@ pub fn advance(reference: &PositionReference, traj: &Trajectory, dt_s: f64) -> P
                 r.acc_ned_m_s2[i] = acc.unwrap_or(0.0);
             }
             (None, Some(v)) => {
+                let (v, a) = stepped.unwrap_or((v, acc.unwrap_or(0.0)));
                 r.pos_ned_m[i] += v * dt_s;
                 r.vel_ned_m_s[i] = v;
-                r.acc_ned_m_s2[i] = acc.unwrap_or(0.0);
+                r.acc_ned_m_s2[i] = a;
             }
             (None, None) => {
                 let a = acc.unwrap_or(0.0);
@@ -687,6 +744,42 @@ mod tests {
         );
     }
 
+    const UNLIMITED: VelocityStepLimits = VelocityStepLimits {
+        horizontal_m_s2: f64::INFINITY,
+        vertical_m_s2: f64::INFINITY,
+    };
+
+    #[test]
+    fn a_velocity_step_is_flown_at_the_acceleration_limit_with_its_feed_forward() {
+        let limits = VelocityStepLimits {
+            horizontal_m_s2: 2.0,
+            vertical_m_s2: 1.0,
+        };
+        // From 1.7 m/s north to a stop (and 0.5 m/s up) at 2 m/s² (and 1 m/s²).
+        let mut r = PositionReference {
+            vel_ned_m_s: [1.7, 0.0, 0.0],
+            ..PositionReference::default()
+        };
+        let stop = Trajectory {
+            vel_ned_m_s: [Some(0.0), Some(0.0), Some(-0.5)],
+            ..Trajectory::default()
+        };
+        r = advance(&r, &stop, &limits, 0.005);
+        assert!((r.vel_ned_m_s[0] - (1.7 - 0.01)).abs() < 1e-12);
+        assert!((r.acc_ned_m_s2[0] + 2.0).abs() < 1e-9);
+        assert!((r.acc_ned_m_s2[2] + 1.0).abs() < 1e-9);
+        let mut steps = 1;
+        while r.vel_ned_m_s[0] > 0.0 {
+            r = advance(&r, &stop, &limits, 0.005);
+            steps += 1;
+            assert!(steps < 1000);
+        }
+        // 1.7 m/s at 2 m/s²: 0.85 s; then the setpoint as given, without feed-forward.
+        assert_eq!(steps, 170);
+        assert_eq!(r.vel_ned_m_s, [0.0, 0.0, -0.5]);
+        assert_eq!(r.acc_ned_m_s2, [0.0; 3]);
+    }
+
     #[test]
     fn velocity_setpoints_move_the_reference_and_positions_hold_it() {
         let start = PositionReference {
@@ -703,7 +796,7 @@ mod tests {
         };
         let mut r = start;
         for _ in 0..200 {
-            r = advance(&r, &traj, 0.005);
+            r = advance(&r, &traj, &UNLIMITED, 0.005);
         }
         assert!((r.pos_ned_m[0] - 3.0).abs() < 1e-9, "{:?}", r.pos_ned_m);
         assert_eq!(r.pos_ned_m[1], 2.0);
@@ -719,7 +812,7 @@ mod tests {
         };
         let mut r = start;
         for _ in 0..400 {
-            r = advance(&r, &accel, 0.005);
+            r = advance(&r, &accel, &UNLIMITED, 0.005);
         }
         assert!((r.vel_ned_m_s[0] - 1.0).abs() < 1e-9);
         assert!((r.pos_ned_m[0] - 2.0).abs() < 1e-9, "{:?}", r.pos_ned_m);

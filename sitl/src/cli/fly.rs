@@ -28,7 +28,7 @@ pub struct FlyArgs {
     /// Folder for the autopilot and simulator logs (and the figures).
     #[arg(long, default_value = "out/fly")]
     out: PathBuf,
-    /// Print the report of an orbit or square flight as one JSON object.
+    /// Print the report of an orbit, square or offboard flight as one JSON object.
     #[arg(long)]
     json: bool,
     /// Autopilot parameter file to fly with (e.g. the one `sitl tune` writes); a copy is
@@ -69,6 +69,9 @@ enum FlightArg {
     Orbit,
     /// The paper's waypoint square (1.5 m × 1.5 m at 1 m), uploaded over MAVLink.
     Square,
+    /// A scripted Offboard session over MAVLink: 5 m up, a 5 m position square, a 1 m/s
+    /// velocity leg, ±8° attitude steps, back to Hold, land (default --speed 5).
+    Offboard,
 }
 
 /// Fly the orbit or the square mission and print its report.
@@ -121,12 +124,75 @@ fn mission_flight(cfg: &Path, args: &FlyArgs, s: Mission) -> Result<()> {
     Ok(())
 }
 
-/// Fly the hover, or a mission, and print its report.
+/// Fly the Offboard session and print its report.
+fn offboard_flight(cfg: &Path, args: &FlyArgs) -> Result<()> {
+    // The setpoints are streamed on the ground station's clock: 5x real time keeps them at
+    // 10 Hz of vehicle time.
+    let o = args.options(cfg, "5")?;
+    let stack = autopilot::flight::stack::StackConfig::load(&cfg.join("autopilot/mambo.toml"))?;
+    let out = args.out.join("offboard");
+    let r = sitl::fly_offboard::fly_offboard(
+        o,
+        stack.controller.name().to_string(),
+        stack.nominal.hover_thrust(),
+        &out,
+        300.0,
+    )?;
+    if args.json {
+        println!("{}", serde_json::to_value(&r)?);
+        return Ok(());
+    }
+    println!(
+        "offboard: {} segments flown over MAVLink in {:.1} s (simulated, {:.0}x real time)",
+        r.segments.len(),
+        r.flight_s,
+        r.real_time_factor
+    );
+    println!(
+        "  Offboard refused before any setpoint: {}; landed and disarmed: {}",
+        r.refused_without_stream, r.landed
+    );
+    for s in &r.segments {
+        use sitl::fly_offboard::{Command as C, Tracking as T};
+        let commanded = match s.segment.command {
+            C::Position { ned_m } => format!("position NED {ned_m:?} m"),
+            C::Velocity { ne_m_s, down_m } => {
+                format!("velocity NE {ne_m_s:?} m/s at NED z {down_m} m")
+            }
+            C::Attitude { roll_pitch_deg } => format!("roll, pitch {roll_pitch_deg:?} deg"),
+        };
+        let error = match s.tracking {
+            Some(T::Position { max_m, rms_m }) => {
+                format!("last 3 s: max {max_m:.3} m, RMS {rms_m:.3} m")
+            }
+            Some(T::Velocity {
+                mean_ne_m_s,
+                max_error_m_s,
+            }) => format!(
+                "after 1 s: mean ({:.2}, {:.2}) m/s, max error {max_error_m_s:.2} m/s",
+                mean_ne_m_s[0], mean_ne_m_s[1]
+            ),
+            Some(T::Attitude { max_deg }) => format!("after 0.5 s: max error {max_deg:.2} deg"),
+            None => "not in the log".to_string(),
+        };
+        println!(
+            "  {:>6.1} s  {:<14} {commanded:<42} {error}",
+            s.start_s, s.segment.name
+        );
+    }
+    for f in &r.figures {
+        println!("  wrote {}", f.display());
+    }
+    Ok(())
+}
+
+/// Fly the hover, a mission or the Offboard session, and print its report.
 pub fn run(cfg: &Path, args: &FlyArgs) -> Result<()> {
     let mission = match args.flight {
         FlightArg::Hover => None,
         FlightArg::Orbit => Some(Mission::Orbit),
         FlightArg::Square => Some(Mission::Square),
+        FlightArg::Offboard => return offboard_flight(cfg, args),
     };
     if let Some(s) = mission {
         return mission_flight(cfg, args, s);

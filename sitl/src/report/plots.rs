@@ -146,6 +146,32 @@ pub fn write_mission_figures(
     write_group(dir, &styled, &figures)
 }
 
+/// Writes the figures of one SITL flight `run` that is not one of the paper's (`name`, e.g.
+/// "offboard") into the existing folder `dir`: `<name>_states.svg`, `<name>_path.svg` and
+/// `<name>_inputs.svg`, in that order. Errors as [`write_figures`].
+pub fn write_flight_figures(
+    dir: &Path,
+    run: &RunTrace,
+    name: &str,
+) -> Result<Vec<PathBuf>, ReportError> {
+    let styled = with_colours(&[run]);
+    let inputs_of = |controller: &str| {
+        (
+            format!("{name}_inputs.svg"),
+            format!("Control inputs of {controller}, {name} (SITL)"),
+        )
+    };
+    let figures = GroupFigures {
+        states: (
+            format!("{name}_states.svg"),
+            format!("{name}: states against time (SITL)"),
+        ),
+        xy: (format!("{name}_path.svg"), format!("{name}: path (SITL)")),
+        inputs: &inputs_of,
+    };
+    write_group(dir, &styled, &figures)
+}
+
 /// File names and titles of one group's figures: (file, title) of the states and of the xy
 /// path, and of one inputs figure per controller.
 struct GroupFigures<'a> {

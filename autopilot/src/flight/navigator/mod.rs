@@ -37,7 +37,10 @@ use super::guidance::{
     GuidanceConfig, OrbitFollower, OrbitTrim, ProfileLimits, SpeedProfile, TurnDirection,
     WaypointFollower,
 };
-use super::manual::{ManualLimits, ManualMode, ManualReference, Sticks, expo_deadzone};
+use super::manual::{
+    ManualLimits, ManualMode, ManualReference, POSITION_LEASH_M, Sticks, expo_deadzone,
+    leash_horizontal,
+};
 use super::offboard::{self, AttitudeSetpoint, Trajectory};
 use super::types::{AttitudeCommand, PositionReference, VehicleState};
 
@@ -1007,7 +1010,7 @@ impl Navigator {
             Stage::Offboard => match self.offboard {
                 Some(OffboardSetpoint::Trajectory(traj)) => {
                     self.offboard_att_rad = None;
-                    let r = self.offboard_reference(&cx.view.reference, &traj, dt);
+                    let r = self.offboard_reference(&cx.view.reference, &traj, state, dt);
                     cx.track(r);
                 }
                 Some(OffboardSetpoint::Attitude(a)) => {
@@ -1174,10 +1177,20 @@ impl Navigator {
         &mut self,
         from: &PositionReference,
         traj: &Trajectory,
+        state: &VehicleState,
         dt: f64,
     ) -> PositionReference {
-        let mut r = offboard::advance(from, traj, dt);
+        let limits = offboard::VelocityStepLimits {
+            horizontal_m_s2: self.config.accel_m_s2,
+            vertical_m_s2: self.config.vertical_accel_m_s2,
+        };
+        let mut r = offboard::advance(from, traj, &limits, dt);
         r.attitude = None;
+        // North and east flown as velocities: the point they move leads the vehicle by at
+        // most the manual modes' leash, so a lag is not caught up with an overshoot.
+        if traj.pos_ned_m[0].is_none() && traj.vel_ned_m_s[0].is_some() {
+            leash_horizontal(&mut r.pos_ned_m, &state.pos_ned_m, POSITION_LEASH_M);
+        }
         if let ([Some(x), Some(y), Some(z)], [None, None, None]) =
             (traj.pos_ned_m, traj.vel_ned_m_s)
         {
