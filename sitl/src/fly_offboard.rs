@@ -166,12 +166,12 @@ pub fn fly_offboard(
     wall_cap_s: f64,
 ) -> Result<OffboardReport, FlyError> {
     let law = options.controller.clone();
-    let (mut sitl, mut gcs, ap_log, _) = launch_logged(options, out_dir)?;
+    let (mut sitl, mut gcs, ap_log, sim_log) = launch_logged(options, out_dir)?;
     let segments = session();
     let flown = drive(&mut sitl, &mut gcs, &segments, hover_thrust, wall_cap_s);
     sitl.stop()?;
     let flown = flown?;
-    let segments = analyse(&ap_log, &segments, &flown.starts_s, flown.offboard_at_s)?;
+    let segments = analyse(&sim_log, &segments, &flown.starts_s, flown.offboard_at_s)?;
     let mut tr = trace(&ap_log)?;
     tr.controller = law.unwrap_or(default_law);
     let figures =
@@ -360,25 +360,47 @@ fn drive(
     })
 }
 
-/// Each segment's tracking error from the autopilot log's truth columns.
+/// Each segment's tracking error on the simulator's truth.
 fn analyse(
-    ap_log: &Path,
+    sim_log: &Path,
     segments: &[Segment],
     starts_s: &[f64],
     offboard_at_s: f64,
 ) -> Result<Vec<SegmentReport>, LogError> {
-    let t = Table::read(ap_log)?;
+    // The simulator's own log: exact truth at every step (the autopilot log's truth columns
+    // come through HIL_STATE_QUATERNION's 1e-7° latitude, ~1 cm steps). Positions are about
+    // where the vehicle started, the local frame's origin.
+    let t = Table::read(sim_log)?;
     let time: Vec<f64> = t
         .integers("time_us")?
         .iter()
         .map(|us| *us as f64 * 1e-6)
         .collect();
+    let origin = |v: Vec<f64>| {
+        let v0 = v.first().copied().unwrap_or(0.0);
+        v.into_iter().map(|x| x - v0).collect::<Vec<f64>>()
+    };
     let (n, e, d) = (
-        t.numbers("truth_n_m")?,
-        t.numbers("truth_e_m")?,
-        t.numbers("truth_d_m")?,
+        origin(t.numbers("pos_n_m")?),
+        origin(t.numbers("pos_e_m")?),
+        origin(t.numbers("pos_d_m")?),
     );
-    let (roll, pitch) = (t.numbers("truth_roll_rad")?, t.numbers("truth_pitch_rad")?);
+    let (vn, ve) = (t.numbers("vel_n_m_s")?, t.numbers("vel_e_m_s")?);
+    let (qw, qx, qy, qz) = (
+        t.numbers("q_w")?,
+        t.numbers("q_x")?,
+        t.numbers("q_y")?,
+        t.numbers("q_z")?,
+    );
+    let (roll, pitch): (Vec<f64>, Vec<f64>) = (0..time.len())
+        .map(|i| {
+            let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                qw[i], qx[i], qy[i], qz[i],
+            ));
+            let (r, p, _) = q.euler_angles();
+            (r, p)
+        })
+        .unzip();
     let window = |a: f64, b: f64| -> Vec<usize> {
         (0..time.len())
             .filter(|&i| time[i] >= a && time[i] <= b && n[i].is_finite())
@@ -407,15 +429,7 @@ fn analyse(
             }
             Command::Velocity { ne_m_s, .. } => {
                 let w = window(start + 1.0, end);
-                // Truth velocity: differences over 0.1 s.
-                let vels: Vec<[f64; 2]> = w
-                    .iter()
-                    .filter_map(|&a| {
-                        let b = w.iter().copied().find(|&j| time[j] >= time[a] + 0.1)?;
-                        let dt = time[b] - time[a];
-                        Some([(n[b] - n[a]) / dt, (e[b] - e[a]) / dt])
-                    })
-                    .collect();
+                let vels: Vec<[f64; 2]> = w.iter().map(|&i| [vn[i], ve[i]]).collect();
                 (!vels.is_empty()).then(|| {
                     let m = vels.len() as f64;
                     Tracking::Velocity {

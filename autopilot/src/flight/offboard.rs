@@ -323,7 +323,8 @@ pub fn check(traj: &Trajectory, ctx: &Context<'_>) -> Result<(), Rejection> {
 
 /// How fast a velocity setpoint's step is flown, m/s²: the reference's velocity moves to a
 /// new velocity at no more than these (PX4's position controller limits the acceleration a
-/// velocity step asks for to MPC_ACC_HOR and MPC_ACC_UP_MAX as well).
+/// velocity step asks for to MPC_ACC_HOR and MPC_ACC_UP_MAX as well); horizontally also at
+/// a bounded jerk, ending on an exponential.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VelocityStepLimits {
     /// Horizontal, m/s² (north and east as one vector).
@@ -331,6 +332,14 @@ pub struct VelocityStepLimits {
     /// Vertical, m/s².
     pub vertical_m_s2: f64,
 }
+
+/// A horizontal velocity step's acceleration grows at most this fast, m/s³ [E]: a step to
+/// 2 m/s² at once tipped the SMC-TanH's slower attitude loop into a 70 % overshoot of a
+/// 1 m/s setpoint.
+const VELOCITY_STEP_JERK_M_S3: f64 = 10.0;
+/// The acceleration a horizontal velocity step asks for per m/s still to go, 1/s [E] (the
+/// last part of a step is an exponential of 0.25 s).
+const VELOCITY_STEP_GAIN_1_S: f64 = 4.0;
 
 /// Per axis with a velocity and no position: the velocity of this step and its acceleration
 /// when the step from the reference's velocity is more than the limits allow (None: fly
@@ -344,18 +353,26 @@ fn velocity_toward(
     let mut out = [None; 3];
     let velocity_only = |i: usize| traj.pos_ned_m[i].is_none() && traj.vel_ned_m_s[i].is_some();
     let from = reference.vel_ned_m_s;
-    if velocity_only(0) && velocity_only(1) {
+    if velocity_only(0) && velocity_only(1) && dt_s > 0.0 && limits.horizontal_m_s2.is_finite() {
         let goal = [
             traj.vel_ned_m_s[0].unwrap_or(0.0),
             traj.vel_ned_m_s[1].unwrap_or(0.0),
         ];
         let dv = [goal[0] - from[0], goal[1] - from[1]];
-        let norm = dv[0].hypot(dv[1]);
-        let max = limits.horizontal_m_s2 * dt_s;
-        if norm > max && dt_s > 0.0 {
+        let a_prev = [reference.acc_ned_m_s2[0], reference.acc_ned_m_s2[1]];
+        let settled = dv[0].hypot(dv[1]) < 1e-3 && a_prev[0].hypot(a_prev[1]) < 1e-2;
+        if !settled {
+            // The acceleration asked: towards the velocity to go, at most the limit ...
+            let mut a_goal = dv.map(|d| d * VELOCITY_STEP_GAIN_1_S);
+            let norm = a_goal[0].hypot(a_goal[1]);
+            if norm > limits.horizontal_m_s2 {
+                a_goal = a_goal.map(|a| a * limits.horizontal_m_s2 / norm);
+            }
+            // ... reached at a bounded jerk, so the tilt it asks of Eq. 12 comes smoothly.
+            let max_da = VELOCITY_STEP_JERK_M_S3 * dt_s;
             for i in 0..2 {
-                let step = dv[i] * max / norm;
-                out[i] = Some((from[i] + step, step / dt_s));
+                let a = a_prev[i] + (a_goal[i] - a_prev[i]).clamp(-max_da, max_da);
+                out[i] = Some((from[i] + a * dt_s, a));
             }
         }
     }
@@ -764,18 +781,23 @@ mod tests {
             vel_ned_m_s: [Some(0.0), Some(0.0), Some(-0.5)],
             ..Trajectory::default()
         };
-        r = advance(&r, &stop, &limits, 0.005);
-        assert!((r.vel_ned_m_s[0] - (1.7 - 0.01)).abs() < 1e-12);
-        assert!((r.acc_ned_m_s2[0] + 2.0).abs() < 1e-9);
+        let dt = 0.005;
+        r = advance(&r, &stop, &limits, dt);
+        // The acceleration grows at the jerk limit; the vertical one is the limit at once.
+        assert!((r.acc_ned_m_s2[0] + VELOCITY_STEP_JERK_M_S3 * dt).abs() < 1e-12);
         assert!((r.acc_ned_m_s2[2] + 1.0).abs() < 1e-9);
         let mut steps = 1;
-        while r.vel_ned_m_s[0] > 0.0 {
-            r = advance(&r, &stop, &limits, 0.005);
+        while r.vel_ned_m_s[0] != 0.0 || r.acc_ned_m_s2[0] != 0.0 {
+            r = advance(&r, &stop, &limits, dt);
             steps += 1;
-            assert!(steps < 1000);
+            assert!(r.acc_ned_m_s2[0] >= -2.0 - 1e-12, "{:?}", r.acc_ned_m_s2);
+            assert!(r.vel_ned_m_s[0] > -0.02, "overshoot {:?}", r.vel_ned_m_s);
+            assert!(steps < 1000, "not settled: {r:?}");
         }
-        // 1.7 m/s at 2 m/s²: 0.85 s; then the setpoint as given, without feed-forward.
-        assert_eq!(steps, 170);
+        // 0.85 s at the limit and its jerk phases, then the 0.25 s exponential to 1 mm/s:
+        // settled, the setpoint flies as given, without feed-forward.
+        let t = f64::from(steps) * dt;
+        assert!((1.0..2.5).contains(&t), "{t} s");
         assert_eq!(r.vel_ned_m_s, [0.0, 0.0, -0.5]);
         assert_eq!(r.acc_ned_m_s2, [0.0; 3]);
     }

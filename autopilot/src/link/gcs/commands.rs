@@ -27,6 +27,13 @@ pub struct CommandKey {
     params: [u32; 7],
 }
 
+impl CommandKey {
+    /// Who sent it (system, component).
+    pub fn sender(&self) -> (u8, u8) {
+        self.sender
+    }
+}
+
 /// A command in one form for COMMAND_LONG and COMMAND_INT.
 #[derive(Debug, Clone, Copy)]
 pub struct Cmd {

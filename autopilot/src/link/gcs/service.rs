@@ -449,6 +449,10 @@ impl Service {
         let result = match replayed {
             Some(r) => r,
             None => {
+                // Only the sender's last accepted command is a retransmission: once another
+                // comes, an earlier one is new again (arm, disarm, arm within the window
+                // arms; it had been answered ACCEPTED from here and stayed disarmed).
+                self.recent.retain(|(k, _, _)| k.sender() != key.sender());
                 let r = self.execute(link, peer, cmd, stack, out);
                 // Requests for messages are answered every time; accepted actions only once.
                 // A refusal changed nothing, so a repeat is judged again (it may succeed
@@ -787,6 +791,33 @@ mod tests {
             ack_of(&out).map(|a| a.1),
             Some(MavResult::MAV_RESULT_DENIED)
         );
+    }
+
+    #[test]
+    fn a_command_repeated_after_another_one_is_carried_out_again() {
+        let mut st = stack();
+        let mut s = service(&st);
+        let mode = |sub: f32| {
+            long(
+                MavCmd::MAV_CMD_DO_SET_MODE,
+                [1.0, 4.0, sub, f32::NAN, f32::NAN, f32::NAN, f32::NAN],
+                0,
+            )
+        };
+        let accepted = Some(MavResult::MAV_RESULT_ACCEPTED);
+        // Takeoff (4/2), Hold (4/3), Takeoff again, all within the duplicate window.
+        for (t, sub, want) in [
+            (0.0, 2.0, Mode::Takeoff),
+            (200.0, 3.0, Mode::Hold),
+            (400.0, 2.0, Mode::Takeoff),
+        ] {
+            let out = send(&mut s, &mut st, &mode(sub), t);
+            assert_eq!(ack_of(&out).map(|a| a.1), accepted, "4/{sub} at {t} ms");
+            assert_eq!(st.mode(), want, "4/{sub} at {t} ms");
+        }
+        // A true retransmission (nothing else in between) is still answered, not redone.
+        let out = send(&mut s, &mut st, &mode(2.0), 600.0);
+        assert_eq!(ack_of(&out).map(|a| a.1), accepted);
     }
 
     #[test]
