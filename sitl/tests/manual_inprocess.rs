@@ -169,8 +169,16 @@ fn position_mode_holds_with_centred_sticks_flies_forward_at_most_the_manual_spee
             .map(|(_, _, v)| v[0].hypot(v[1]))
             .fold(0.0, f64::max);
         let after = worst_drift_m(&f, 20.0, 30.0);
+        // Where it first stopped after the release, and how far it moved from there.
+        let stop_t = f
+            .trace
+            .iter()
+            .find(|(t, _, v)| *t > 16.0 && v[0].hypot(v[1]) < 0.1)
+            .map_or(30.0, |(t, ..)| *t);
+        let back = worst_drift_m(&f, stop_t, 30.0);
         eprintln!(
-            "{law}: Position: centred drift {hold:.3} m over 10 s, full forward mean {mean_north:.2} m/s (peak {top:.2}), after release speed <= {stopped:.3} m/s, drift {after:.3} m"
+            "{law}: Position: centred drift {hold:.3} m over 10 s, full forward mean {mean_north:.2} m/s (peak {top:.2}), after release speed <= {stopped:.3} m/s, drift {after:.3} m; stopped {:.2} s after the release, then within {back:.3} m",
+            stop_t - 16.0
         );
         assert!(hold <= 0.3, "{law}: {hold} m");
         let limit = 2.0; // MPC_VEL_MANUAL's default

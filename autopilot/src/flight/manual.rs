@@ -116,7 +116,12 @@ pub struct ManualReference {
     pos_ned_m: Option<[f64; 3]>,
     vel_ned_m_s: [f64; 3],
     yaw_rad: Option<f64>,
+    /// Position mode, sticks centred: the point is held (locked once the vehicle stopped).
+    locked: bool,
 }
+
+/// Position mode: a released vehicle counts as stopped below this speed, m/s [E].
+const STOPPED_M_S: f64 = 0.1;
 
 /// Position mode: the moving point is kept within this of the vehicle horizontally, m [E].
 pub const POSITION_LEASH_M: f64 = 0.15;
@@ -145,6 +150,7 @@ impl ManualReference {
             pos_ned_m: Some(from.pos_ned_m),
             vel_ned_m_s: [0.0; 3],
             yaw_rad: Some(from.yaw_rad),
+            locked: true,
         }
     }
 
@@ -212,6 +218,18 @@ impl ManualReference {
                 // A lag while speeding up is not caught up afterwards (PX4 flies the sticks
                 // as a velocity, without a point to catch up).
                 leash_horizontal(pos, &state.pos_ned_m, POSITION_LEASH_M);
+                // Released: once the point has braked, it follows the vehicle until that has
+                // stopped too (below STOPPED_M_S), and is held there (PX4 locks the position
+                // where the vehicle stops, it does not pull back to where braking ended).
+                let braked = goal == [0.0, 0.0] && self.vel_ned_m_s[..2] == [0.0, 0.0];
+                if !braked {
+                    self.locked = false;
+                } else if !self.locked {
+                    pos[0] = state.pos_ned_m[0];
+                    pos[1] = state.pos_ned_m[1];
+                    let [vn, ve, _] = state.vel_ned_m_s;
+                    self.locked = vn.hypot(ve) < STOPPED_M_S;
+                }
                 pos[2] += vz * dt_s;
                 self.vel_ned_m_s[2] = vz;
                 r.pos_ned_m = *pos;
