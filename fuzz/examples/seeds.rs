@@ -13,9 +13,11 @@ use std::path::{Path, PathBuf};
 use mambo_fuzz::payload::{self, ItemFields};
 use mambo_fuzz::{FrameSpec, REPO, payload_of};
 use mavlink::dialects::common::{
-    COMMAND_LONG_DATA, HEARTBEAT_DATA, HIL_ACTUATOR_CONTROLS_DATA, HilActuatorControlsFlags,
-    MISSION_COUNT_DATA, MavAutopilot, MavCmd, MavFrame, MavMessage, MavMissionType, MavModeFlag,
-    MavState, MavType, PARAM_REQUEST_LIST_DATA, SYS_STATUS_DATA,
+    AttitudeTargetTypemask, COMMAND_LONG_DATA, HEARTBEAT_DATA, HIL_ACTUATOR_CONTROLS_DATA,
+    HilActuatorControlsFlags, MANUAL_CONTROL_DATA, MISSION_COUNT_DATA, MavAutopilot, MavCmd,
+    MavFrame, MavMessage, MavMissionType, MavModeFlag, MavState, MavType, PARAM_REQUEST_LIST_DATA,
+    PositionTargetTypemask, SET_ATTITUDE_TARGET_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    SYS_STATUS_DATA,
 };
 use mavlink::{MavHeader, MavlinkVersion, Message as _};
 use simulator::bridge::{frame_encoder, sensor_messages};
@@ -262,6 +264,58 @@ fn gcs_receive_seeds() -> Seeds {
     ))));
     flight.extend(tick(256));
     s.push(("arm-takeoff-land", flight));
+    // Offboard: a position setpoint stream, DO_SET_MODE 6, an attitude target; then manual
+    // control in Position mode (DO_SET_MODE 3), with a stick out of range between.
+    let setpoint = MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+        z: -2.0,
+        target_system: 1,
+        target_component: 1,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        type_mask: PositionTargetTypemask::from_bits_truncate(0b1101_1111_1000),
+        ..SET_POSITION_TARGET_LOCAL_NED_DATA::default()
+    });
+    let attitude = MavMessage::SET_ATTITUDE_TARGET(SET_ATTITUDE_TARGET_DATA {
+        q: [0.996, 0.087, 0.0, 0.0],
+        thrust: 0.48,
+        target_system: 1,
+        target_component: 1,
+        type_mask: AttitudeTargetTypemask::from_bits_truncate(7),
+        ..SET_ATTITUDE_TARGET_DATA::default()
+    });
+    let sticks = |x: i16, z: i16| {
+        MavMessage::MANUAL_CONTROL(MANUAL_CONTROL_DATA {
+            x,
+            z,
+            target: 1,
+            ..MANUAL_CONTROL_DATA::default()
+        })
+    };
+    let mut offboard = raw(&gcs_frame(&long(
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    )));
+    for _ in 0..4 {
+        offboard.extend(raw(&gcs_frame(&setpoint)));
+        offboard.extend(tick(64));
+    }
+    offboard.extend(raw(&gcs_frame(&long(
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    ))));
+    for _ in 0..4 {
+        offboard.extend(raw(&gcs_frame(&attitude)));
+        offboard.extend(tick(64));
+    }
+    for (x, z) in [(0, 500), (1000, 500), (2000, 500), (0, 900)] {
+        offboard.extend(raw(&gcs_frame(&sticks(x, z))));
+        offboard.extend(tick(64));
+    }
+    offboard.extend(raw(&gcs_frame(&long(
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [1.0, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    ))));
+    offboard.extend(tick(256));
+    s.push(("offboard-attitude-manual", offboard));
     // A three-item mission upload, then mission start.
     let mut mission = raw(&gcs_frame(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
         count: 3,

@@ -531,7 +531,8 @@ impl Loop {
             self.world.initial_output()
         };
         let mut buf = Vec::with_capacity(512);
-        self.encoder.encode_all_into(&sensor_messages(&out), &mut buf);
+        self.encoder
+            .encode_all_into(&sensor_messages(&out), &mut buf);
         let mut reader = MavlinkReader::new(&buf[..]);
         // Bounded: one step is at most five messages.
         for _ in 0..8 {
@@ -539,7 +540,8 @@ impl Loop {
                 break;
             };
             if let Assembled::Frame(frame) = self.assembler.push(&msg) {
-                let LockstepStep { output, answer, .. } = step_on_frame(&mut self.stack, None, &frame);
+                let LockstepStep { output, answer, .. } =
+                    step_on_frame(&mut self.stack, None, &frame);
                 if let MavMessage::HIL_ACTUATOR_CONTROLS(d) = &answer {
                     self.motor_cmd = actuator_commands(d);
                 }
