@@ -383,3 +383,75 @@ fn attitude_setpoints_go_to_the_attitude_laws_and_are_held_within_3_degrees() {
         );
     }
 }
+
+#[test]
+fn a_point_moved_along_a_line_with_its_velocity_is_followed_without_adaptation_runaway() {
+    // MAVSDK's set_position_velocity_ned as a client streams it: the point moved along the
+    // line at 1 m/s with the velocity beside it, at 10 Hz; two lines with a stop between.
+    let lift = lift_off(-5.0);
+    let line = |rel: f64| -> Option<LocalTarget> {
+        let leg = |t0: f64, n0: f64| {
+            let t = (rel - t0).clamp(0.0, 5.0);
+            let moving = rel - t0 < 5.0;
+            LocalTarget {
+                pos_m: [Some(n0 + t), Some(0.0), Some(-5.0)],
+                vel_m_s: [Some(if moving { 1.0 } else { 0.0 }), Some(0.0), Some(0.0)],
+                ..LocalTarget::default()
+            }
+        };
+        match rel {
+            r if r < 15.0 => None,
+            r if r < 26.0 => Some(leg(15.0, 0.0)),
+            _ => Some(leg(26.0, 5.0)),
+        }
+    };
+    let send = |rel: f64, st: &mut FlightStack| {
+        let target = line(rel).unwrap_or_else(|| {
+            lift.iter()
+                .rev()
+                .find(|g| g.from_s <= rel)
+                .map_or(LocalTarget::position([0.0; 3]), |g| g.target)
+        });
+        st.offboard_local(LocalFrame::LocalNed, &target).unwrap();
+    };
+    for law in [
+        ControllerKind::Apid,
+        ControllerKind::Sta,
+        ControllerKind::Tanh,
+    ] {
+        let s = session_with(law, send, 40.0, 40.0);
+        assert_eq!(s.switch, Some(Ok(())), "{law}: {:?}", s.texts);
+        let moving: Vec<_> = s
+            .trace
+            .iter()
+            .filter(|(t, _)| (16.0..20.0).contains(t) || (27.0..31.0).contains(t))
+            .collect();
+        // Along-track error against the point the client last sent (10 Hz).
+        let along = moving
+            .iter()
+            .map(|(t, p)| {
+                let t0 = if *t < 26.0 { 15.0 } else { 26.0 };
+                let n0 = if *t < 26.0 { 0.0 } else { 5.0 };
+                let sent = ((t - t0) / PERIOD_S).floor() * PERIOD_S;
+                (p[0] - (n0 + sent)).abs()
+            })
+            .fold(0.0, f64::max);
+        let worst_z = s
+            .trace
+            .iter()
+            .filter(|(t, _)| *t >= 15.0)
+            .map(|(_, p)| (p[2] + 5.0).abs())
+            .fold(0.0, f64::max);
+        eprintln!(
+            "{law}: position + velocity line: along-track error <= {along:.3} m, height within {worst_z:.3} m"
+        );
+        assert!(worst_z <= 0.2, "{law}: height {worst_z} m");
+        // Issue 15 sets no bar here; the SMC-STA's weak position gains lag the most.
+        assert!(along <= 0.8, "{law}: along-track {along} m");
+        assert!(
+            !s.texts.iter().any(|t| t.contains("gains at bound")),
+            "{law}: {:?}",
+            s.texts
+        );
+    }
+}

@@ -321,6 +321,26 @@ pub fn check(traj: &Trajectory, ctx: &Context<'_>) -> Result<(), Rejection> {
     Ok(())
 }
 
+/// A setpoint's position is carried forward with its velocity for at most this long, s
+/// (the stream is lost after `COM_OF_LOSS_T` anyway).
+pub const MAX_EXTRAPOLATION_S: f64 = 0.5;
+
+/// `traj` as it stands `age_s` after it arrived: on every axis with a position and a
+/// velocity, the position moved on by the velocity (for at most [`MAX_EXTRAPOLATION_S`]).
+/// A client that moves its point along a path at 20 Hz (MAVSDK's
+/// `set_position_velocity_ned`) otherwise gives the position loop a staircase whose steps
+/// the APID's adaptation learns from: its pitch gains ran away and the vehicle fell 1.4 m.
+pub fn extrapolate(traj: &Trajectory, age_s: f64) -> Trajectory {
+    let mut t = *traj;
+    let age = age_s.clamp(0.0, MAX_EXTRAPOLATION_S);
+    for i in 0..3 {
+        if let (Some(p), Some(v)) = (t.pos_ned_m[i], t.vel_ned_m_s[i]) {
+            t.pos_ned_m[i] = Some(p + v * age);
+        }
+    }
+    t
+}
+
 /// How fast a velocity setpoint's step is flown, m/s²: the reference's velocity moves to a
 /// new velocity at no more than these (PX4's position controller limits the acceleration a
 /// velocity step asks for to MPC_ACC_HOR and MPC_ACC_UP_MAX as well); horizontally also at
@@ -339,7 +359,7 @@ pub struct VelocityStepLimits {
 const VELOCITY_STEP_JERK_M_S3: f64 = 10.0;
 /// The acceleration a horizontal velocity step asks for per m/s still to go, 1/s [E] (the
 /// last part of a step is an exponential of 0.25 s).
-const VELOCITY_STEP_GAIN_1_S: f64 = 4.0;
+const VELOCITY_STEP_GAIN_1_S: f64 = 8.0;
 
 /// Per axis with a velocity and no position: the velocity of this step and its acceleration
 /// when the step from the reference's velocity is more than the limits allow (None: fly
@@ -839,6 +859,23 @@ mod tests {
         assert!((r.vel_ned_m_s[0] - 1.0).abs() < 1e-9);
         assert!((r.pos_ned_m[0] - 2.0).abs() < 1e-9, "{:?}", r.pos_ned_m);
         assert!((r.yaw_rad - (4.0 - 2.0 * std::f64::consts::PI)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_position_with_a_velocity_is_carried_forward_between_setpoints() {
+        let traj = Trajectory {
+            pos_ned_m: [Some(1.0), Some(0.0), Some(-5.0)],
+            vel_ned_m_s: [Some(1.0), None, Some(0.0)],
+            ..Trajectory::default()
+        };
+        let t = extrapolate(&traj, 0.04);
+        assert!((t.pos_ned_m[0].unwrap() - 1.04).abs() < 1e-12);
+        assert_eq!(t.pos_ned_m[1], Some(0.0));
+        assert_eq!(t.pos_ned_m[2], Some(-5.0));
+        assert_eq!(t.vel_ned_m_s, traj.vel_ned_m_s);
+        // Not beyond the cap, nor backwards.
+        assert_eq!(extrapolate(&traj, 9.0).pos_ned_m[0], Some(1.5));
+        assert_eq!(extrapolate(&traj, -1.0), traj);
     }
 
     #[test]

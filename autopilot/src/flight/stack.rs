@@ -155,6 +155,10 @@ pub struct StackOutput {
     pub status: Status,
 }
 
+/// Eq. 12's roll and pitch references change at no more than this, rad/s [E]
+/// ([`Controller::set_tilt_rate_limit`]).
+const TILT_RATE_LIMIT_RAD_S: f64 = 2.0;
+
 /// An Offboard rejection is said again only after this long, s.
 const REJECTION_REPEAT_S: f64 = 10.0;
 
@@ -593,6 +597,8 @@ impl FlightStack {
                 &self.config.controller_config,
                 self.config.nominal,
             );
+            self.controller
+                .set_tilt_rate_limit(Some(TILT_RATE_LIMIT_RAD_S));
         }
         if blind != self.controller.is_level() {
             self.controller.set_level(blind);

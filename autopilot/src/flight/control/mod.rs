@@ -325,6 +325,11 @@ pub struct Controller {
     omega_d_prev: f64,
     /// Fly level (φd = θd = 0) with the x, y channels at rest: no horizontal estimate.
     level: bool,
+    /// Largest rate of Eq. 12's roll and pitch references, rad/s (None: no limit, the
+    /// paper's cascade).
+    tilt_rate_limit_rad_s: Option<f64>,
+    /// Eq. 12's roll and pitch references of the last step, rad (for the rate limit).
+    tilt_prev_rad: Option<[f64; 2]>,
 }
 
 impl Controller {
@@ -369,7 +374,17 @@ impl Controller {
             ],
             omega_d_prev: 0.0,
             level: false,
+            tilt_rate_limit_rad_s: None,
+            tilt_prev_rad: None,
         }
+    }
+
+    /// Limit the rate of Eq. 12's roll and pitch references to `rad_s` (None: no limit).
+    /// The flight stack sets it: a velocity stopped at once (a client's setpoint) asked Eq.
+    /// 12 for a 0.3 rad step that saturated the rotors, drove the APID pitch gains to their
+    /// bound and lost 1.7 m of height (PX4's attitude loop limits its rates, MC_PITCHRATE_MAX).
+    pub fn set_tilt_rate_limit(&mut self, rad_s: Option<f64>) {
+        self.tilt_rate_limit_rad_s = rad_s;
     }
 
     /// Fly level with the heading held and the altitude controlled, the x and y channels
@@ -506,6 +521,22 @@ impl Controller {
                 self.outer.max_tilt_rad,
             )
         };
+        let (phi_d, theta_d) = match (self.tilt_rate_limit_rad_s, self.tilt_prev_rad) {
+            (Some(rate), Some([p0, t0])) if reference.attitude.is_none() => {
+                // Only a reference that moves too fast is changed (bit for bit otherwise).
+                let max = rate * dt_s;
+                let limit = |a: f64, a0: f64| {
+                    if (a - a0).abs() > max {
+                        a0 + max.copysign(a - a0)
+                    } else {
+                        a
+                    }
+                };
+                (limit(phi_d, p0), limit(theta_d, t0))
+            }
+            _ => (phi_d, theta_d),
+        };
+        self.tilt_prev_rad = Some([phi_d, theta_d]);
         let fr = self.filters[0].update(phi_d, dt_s);
         let fp = self.filters[1].update(theta_d, dt_s);
 

@@ -377,6 +377,8 @@ pub struct Navigator {
     /// The latest valid Offboard setpoint (kept in any mode: the stream starts before the
     /// switch).
     offboard: Option<OffboardSetpoint>,
+    /// Time since that setpoint arrived, s.
+    offboard_age_s: f64,
     /// The attitude reference that Offboard body rates turn (roll, pitch, yaw, rad); None
     /// until rates are flown.
     offboard_att_rad: Option<[f64; 3]>,
@@ -409,6 +411,9 @@ const ATTITUDE_SLEW_RAD_S: f64 = 1.0;
 
 /// Horizontal speed of an Offboard position step, m/s [E].
 const OFFBOARD_SPEED_M_S: f64 = 2.0;
+/// Acceleration of an Offboard horizontal velocity step, m/s² (PX4's MPC_ACC_HOR default,
+/// 3; at the missions' 2 m/s² a 1 m/s step was still 0.3 m/s short 1 s after it).
+const OFFBOARD_VELOCITY_STEP_M_S2: f64 = 3.0;
 /// Vertical speed of an Offboard position step, m/s (the envelope's descent limit).
 const OFFBOARD_VERTICAL_SPEED_M_S: f64 = super::envelope::MAX_DESCENT_M_S;
 
@@ -438,6 +443,7 @@ impl Navigator {
             now_s: 0.0,
             events: Vec::new(),
             offboard: None,
+            offboard_age_s: 0.0,
             offboard_att_rad: None,
             attitude_slew_rad: None,
             sticks: Sticks::default(),
@@ -523,11 +529,13 @@ impl Navigator {
     /// The latest Offboard setpoint (checked by the flight stack), flown in Offboard.
     pub fn set_offboard_setpoint(&mut self, traj: Trajectory) {
         self.offboard = Some(OffboardSetpoint::Trajectory(traj));
+        self.offboard_age_s = 0.0;
     }
 
     /// The latest Offboard attitude setpoint (checked by the flight stack).
     pub fn set_offboard_attitude(&mut self, setpoint: AttitudeSetpoint) {
         self.offboard = Some(OffboardSetpoint::Attitude(setpoint));
+        self.offboard_age_s = 0.0;
     }
 
     /// Take the events since the last call.
@@ -1010,6 +1018,8 @@ impl Navigator {
             Stage::Offboard => match self.offboard {
                 Some(OffboardSetpoint::Trajectory(traj)) => {
                     self.offboard_att_rad = None;
+                    self.offboard_age_s += dt;
+                    let traj = offboard::extrapolate(&traj, self.offboard_age_s);
                     let r = self.offboard_reference(&cx.view.reference, &traj, state, dt);
                     cx.track(r);
                 }
@@ -1181,7 +1191,7 @@ impl Navigator {
         dt: f64,
     ) -> PositionReference {
         let limits = offboard::VelocityStepLimits {
-            horizontal_m_s2: self.config.accel_m_s2,
+            horizontal_m_s2: OFFBOARD_VELOCITY_STEP_M_S2,
             vertical_m_s2: self.config.vertical_accel_m_s2,
         };
         let mut r = offboard::advance(from, traj, &limits, dt);
