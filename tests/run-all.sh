@@ -27,6 +27,7 @@ fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check \
   -r gcs-scripts/requirements.txt -r gcs-scripts/requirements-bench.txt -e gcs-scripts
 # Each test starts its own `sitl up` (instances 40+, --speed max; flights at --speed 5) and
-# stops it with SIGINT; the whole Python suite takes about 3 min (both MAVSDK APIs, the
-# RotorPy peer and the 3-vehicle flight included).
+# stops it with SIGINT; the whole Python suite takes about 9 min on 2 cores (both MAVSDK
+# APIs, their Offboard and manual-control flows, the RotorPy peer and the 3-vehicle flight
+# included).
 SITL_BIN="$PWD/target/release/sitl" .venv/bin/python -m pytest gcs-scripts/tests -q -p no:cacheprovider

@@ -10,6 +10,7 @@ Install it into the project's virtual environment with `pip install -e gcs-scrip
 - `mavsdk_link`: MAVSDK 4.1's native binding (`from mavsdk import Mavsdk, Configuration`);
 - `classic_link`: the classic asyncio MAVSDK-Python API (`System()`, pip `mavsdk-grpc`);
 - `paper_report`: run `sitl paper --json` and compare with the paper's Table 2;
+- `offboard_flows`: the five Offboard flows' plans, bars and figures (truth or estimate);
 - `truth`: the simulator's truth log (`sitl up --sim-log FILE`) and the manual-control
   flight's figures on it.
 """
