@@ -158,34 +158,4 @@ def test_a_stopped_setpoint_stream_holds_after_com_of_loss_t(vehicle):
     v.wait_disarmed(40.0)
 
 
-# --- MAVSDK's offboard example flow, MAVSDK 4.1 and the classic asyncio API ------------------
-
-@pytest.mark.parametrize("api", ["v4", "classic"])
-def test_mavsdk_offboard_flies_a_position_square_and_a_velocity_leg(api, make_sitl):
-    """offboard.fly / offboard_classic.fly: arm, set_position_ned, offboard start at once (as
-    MAVSDK's examples), 5 m up, a 5 m square, 1 m/s east, offboard stop, land. At --speed 2
-    the scripts' 10 s holds are 20 s of vehicle time; MAVSDK streams at 20 Hz of wall time."""
-    import asyncio
-
-    import offboard
-    import offboard_classic
-    from mambo_gcs import classic_link, mavsdk_link
-
-    mavsdk_link.quiet_mavsdk_logs()
-    s = make_sitl("2")
-    lines: list[str] = []
-    if api == "v4":
-        with mavsdk_link.connect(s.api_url, 15) as system:
-            out = offboard.fly(system, timeout=60, log=lines.append)
-    else:
-        async def run():
-            async with classic_link.connect(s.api_url, 15) as drone:
-                return await offboard_classic.fly(drone, timeout=60, log=lines.append)
-        out = asyncio.run(run())
-    for (sp, err) in out["corners"]:
-        print(f"{api}: setpoint {sp}: error {err:.3f} m at the end of the hold")
-    print(f"{api}: velocity leg: {out['velocity_leg']}")
-    assert all(err <= 0.2 for _, err in out["corners"]), (out, lines)
-    vn, ve = out["velocity_leg"]
-    assert abs(vn) <= 0.3 and abs(ve - 1.0) <= 0.3, out
-    assert out["landed"] is True
+# MAVSDK's offboard flows, in both APIs, are test_offboard_flows.py's (on truth).
