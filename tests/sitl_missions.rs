@@ -5,7 +5,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use autopilot::flight::stack::StackConfig;
-use e2e::{config_dir, options, out_dir};
+use e2e::{config_dir, fly_json, options, out_dir};
 use sitl::fly_mission::fly_mission;
 use sitl::missions::{Mission as Scenario, SQUARE_ACCEPTANCE_M};
 
@@ -55,21 +55,7 @@ fn the_square_uploaded_over_mavlink_reaches_every_corner_and_ends_landed() {
 
 #[test]
 fn sitl_fly_orbit_json_prints_the_report_object() {
-    let sitl = sitl::launcher::binary("sitl").unwrap();
-    let dir = out_dir("orbit-json");
-    let out = std::process::Command::new(sitl)
-        .args(["--config-dir", &config_dir().display().to_string()])
-        .args(["fly", "orbit", "--json", "--seed", "3", "--out"])
-        .arg(&dir)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    let v = fly_json("orbit", 3, "orbit-json");
     assert_eq!(v["scenario"], "orbit");
     assert_eq!(v["mission_finished"], true);
     assert_eq!(v["landed"], true);

@@ -5,25 +5,11 @@
 //! at 5 m; docs/mavlink.md "Offboard").
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use e2e::{config_dir, out_dir};
+use e2e::fly_json;
 
 #[test]
 fn sitl_fly_offboard_json_reports_every_segment_within_its_bar_and_ends_landed() {
-    let sitl = sitl::launcher::binary("sitl").unwrap();
-    let dir = out_dir("offboard-json");
-    let out = std::process::Command::new(sitl)
-        .args(["--config-dir", &config_dir().display().to_string()])
-        .args(["fly", "offboard", "--json", "--seed", "2", "--out"])
-        .arg(&dir)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    let v = fly_json("offboard", 2, "offboard-json");
     assert_eq!(v["scenario"], "offboard");
     assert_eq!(v["refused_without_stream"], true, "{v}");
     assert_eq!(v["landed"], true, "{v}");

@@ -165,3 +165,31 @@ impl LossyProxy {
             .unwrap_or((0, 0))
     }
 }
+
+/// Run `sitl fly <flight> --json --seed <seed> --out <out_dir(dir)>` with the shipped
+/// configuration and return the one JSON object it prints (panics, with its output, if it
+/// fails or prints anything else).
+pub fn fly_json(flight: &str, seed: u64, dir: &str) -> serde_json::Value {
+    let sitl = sitl::launcher::binary("sitl").unwrap_or_else(|e| panic!("{e}"));
+    let out = std::process::Command::new(sitl)
+        .args(["--config-dir", &config_dir().display().to_string()])
+        .args([
+            "fly",
+            flight,
+            "--json",
+            "--seed",
+            &seed.to_string(),
+            "--out",
+        ])
+        .arg(out_dir(dir))
+        .output()
+        .unwrap_or_else(|e| panic!("sitl fly {flight}: {e}"));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_str(stdout.trim())
+        .unwrap_or_else(|e| panic!("sitl fly {flight} --json: {e}: {stdout}"))
+}
