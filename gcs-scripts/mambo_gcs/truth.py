@@ -14,16 +14,14 @@ manual_control_classic.py return (vehicle time, µs) into the figures their test
 from __future__ import annotations
 
 import bisect
-import csv
 import math
+
+from mambo_gcs.offboard_flows import TruthLog
 
 
 class Truth:
     """The truth log: time (s), north, east (m), height above home (m, = -d), and the
     velocity north, east, up (m/s)."""
-
-    COLUMNS = ("time_us", "pos_n_m", "pos_e_m", "pos_d_m", "vel_n_m_s", "vel_e_m_s",
-               "vel_d_m_s")
 
     def __init__(self, path: str | None):
         self.path = path
@@ -36,20 +34,13 @@ class Truth:
         self.vu: list[float] = []
         if path is None:
             return
-        with open(path, newline="", encoding="ascii") as fh:
-            rows = csv.reader(fh)
-            header = next(rows)
-            it, i_n, i_e, i_d, i_vn, i_ve, i_vd = (header.index(c) for c in self.COLUMNS)
-            for r in rows:
-                if len(r) < len(header):  # a last line cut short
-                    break
-                self.t.append(int(r[it]) * 1e-6)
-                self.n.append(float(r[i_n]))
-                self.e.append(float(r[i_e]))
-                self.h.append(-float(r[i_d]))
-                self.vn.append(float(r[i_vn]))
-                self.ve.append(float(r[i_ve]))
-                self.vu.append(-float(r[i_vd]))
+        # The log's reader is offboard_flows' (complete rows only, a last line cut short
+        # is left out); here heights and upward velocities.
+        log = TruthLog(path)
+        log.update()
+        self.t, self.n, self.e, self.vn, self.ve = log.t, log.n, log.e, log.vn, log.ve
+        self.h = [-d for d in log.d]
+        self.vu = [-vd for vd in log.vd]
         if not self.t:
             raise ValueError(f"empty truth log {path}")
 

@@ -20,8 +20,6 @@ every loop that sends is bounded in count; holds are counted in the vehicle's ow
 
 from __future__ import annotations
 
-import bisect
-import csv
 import math
 import os
 import time
@@ -32,6 +30,7 @@ from conftest import Sitl
 from mambo_gcs import mavsdk_link
 from mambo_gcs.geo import HOME_ALT_AMSL_M, global_to_ned, ned_to_global
 from mambo_gcs.pymavlink_link import mavlink, recv_from_target
+from mambo_gcs.truth import Truth
 
 SPEED = "5"
 NAN = float("nan")
@@ -42,29 +41,7 @@ ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 TEMPORARILY_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
 
 
-# --- the simulator's truth ------------------------------------------------------------------
-
-class Truth:
-    """The simulator's truth log: time (s), north, east (m) and height above home (m, = -d)."""
-
-    def __init__(self, path: str):
-        self.t, self.n, self.e, self.h = [], [], [], []
-        with open(path, newline="", encoding="ascii") as fh:
-            rows = csv.reader(fh)
-            header = next(rows)
-            it, i_n, i_e, i_d = (header.index(c) for c in
-                                 ("time_us", "pos_n_m", "pos_e_m", "pos_d_m"))
-            for r in rows:
-                self.t.append(int(r[it]) * 1e-6)
-                self.n.append(float(r[i_n]))
-                self.e.append(float(r[i_e]))
-                self.h.append(-float(r[i_d]))
-        assert self.t, f"empty truth log {path}"
-
-    def indices(self, t0: float, t1: float) -> range:
-        """Rows with t0 <= t <= t1 (the log is in time order)."""
-        return range(bisect.bisect_left(self.t, t0), bisect.bisect_right(self.t, t1))
-
+# --- the simulator's truth (mambo_gcs.truth.Truth) -------------------------------------------
 
 @pytest.fixture
 def truth_sitl(tmp_path):
