@@ -14,6 +14,7 @@
 use std::net::{IpAddr, SocketAddr};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -278,6 +279,10 @@ fn run(args: &RunArgs) -> Result<()> {
     };
     tracing::info!(controller = %config.controller, %sim, "autopilot starting");
     let stack = Arc::new(Mutex::new(FlightStack::new(config)));
+    // Set inside the signal handler itself, before tokio's signal task runs: a Ctrl-C in a
+    // terminal interrupts both processes, and the simulator may close the link before that
+    // task has cancelled the loop. The loop's end is then a shutdown, not a lost simulator.
+    let interrupted = interrupt_flag();
     // The GCS link runs on this one runtime thread; the lockstep loop has a thread of its own.
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -299,7 +304,14 @@ fn run(args: &RunArgs) -> Result<()> {
             lockstep::run(lockstep, stack, script, lockstep_token)
         })
         .await
-        .unwrap_or_else(|e| Err(anyhow::anyhow!("lockstep loop panicked: {e}")));
+        .unwrap_or_else(|e| Err(anyhow::anyhow!("lockstep loop panicked: {e}")))
+        .map(|mut r| {
+            let lost = matches!(r.end, LinkEnd::SimulatorClosed | LinkEnd::SimulatorStalled);
+            if lost && interrupted.load(Ordering::SeqCst) {
+                r.end = LinkEnd::Shutdown;
+            }
+            r
+        });
         // A lost simulator: tell the ground stations before going (the GCS task sends the
         // STATUSTEXT and an EMERGENCY heartbeat on its next ticks).
         let lost = match &result {
@@ -349,6 +361,18 @@ fn run(args: &RunArgs) -> Result<()> {
             .into())
         }
     }
+}
+
+/// A flag raised by SIGINT or SIGTERM (never raised where signals cannot be hooked).
+fn interrupt_flag() -> Arc<AtomicBool> {
+    let flag = Arc::new(AtomicBool::new(false));
+    #[cfg(unix)]
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        if let Err(e) = signal_hook::flag::register(sig, flag.clone()) {
+            tracing::warn!("cannot hook signal {sig}: {e}");
+        }
+    }
+    flag
 }
 
 async fn wait_for_signal() {
