@@ -17,11 +17,13 @@
 //!   UDP link; they speak to `flight` only through typed values.
 //! - [`mission`]: the MAVLink mission protocol (upload/download/clear of mission, fence and
 //!   rally plans, item validation, QGC WPL files); pure, driven with wall-clock ms.
+//! - [`refusal`]: the operator's STATUSTEXT for every refusal, built in one place.
 
 pub mod flight;
 pub mod link;
 pub mod mission;
 pub mod params;
+pub mod refusal;
 
 pub use flight::control::{Controller, ControllerConfig, ControllerKind};
 pub use flight::nominal::NominalModel;

@@ -12,6 +12,8 @@
 //! simulated to 30 m, but its horizontal error grows with the height (0.3 m in 30 s at
 //! 10 m, `docs/estimation.md`), and the baro alone holds it above the sonar's 4 m.
 
+use crate::refusal;
+
 /// Highest height above home, m.
 pub const MAX_HEIGHT_M: f64 = 10.0;
 /// Highest horizontal speed, m/s.
@@ -47,28 +49,22 @@ impl Envelope {
     ) -> Option<String> {
         if let Some(h) = height_m.filter(|h| h.is_finite()) {
             if h > self.max_height_m {
-                return Some(format!(
-                    "{what} refused: {h:.1} m above the {:.1} m limit",
-                    self.max_height_m
-                ));
+                let why = format_args!("{h:.1} m above the {:.1} m limit", self.max_height_m);
+                return Some(refusal::text(what, why));
             }
             if h < 0.0 {
-                return Some(format!("{what} refused: {:.1} m below home", -h));
+                return Some(refusal::text(what, format_args!("{:.1} m below home", -h)));
             }
         }
         if let Some(v) = speed_m_s.filter(|v| v.is_finite()) {
             if v > self.max_speed_m_s {
-                return Some(format!(
-                    "{what} refused: {v:.1} m/s, limit {:.1} m/s",
-                    self.max_speed_m_s
-                ));
+                return Some(refusal::over_limit(what, v, self.max_speed_m_s, "m/s"));
             }
             if let Some(r) = orbit_radius_m.filter(|r| r.is_finite() && *r > 0.0) {
                 let a = v * v / r;
                 if a > MAX_ORBIT_ACCEL_M_S2 {
-                    return Some(format!(
-                        "{what} refused: v^2/r {a:.1}, limit {MAX_ORBIT_ACCEL_M_S2:.1} m/s^2"
-                    ));
+                    let why = format_args!("v^2/r {a:.1}, limit {MAX_ORBIT_ACCEL_M_S2:.1} m/s^2");
+                    return Some(refusal::text(what, why));
                 }
             }
         }
