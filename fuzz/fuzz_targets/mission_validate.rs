@@ -43,6 +43,7 @@ fn limits() -> Limits {
         // refuses more, so the oracle below still holds).
         fence_max_horizontal_m: 50.0,
         fence_max_vertical_m: 0.0,
+        max_first_waypoint_m: 900.0,
     }
 }
 
@@ -99,7 +100,11 @@ fn check_accepted(item: &Item, kind: PlanKind, l: &Limits) {
     match kind {
         PlanKind::Mission => {
             assert!(
-                matches!(cmd, 16 | 18 | 20 | 21 | 22 | 93 | 178),
+                matches!(
+                    cmd,
+                    16 | 17 | 18 | 19 | 20 | 21 | 22 | 82 | 93 | 112 | 115 | 177 | 178 | 189
+                        | 195 | 197 | 201
+                ) || autopilot::mission::validate::is_payload_command(item.command),
                 "command not flown: {}",
                 ctx()
             );
@@ -182,10 +187,12 @@ fn check_nav(item: &Item, home_ned_m: [f64; 3]) {
             pos_ned_m,
             hold_s,
             acceptance_m,
+            yaw_rad,
         } => {
             finite(&pos_ned_m)
-                && hold_s.is_finite()
+                && !hold_s.is_nan()
                 && hold_s >= 0.0
+                && yaw_rad.is_none_or(f64::is_finite)
                 && acceptance_m.is_none_or(|a| a.is_finite() && a > 0.0)
         }
         NavItem::LoiterTurns {
@@ -198,6 +205,13 @@ fn check_nav(item: &Item, home_ned_m: [f64; 3]) {
         NavItem::ReturnToLaunch => true,
         NavItem::Delay { seconds } => seconds.is_finite() && seconds >= 0.0,
         NavItem::ChangeSpeed { speed_m_s } => speed_m_s.is_none_or(|s| s.is_finite() && s > 0.0),
+        NavItem::Yaw {
+            heading_rad,
+            rate_rad_s,
+            ..
+        } => heading_rad.is_finite() && rate_rad_s.is_none_or(|r| r.is_finite() && r > 0.0),
+        NavItem::Roi { point_ned_m } => point_ned_m.is_none_or(|p| p[0].is_finite() && p[1].is_finite()),
+        NavItem::Jump { .. } | NavItem::LandStart | NavItem::NoDevice { .. } => true,
     };
     assert!(ok, "accepted item {item:?} became {nav:?}");
 }

@@ -141,6 +141,9 @@ pub struct Observation {
     pub home_distance_m: f64,
     /// Height above home, m.
     pub home_height_m: f64,
+    /// Where the position breaks the fence plan's zones; None when inside them (or there
+    /// are none).
+    pub zone_breach: Option<crate::flight::geofence::Breach>,
     /// Simulated time of the last ground-station heartbeat, s (None: none seen yet).
     pub gcs_heartbeat_s: Option<f64>,
     /// An APID channel stopped adapting this step (its name).
@@ -373,6 +376,7 @@ impl Monitor {
         // Geofence: distance from home and height above it, in flight.
         let over_h = c.fence_max_horizontal_m > 0.0 && o.home_distance_m > c.fence_max_horizontal_m;
         let over_v = c.fence_max_vertical_m > 0.0 && o.home_height_m > c.fence_max_vertical_m;
+        let over_zone = o.zone_breach.is_some();
         if c.fence_action != FenceAction::None {
             let action = match c.fence_action {
                 FenceAction::None | FenceAction::Warn => Action::Warn,
@@ -383,8 +387,8 @@ impl Monitor {
             };
             let (d, h) = (o.home_distance_m, o.home_height_m);
             // Fires in flight; once fired it holds until the vehicle is back inside.
-            let breached =
-                (over_h || over_v) && (o.airborne || self.active.contains(Kind::Geofence));
+            let breached = (over_h || over_v || over_zone)
+                && (o.airborne || self.active.contains(Kind::Geofence));
             self.edge(
                 &mut out,
                 Kind::Geofence,
@@ -392,8 +396,10 @@ impl Monitor {
                 || {
                     let what = if over_h {
                         format!("{d:.1} m from home")
-                    } else {
+                    } else if over_v {
                         format!("{h:.1} m high")
+                    } else {
+                        o.zone_breach.map(|b| b.to_string()).unwrap_or_default()
                     };
                     (
                         Some(action),
@@ -528,6 +534,7 @@ mod tests {
             battery_remaining: 0.9,
             home_distance_m: 0.0,
             home_height_m: 1.0,
+            zone_breach: None,
             gcs_heartbeat_s: Some(now_s),
             adaptation_stopped: None,
             offboard_silence_s: None,

@@ -8,6 +8,7 @@ pub mod control;
 pub mod envelope;
 pub mod estimation;
 pub mod failsafe;
+pub mod geofence;
 pub mod guidance;
 pub mod injection;
 pub mod manual;

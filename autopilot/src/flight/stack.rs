@@ -20,6 +20,7 @@ use super::control::{Controller, ControllerConfig, ControllerKind};
 use super::envelope::Envelope;
 use super::estimation::{Estimate, Estimator, EstimatorConfig};
 use super::failsafe::{self, Action, FailsafeConfig, Monitor, Observation};
+use super::geofence::Geofence;
 use super::guidance::{GuidanceConfig, HomeConfig};
 use super::injection::{Injection, Mode as FailureMode, Sensor};
 use super::manual::Sticks;
@@ -188,6 +189,8 @@ pub struct FlightStack {
     offboard_said: Vec<(String, f64)>,
     /// The manual-control stream's proof of life.
     manual_life: ProofOfLife,
+    /// The fence plan's zones (checked with the simple fence).
+    geofence: Geofence,
 }
 
 fn battery_model(config: &StackConfig) -> BatteryModel {
@@ -223,6 +226,7 @@ impl FlightStack {
             offboard_life: ProofOfLife::default(),
             offboard_said: Vec::new(),
             manual_life: ProofOfLife::default(),
+            geofence: Geofence::default(),
             config,
         }
         .with_thrust_model()
@@ -483,7 +487,35 @@ impl FlightStack {
                 let h = home[2] - z;
                 h.is_nan() || h <= f.fence_max_vertical_m
             });
-        horizontal_ok && vertical_ok
+        // The zones: the point, and for an orbit its circle.
+        let zones_ok = if radius_m > 0.0 {
+            (0..32).all(|k| {
+                let a = f64::from(k) * std::f64::consts::TAU / 32.0;
+                let p = [
+                    north_east_m[0] + radius_m * a.cos(),
+                    north_east_m[1] + radius_m * a.sin(),
+                ];
+                self.geofence.breach(p).is_none()
+            })
+        } else {
+            self.geofence.breach(north_east_m).is_none()
+        };
+        horizontal_ok && vertical_ok && zones_ok
+    }
+
+    /// Replace the fence plan's zones (an upload or a clear of the fence plan).
+    pub fn set_geofence(&mut self, fence: Geofence) {
+        self.geofence = fence;
+    }
+
+    /// The fence plan's zones.
+    pub fn geofence(&self) -> &Geofence {
+        &self.geofence
+    }
+
+    /// Replace the rally points (NED, m) Return may go to.
+    pub fn set_rally_points(&mut self, points: Vec<[f64; 3]>) {
+        self.navigator.set_rally_points(points);
     }
 
     /// Replace the mission (local items).
@@ -650,6 +682,7 @@ impl FlightStack {
             battery_remaining: self.battery.state().remaining,
             home_distance_m: (pos[0] - home[0]).hypot(pos[1] - home[1]),
             home_height_m: home[2] - pos[2],
+            zone_breach: self.geofence.breach([pos[0], pos[1]]),
             gcs_heartbeat_s: self.gcs_heartbeat_s,
             adaptation_stopped: self.controller.take_adaptation_stopped(),
             offboard_silence_s: (self.navigator.mode() == Mode::Offboard && phase.is_armed())

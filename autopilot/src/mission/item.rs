@@ -26,6 +26,15 @@ impl PlanKind {
     /// All three kinds, in `mission_type` order.
     pub const ALL: [PlanKind; 3] = [PlanKind::Mission, PlanKind::Fence, PlanKind::Rally];
 
+    /// "Mission", "Fence", "Rally": the plan's name in the operator's messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlanKind::Mission => "Mission",
+            PlanKind::Fence => "Fence",
+            PlanKind::Rally => "Rally",
+        }
+    }
+
     /// Index 0, 1, 2 (= the MAVLink `mission_type` value), e.g. into `ServerConfig::capacity`.
     pub fn index(self) -> usize {
         match self {

@@ -4,9 +4,11 @@
 //!
 //! - [`item`]: the stored [`Item`] / [`Plan`] and exact MISSION_ITEM(_INT) conversions.
 //! - [`validate`](mod@validate): which commands, frames and parameter values are accepted.
+//! - [`fence`]: fence plans → geofence zones, rally plans → rally points.
 //! - [`server`]: upload / download / clear / set-current for mission, fence and rally.
 //! - [`wpl`]: QGC WPL 110 files (MAVProxy `wp save` / `wp load`).
 
+pub mod fence;
 pub mod item;
 pub mod server;
 pub mod validate;
@@ -19,5 +21,5 @@ pub use item::{Item, NotASinglePlan, Plan, PlanKind, mav_cmd_from_id, mav_frame_
 pub use server::{
     Event, MissionServer, Peer, Reply, ServerConfig, UnparsedItem, decode_unparsed_item,
 };
-pub use validate::{Limits, outside_fence, validate};
+pub use validate::{Limits, PlanContext, Refused, validate, validate_in_plan};
 pub use wpl::{WplError, format_wpl, parse_wpl};

@@ -15,8 +15,11 @@ use mavlink::dialects::common::{
     MavMessage, MavMissionResult, MavMissionType, MavSeverity, STATUSTEXT_DATA,
 };
 
+use super::fence::geofence;
 use super::item::{Item, Plan, PlanKind, mav_cmd_from_id, mav_frame_from_id};
-use super::validate::{Limits, limit_text, outside_fence, validate};
+use super::validate::{Limits, PlanContext, Refused, validate, validate_in_plan};
+use crate::flight::geofence::Geofence;
+use crate::refusal;
 
 /// Server settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -266,28 +269,32 @@ impl MissionServer {
         let Some(up) = self.upload.as_mut().filter(|u| u.peer == from) else {
             return vec![self.ack(from, Res::MAV_MISSION_INVALID_SEQUENCE, mission_type, 0)];
         };
-        let kind = up.kind;
+        let (kind, count) = (up.kind, up.count);
         if item.mission_type as usize != kind.index() {
             self.upload = None;
-            return vec![self.ack(from, Res::MAV_MISSION_ERROR, kind.into(), 0)];
+            let why = format_args!("mission_type {}", item.mission_type);
+            return self.refuse_item(from, kind, item.seq, Res::MAV_MISSION_ERROR, why);
         }
-        if item.seq >= up.count {
+        if item.seq >= count {
             self.upload = None;
-            return vec![self.ack(from, Res::MAV_MISSION_INVALID_SEQUENCE, kind.into(), 0)];
+            let why = format_args!("beyond the count {count}");
+            return self.refuse_item(from, kind, item.seq, Res::MAV_MISSION_INVALID_SEQUENCE, why);
         }
         if item.seq != up.expected() {
             up.last_request_ms = now_ms;
             return vec![Self::request(up)];
         }
-        let code = if mav_cmd_from_id(item.command).is_none() {
-            Res::MAV_MISSION_UNSUPPORTED
-        } else if mav_frame_from_id(item.frame).is_none() {
-            Res::MAV_MISSION_UNSUPPORTED_FRAME
-        } else {
-            Res::MAV_MISSION_ERROR
-        };
         self.upload = None;
-        vec![self.ack(from, code, kind.into(), 0)]
+        let seq = item.seq;
+        if mav_cmd_from_id(item.command).is_none() {
+            let why = format_args!("command {} unsupported", item.command);
+            self.refuse_item(from, kind, seq, Res::MAV_MISSION_UNSUPPORTED, why)
+        } else if mav_frame_from_id(item.frame).is_none() {
+            let why = format_args!("frame {} unsupported", item.frame);
+            self.refuse_item(from, kind, seq, Res::MAV_MISSION_UNSUPPORTED_FRAME, why)
+        } else {
+            self.refuse_item(from, kind, seq, Res::MAV_MISSION_ERROR, "malformed")
+        }
     }
 
     /// Re-send the pending request after `retry_ms` without the expected item; after
@@ -301,9 +308,11 @@ impl MissionServer {
             return Vec::new();
         }
         if up.resends >= self.config.retries {
-            let (peer, kind) = (up.peer, up.kind);
+            let (peer, kind, seq) = (up.peer, up.kind, up.expected());
             self.upload = None;
-            return vec![self.ack(peer, Res::MAV_MISSION_OPERATION_CANCELLED, kind.into(), 0)];
+            let tries = self.config.retries.saturating_add(1);
+            let why = format_args!("no item {seq} after {tries} requests");
+            return self.refuse(peer, kind, Res::MAV_MISSION_OPERATION_CANCELLED, why);
         }
         up.resends += 1;
         up.last_request_ms = now_ms;
@@ -376,11 +385,16 @@ impl MissionServer {
 
     fn on_count(&mut self, from: Peer, d: &MISSION_COUNT_DATA, now_ms: u64) -> Vec<Reply> {
         let Ok(kind) = PlanKind::try_from(d.mission_type) else {
-            return vec![self.ack(from, Res::MAV_MISSION_ERROR, d.mission_type, 0)];
+            let text = refusal::text("Upload", "mission_type ALL names no plan");
+            return vec![
+                warning(from, &text),
+                self.ack(from, Res::MAV_MISSION_ERROR, d.mission_type, 0),
+            ];
         };
         if let Some(up) = self.upload.as_mut() {
             if up.peer != from {
-                return vec![self.ack(from, Res::MAV_MISSION_DENIED, d.mission_type, 0)];
+                let why = "another client is uploading";
+                return self.refuse(from, kind, Res::MAV_MISSION_DENIED, why);
             }
             if up.kind == kind && up.count == d.count && up.items.is_empty() {
                 // The client resent COUNT (it missed our request): request again.
@@ -394,8 +408,10 @@ impl MissionServer {
             let id = self.clear(kind);
             return vec![self.ack(from, Res::MAV_MISSION_ACCEPTED, d.mission_type, id)];
         }
-        if usize::from(d.count) > self.config.capacity[kind.index()] {
-            return vec![self.ack(from, Res::MAV_MISSION_NO_SPACE, d.mission_type, 0)];
+        let capacity = self.config.capacity[kind.index()];
+        if usize::from(d.count) > capacity {
+            let why = format_args!("{} items, capacity {capacity}", d.count);
+            return self.refuse(from, kind, Res::MAV_MISSION_NO_SPACE, why);
         }
         if self.finished.is_some_and(|f| f.peer == from) {
             self.finished = None;
@@ -434,33 +450,52 @@ impl MissionServer {
             return vec![self.ack(from, Res::MAV_MISSION_INVALID_SEQUENCE, mission_type, 0)];
         };
         up.legacy |= legacy;
-        let kind = up.kind;
+        let (kind, count) = (up.kind, up.count);
         if mission_type != kind.into() {
             self.upload = None;
-            return vec![self.ack(from, Res::MAV_MISSION_ERROR, kind.into(), 0)];
+            let why = format_args!("mission_type {}", mission_type as u8);
+            return self.refuse_item(from, kind, item.seq, Res::MAV_MISSION_ERROR, why);
         }
-        if item.seq >= up.count {
+        if item.seq >= count {
             self.upload = None;
-            return vec![self.ack(from, Res::MAV_MISSION_INVALID_SEQUENCE, kind.into(), 0)];
+            let why = format_args!("beyond the count {count}");
+            return self.refuse_item(from, kind, item.seq, Res::MAV_MISSION_INVALID_SEQUENCE, why);
         }
         if item.seq != up.expected() {
             // Duplicate or out of order: dropped, the expected seq requested again.
             up.last_request_ms = now_ms;
             return vec![Self::request(up)];
         }
-        if let Err(code) = validate(&item, kind, &limits) {
-            self.upload = None;
-            let ack = self.ack(from, code, kind.into(), 0);
-            return match limit_text(&item, &limits, code) {
-                Some(text) => vec![warning(from, &text), ack],
-                None => vec![ack],
-            };
-        }
-        if kind == PlanKind::Mission {
-            if let Some((code, text)) = outside_fence(&item, &limits) {
-                self.upload = None;
-                return vec![warning(from, &text), self.ack(from, code, kind.into(), 0)];
+        let fence = if kind == PlanKind::Mission {
+            // A stored fence plan was checked whole when it was uploaded.
+            geofence(
+                &self.plans[PlanKind::Fence.index()].items,
+                &limits.home_frame(),
+            )
+            .unwrap_or_default()
+        } else {
+            Geofence::default()
+        };
+        let Some(up) = self.upload.as_mut() else {
+            return Vec::new();
+        };
+        let checked = validate(&item, kind, &limits).and_then(|()| match kind {
+            PlanKind::Mission => {
+                let cx = PlanContext {
+                    earlier: &up.items,
+                    count: up.count,
+                    fence: &fence,
+                };
+                validate_in_plan(&item, &cx, &limits)
             }
+            _ => Ok(()),
+        });
+        if let Err(r) = checked {
+            self.upload = None;
+            return vec![
+                warning(from, &r.text),
+                self.ack(from, r.code, kind.into(), 0),
+            ];
         }
         up.items.push(item);
         up.resends = 0;
@@ -472,6 +507,14 @@ impl MissionServer {
         let Some(done) = self.upload.take() else {
             return Vec::new();
         };
+        if kind == PlanKind::Fence
+            && let Err(r) = geofence(&done.items, &limits.home_frame())
+        {
+            return vec![
+                warning(from, &r.text),
+                self.ack(from, r.code, kind.into(), 0),
+            ];
+        }
         let id = self.next_id();
         self.finished = Some(Finished {
             peer: from,
@@ -489,7 +532,11 @@ impl MissionServer {
 
     fn on_request_list(&mut self, from: Peer, mission_type: MavMissionType) -> Vec<Reply> {
         let Ok(kind) = PlanKind::try_from(mission_type) else {
-            return vec![self.ack(from, Res::MAV_MISSION_ERROR, mission_type, 0)];
+            let text = refusal::text("Download", "mission_type ALL names no plan");
+            return vec![
+                warning(from, &text),
+                self.ack(from, Res::MAV_MISSION_ERROR, mission_type, 0),
+            ];
         };
         let plan = self.plan(kind);
         vec![Reply {
@@ -513,10 +560,16 @@ impl MissionServer {
         legacy: bool,
     ) -> Vec<Reply> {
         let Ok(kind) = PlanKind::try_from(mission_type) else {
-            return vec![self.ack(from, Res::MAV_MISSION_ERROR, mission_type, 0)];
+            let text = refusal::text("Download", "mission_type ALL names no plan");
+            return vec![
+                warning(from, &text),
+                self.ack(from, Res::MAV_MISSION_ERROR, mission_type, 0),
+            ];
         };
         let Some(item) = self.plan(kind).items.get(usize::from(seq)) else {
-            return vec![self.ack(from, Res::MAV_MISSION_INVALID_SEQUENCE, mission_type, 0)];
+            let n = self.plan(kind).items.len();
+            let why = format_args!("no item {seq}, the plan has {n}");
+            return self.refuse(from, kind, Res::MAV_MISSION_INVALID_SEQUENCE, why);
         };
         let target = (from.system_id, from.component_id);
         let msg = if legacy {
@@ -542,7 +595,11 @@ impl MissionServer {
             .map(|u| u.peer);
         match running {
             Some(peer) if peer != from => {
-                return vec![self.ack(from, Res::MAV_MISSION_DENIED, mission_type, 0)];
+                let text = refusal::text("Clear", "another client is uploading");
+                return vec![
+                    warning(from, &text),
+                    self.ack(from, Res::MAV_MISSION_DENIED, mission_type, 0),
+                ];
             }
             Some(_) => self.upload = None,
             None => {}
@@ -557,7 +614,40 @@ impl MissionServer {
             self.events.push(Event::SetCurrent(seq));
             return Vec::new();
         }
-        vec![warning(from, &format!("mission: no item {seq}"))]
+        let n = self.plan(PlanKind::Mission).items.len();
+        let text = refusal::text(
+            "Set current",
+            format_args!("no item {seq}, mission has {n}"),
+        );
+        vec![warning(from, &text)]
+    }
+}
+
+impl MissionServer {
+    /// Refuse `to`'s operation on a `kind` plan with `code`: the STATUSTEXT saying `why`
+    /// (built by [`refusal`]), then the MISSION_ACK.
+    fn refuse(
+        &self,
+        to: Peer,
+        kind: PlanKind,
+        code: Res,
+        why: impl std::fmt::Display,
+    ) -> Vec<Reply> {
+        let text = refusal::text(kind.name(), why);
+        vec![warning(to, &text), self.ack(to, code, kind.into(), 0)]
+    }
+
+    /// Refuse item `seq` of `to`'s upload ([`Refused::new`]'s text), then the MISSION_ACK.
+    fn refuse_item(
+        &self,
+        to: Peer,
+        kind: PlanKind,
+        seq: u16,
+        code: Res,
+        why: impl std::fmt::Display,
+    ) -> Vec<Reply> {
+        let r = Refused::new(kind, seq, code, why);
+        vec![warning(to, &r.text), self.ack(to, code, kind.into(), 0)]
     }
 }
 

@@ -33,6 +33,7 @@ const LIMITS: Limits = Limits {
     home_lon_deg: 8.545594,
     fence_max_horizontal_m: 0.0,
     fence_max_vertical_m: 0.0,
+    max_first_waypoint_m: 900.0,
 };
 
 fn server() -> MissionServer {
@@ -86,8 +87,13 @@ fn ack_with_text(replies: &[Reply]) -> ((R, T, u32), String) {
     (ack(&replies[1..]), text)
 }
 
-/// The only reply's MISSION_ACK fields (result, mission_type, opaque_id).
+/// The MISSION_ACK fields (result, mission_type, opaque_id) of the only reply, or of the
+/// reply after a refusal's STATUSTEXT (whose text `ack_with_text` checks).
 fn ack(replies: &[Reply]) -> (R, T, u32) {
+    let replies = match replies {
+        [t, rest @ ..] if matches!(t.msg, MavMessage::STATUSTEXT(_)) => rest,
+        all => all,
+    };
     assert_eq!(replies.len(), 1, "{replies:?}");
     match &replies[0].msg {
         MavMessage::MISSION_ACK(a) => (a.mavtype, a.mission_type, a.opaque_id),
@@ -191,9 +197,9 @@ fn an_unknown_command_id_is_answered_unsupported() {
 #[test]
 fn a_known_but_unsupported_command_is_answered_unsupported() {
     let servo = MISSION_ITEM_INT_DATA {
-        command: MavCmd::MAV_CMD_DO_SET_SERVO,
+        command: MavCmd::MAV_CMD_DO_PARACHUTE,
         frame: MavFrame::MAV_FRAME_MISSION,
-        ..with_params([1.0, 1500.0, 0.0, 0.0])
+        ..with_params([1.0, 0.0, 0.0, 0.0])
     };
     assert_eq!(rejected(servo), R::MAV_MISSION_UNSUPPORTED);
 }
@@ -260,11 +266,15 @@ fn a_negative_acceptance_radius_or_precision_landing_is_invalid_param2() {
 }
 
 #[test]
-fn a_non_zero_reserved_pass_radius_is_invalid_param3() {
-    assert_eq!(
-        rejected(with_params([0.0, 1.0, 5.0, 0.0])),
-        R::MAV_MISSION_INVALID_PARAM3
-    );
+fn a_non_zero_reserved_pass_radius_is_stored_and_ignored_as_px4_does() {
+    let mut s = server();
+    let item = MISSION_ITEM_INT_DATA {
+        seq: 0,
+        ..with_params([0.0, 1.0, 5.0, 0.0])
+    };
+    let r = upload(&mut s, GCS, &[int_msg(item)], T::MAV_MISSION_TYPE_MISSION);
+    assert_eq!(ack(&r).0, R::MAV_MISSION_ACCEPTED);
+    assert_eq!(s.plan(PlanKind::Mission).items[0].param[2], 5.0);
 }
 
 #[test]
@@ -286,15 +296,6 @@ fn a_latitude_beyond_90_degrees_is_invalid_param5_x() {
         ..wp(1)
     };
     assert_eq!(rejected(bad), R::MAV_MISSION_INVALID_PARAM5_X);
-    let rtl_with_x = MISSION_ITEM_INT_DATA {
-        command: MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
-        frame: MavFrame::MAV_FRAME_MISSION,
-        x: 7,
-        y: 0,
-        z: 0.0,
-        ..with_params([0.0; 4])
-    };
-    assert_eq!(rejected(rtl_with_x), R::MAV_MISSION_INVALID_PARAM5_X);
 }
 
 #[test]
@@ -328,17 +329,20 @@ fn a_nan_altitude_or_a_takeoff_above_the_limit_is_invalid_param7() {
     );
     let ((code, _, _), text) = ack_with_text(&r);
     assert_eq!(code, R::MAV_MISSION_INVALID_PARAM7);
-    assert_eq!(text, "item 1: 31.0 m above the 30.0 m limit");
+    assert_eq!(text, "Item 1 refused: 31.0 m, ceiling 30.0 m");
     assert_plan_unchanged(&s, &before);
-    let delay_with_z = MISSION_ITEM_INT_DATA {
+    let delay_with_infinite_z = MISSION_ITEM_INT_DATA {
         command: MavCmd::MAV_CMD_NAV_DELAY,
         frame: MavFrame::MAV_FRAME_MISSION,
         x: 0,
         y: 0,
-        z: 3.0,
+        z: f32::INFINITY,
         ..with_params([1.0, -1.0, -1.0, -1.0])
     };
-    assert_eq!(rejected(delay_with_z), R::MAV_MISSION_INVALID_PARAM7);
+    assert_eq!(
+        rejected(delay_with_infinite_z),
+        R::MAV_MISSION_INVALID_PARAM7
+    );
 }
 
 #[test]
@@ -384,7 +388,7 @@ fn a_second_uploader_is_denied_while_the_first_one_finishes() {
     let r = s.handle(OTHER, &count(5, T::MAV_MISSION_TYPE_MISSION), 2);
     assert_eq!(ack(&r).0, R::MAV_MISSION_DENIED);
     assert_eq!(r[0].link, OTHER.link);
-    match &r[0].msg {
+    match &r[r.len() - 1].msg {
         MavMessage::MISSION_ACK(a) => assert_eq!((a.target_system, a.target_component), (245, 190)),
         m => panic!("{m:?}"),
     }
@@ -556,7 +560,7 @@ fn an_interrupted_upload_is_re_requested_5_times_at_250_ms_then_cancelled() {
         if r.is_empty() {
             continue;
         }
-        match &r[0].msg {
+        match &r[r.len() - 1].msg {
             MavMessage::MISSION_REQUEST_INT(q) => {
                 assert_eq!(q.seq, 5);
                 resent_at.push(t);
@@ -694,8 +698,7 @@ fn a_burst_of_requests_is_answered_one_item_each() {
         .map(|&q| s.handle(GCS, &req_int(q, T::MAV_MISSION_TYPE_MISSION), 0))
         .collect();
     for (q, r) in burst.iter().zip(answers.iter()) {
-        assert_eq!(r.len(), 1);
-        match &r[0].msg {
+        match &r[r.len() - 1].msg {
             MavMessage::MISSION_ITEM_INT(it) => assert_eq!(it.seq, *q),
             MavMessage::MISSION_ACK(a) => {
                 assert_eq!(*q, 7);
@@ -859,7 +862,10 @@ fn set_current_in_range_raises_an_event_and_out_of_range_warns() {
         panic!("{r:?}")
     };
     assert_eq!(t.severity, MavSeverity::MAV_SEVERITY_WARNING);
-    assert_eq!(t.text.to_str().unwrap(), "mission: no item 3");
+    assert_eq!(
+        t.text.to_str().unwrap(),
+        "Set current refused: no item 3, mission has 3"
+    );
 }
 
 #[test]
@@ -944,5 +950,208 @@ fn set_limits_applies_to_later_items() {
     );
     let ((code, _, _), text) = ack_with_text(&r);
     assert_eq!(code, R::MAV_MISSION_INVALID_PARAM7);
-    assert_eq!(text, "item 0: 20.0 m above the 10.0 m limit");
+    assert_eq!(text, "Item 0 refused: 20.0 m, ceiling 10.0 m");
+}
+
+/// Every refusal of the protocol itself (not of an item's fields): its code and its text.
+#[test]
+fn every_protocol_refusal_answers_its_code_and_a_statustext_saying_why() {
+    let texts = |r: &[Reply]| -> (R, String) {
+        let ((code, _, _), text) = ack_with_text(r);
+        (code, text)
+    };
+    // MISSION_COUNT for mission_type ALL.
+    let mut s = server();
+    let r = s.handle(GCS, &count(2, T::MAV_MISSION_TYPE_ALL), 0);
+    assert_eq!(
+        texts(&r),
+        (
+            R::MAV_MISSION_ERROR,
+            "Upload refused: mission_type ALL names no plan".into()
+        )
+    );
+    // Beyond the capacity.
+    let r = s.handle(GCS, &count(2000, T::MAV_MISSION_TYPE_MISSION), 0);
+    assert_eq!(
+        texts(&r),
+        (
+            R::MAV_MISSION_NO_SPACE,
+            "Mission refused: 2000 items, capacity 1000".into()
+        )
+    );
+    // A second uploader.
+    s.handle(GCS, &count(2, T::MAV_MISSION_TYPE_MISSION), 0);
+    let r = s.handle(OTHER, &count(2, T::MAV_MISSION_TYPE_MISSION), 1);
+    assert_eq!(
+        texts(&r),
+        (
+            R::MAV_MISSION_DENIED,
+            "Mission refused: another client is uploading".into()
+        )
+    );
+    let r = s.handle(OTHER, &clear_all(T::MAV_MISSION_TYPE_MISSION), 1);
+    assert_eq!(
+        texts(&r),
+        (
+            R::MAV_MISSION_DENIED,
+            "Clear refused: another client is uploading".into()
+        )
+    );
+    // An item of another plan, and one beyond the count.
+    let fence_item = MISSION_ITEM_INT_DATA {
+        mission_type: T::MAV_MISSION_TYPE_FENCE,
+        ..wp(0)
+    };
+    let r = s.handle(GCS, &int_msg(fence_item), 2);
+    assert_eq!(
+        texts(&r),
+        (
+            R::MAV_MISSION_ERROR,
+            "Item 0 refused: mission_type 1".into()
+        )
+    );
+    s.handle(GCS, &count(2, T::MAV_MISSION_TYPE_MISSION), 3);
+    let r = s.handle(GCS, &int_msg(wp(5)), 4);
+    assert_eq!(
+        texts(&r),
+        (
+            R::MAV_MISSION_INVALID_SEQUENCE,
+            "Item 5 refused: beyond the count 2".into()
+        )
+    );
+    // Items the dialect cannot parse.
+    for (command, frame, code, text) in [
+        (
+            60000u16,
+            3u8,
+            R::MAV_MISSION_UNSUPPORTED,
+            "Item 0 refused: command 60000 unsupported",
+        ),
+        (
+            16,
+            200,
+            R::MAV_MISSION_UNSUPPORTED_FRAME,
+            "Item 0 refused: frame 200 unsupported",
+        ),
+    ] {
+        s.handle(GCS, &count(1, T::MAV_MISSION_TYPE_MISSION), 5);
+        let raw = UnparsedItem {
+            seq: 0,
+            command,
+            frame,
+            mission_type: 0,
+            target_system: 0,
+            target_component: 0,
+        };
+        let r = s.handle_unparsed_item(GCS, raw, 6);
+        assert_eq!(texts(&r), (code, text.into()));
+    }
+    // An upload given up.
+    s.handle(GCS, &count(3, T::MAV_MISSION_TYPE_MISSION), 0);
+    let r = (1..=10)
+        .map(|k| s.poll(k * 250))
+        .find(|r| r.len() == 2)
+        .expect("cancelled");
+    assert_eq!(
+        texts(&r),
+        (
+            R::MAV_MISSION_OPERATION_CANCELLED,
+            "Mission refused: no item 0 after 6 requests".into()
+        )
+    );
+    // Downloads.
+    let r = s.handle(GCS, &req_int(4, T::MAV_MISSION_TYPE_MISSION), 0);
+    assert_eq!(
+        texts(&r),
+        (
+            R::MAV_MISSION_INVALID_SEQUENCE,
+            "Mission refused: no item 4, the plan has 0".into()
+        )
+    );
+    let r = s.handle(GCS, &req_int(0, T::MAV_MISSION_TYPE_ALL), 0);
+    assert_eq!(
+        texts(&r),
+        (
+            R::MAV_MISSION_ERROR,
+            "Download refused: mission_type ALL names no plan".into()
+        )
+    );
+}
+
+/// A fence plan is checked whole: a polygon cut short is refused naming where it breaks,
+/// and a mission leg across a stored exclusion polygon is refused at upload.
+#[test]
+fn a_broken_polygon_and_a_leg_through_an_exclusion_zone_are_refused_at_upload() {
+    let mut s = server();
+    let vertex = |seq: u16, n: f32, x: i32, y: i32, cmd| MISSION_ITEM_INT_DATA {
+        seq,
+        command: cmd,
+        frame: MavFrame::MAV_FRAME_GLOBAL,
+        mission_type: T::MAV_MISSION_TYPE_FENCE,
+        x,
+        y,
+        z: 0.0,
+        ..with_params([n, 0.0, 0.0, 0.0])
+    };
+    let excl = MavCmd::MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION;
+    // About 1 m north of home, a 0.6 m square across the home meridian.
+    let (lat0, lon0) = (473_977_420, 85_455_940);
+    let cut = [
+        vertex(0, 4.0, lat0 + 60, lon0 - 40, excl),
+        vertex(1, 4.0, lat0 + 60, lon0 + 40, excl),
+    ];
+    let r = upload(&mut s, GCS, &cut.map(int_msg), T::MAV_MISSION_TYPE_FENCE);
+    let ((code, _, _), text) = ack_with_text(&r);
+    assert_eq!(
+        (code, text.as_str()),
+        (
+            R::MAV_MISSION_INVALID_PARAM1,
+            "Fence item 1 refused: polygon of 4 has 2 vertices"
+        )
+    );
+    let square = [
+        vertex(0, 4.0, lat0 + 60, lon0 - 40, excl),
+        vertex(1, 4.0, lat0 + 60, lon0 + 40, excl),
+        vertex(2, 4.0, lat0 + 120, lon0 + 40, excl),
+        vertex(3, 4.0, lat0 + 120, lon0 - 40, excl),
+    ];
+    let r = upload(&mut s, GCS, &square.map(int_msg), T::MAV_MISSION_TYPE_FENCE);
+    assert_eq!(ack(&r).0, R::MAV_MISSION_ACCEPTED);
+    let point = |seq: u16, x: i32| MISSION_ITEM_INT_DATA {
+        seq,
+        x,
+        y: lon0,
+        z: 2.0,
+        ..wp(seq)
+    };
+    let crossing = [point(0, lat0), point(1, lat0 + 200)];
+    let r = upload(
+        &mut s,
+        GCS,
+        &crossing.map(int_msg),
+        T::MAV_MISSION_TYPE_MISSION,
+    );
+    let ((code, _, _), text) = ack_with_text(&r);
+    assert_eq!(
+        (code, text.as_str()),
+        (
+            R::MAV_MISSION_INVALID_PARAM5_X,
+            "Item 1 refused: leg hits exclusion zone 1"
+        )
+    );
+    assert!(s.plan(PlanKind::Mission).items.is_empty());
+    let beside = [
+        point(0, lat0),
+        MISSION_ITEM_INT_DATA {
+            y: lon0 + 200,
+            ..point(1, lat0 + 200)
+        },
+    ];
+    let r = upload(
+        &mut s,
+        GCS,
+        &beside.map(int_msg),
+        T::MAV_MISSION_TYPE_MISSION,
+    );
+    assert_eq!(ack(&r).0, R::MAV_MISSION_ACCEPTED);
 }

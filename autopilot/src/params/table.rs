@@ -677,7 +677,7 @@ fn manual_params() -> [ParamDef; 6] {
     ]
 }
 
-fn general() -> [ParamDef; 12] {
+fn general() -> [ParamDef; 15] {
     [
         ParamDef {
             name: "CTRL_LAW",
@@ -704,6 +704,37 @@ fn general() -> [ParamDef; 12] {
             }),
             get: |c| c.commander.takeoff_altitude_m,
             set: |c, x| c.commander.takeoff_altitude_m = x,
+        },
+        ParamDef {
+            name: "MIS_DIST_1WP",
+            kind: ParamType::Real32,
+            unit: "m",
+            description: "largest distance of the first waypoint from home (0 = off)",
+            while_armed: true,
+            range: Range::closed(0.0, 10_000.0),
+            get: |c| c.guidance.max_first_waypoint_m,
+            set: |c, x| c.guidance.max_first_waypoint_m = x,
+        },
+        ParamDef {
+            name: "RTL_TYPE",
+            kind: ParamType::Int32,
+            unit: "",
+            description: "return destination",
+            while_armed: true,
+            range: Range::closed(0.0, 3.0)
+                .codes("0 home, 1 closest landing or rally, 2 mission landing, 3 closest of all"),
+            get: |c| f64::from(c.guidance.rtl_type),
+            set: |c, x| c.guidance.rtl_type = x as u8,
+        },
+        ParamDef {
+            name: "MPC_YAWRAUTO_MAX",
+            kind: ParamType::Real32,
+            unit: "deg/s",
+            description: "yaw rate of the headings missions set",
+            while_armed: true,
+            range: Range::closed(1.0, 180.0),
+            get: |c| c.guidance.auto_yaw_rate_rad_s.to_degrees(),
+            set: |c, x| c.guidance.auto_yaw_rate_rad_s = x.to_radians(),
         },
         ParamDef {
             name: "RTL_RETURN_ALT",

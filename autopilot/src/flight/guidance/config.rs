@@ -61,6 +61,16 @@ pub struct GuidanceConfig {
     pub manual_deadzone: f64,
     /// Stick expo, 0..1 (PX4 MPC_XY_MAN_EXPO, MPC_Z_MAN_EXPO, MPC_YAW_EXPO: 0.6).
     pub manual_expo: f64,
+    /// Largest distance of a mission's first waypoint from home, m (PX4 MIS_DIST_1WP and its
+    /// default, 900; 0 = no check).
+    pub max_first_waypoint_m: f64,
+    /// Where Return goes (PX4 RTL_TYPE, default 0): 0 home; 1 the closest mission landing
+    /// (DO_LAND_START) or rally point, else home; 2 the mission landing if there is one,
+    /// else home; 3 the closest of home, the mission landing and the rally points.
+    pub rtl_type: u8,
+    /// Yaw rate of the headings a mission sets (waypoint yaw, CONDITION_YAW without a rate,
+    /// ROI), rad/s (PX4 MPC_YAWRAUTO_MAX, 45°/s).
+    pub auto_yaw_rate_rad_s: f64,
 }
 
 impl Default for GuidanceConfig {
@@ -89,6 +99,9 @@ impl Default for GuidanceConfig {
             manual_accel_m_s2: 1.0,
             manual_deadzone: 0.1,
             manual_expo: 0.6,
+            max_first_waypoint_m: crate::mission::validate::DEFAULT_MAX_FIRST_WAYPOINT_M,
+            rtl_type: 0,
+            auto_yaw_rate_rad_s: 45f64.to_radians(),
         }
     }
 }
@@ -167,6 +180,19 @@ impl GuidanceConfig {
         v.positive("guidance.manual_accel_m_s2", self.manual_accel_m_s2)?;
         v.within("guidance.manual_deadzone", self.manual_deadzone, 0.0, 0.9)?;
         v.within("guidance.manual_expo", self.manual_expo, 0.0, 1.0)?;
+        v.within(
+            "guidance.max_first_waypoint_m",
+            self.max_first_waypoint_m,
+            0.0,
+            10_000.0,
+        )?;
+        v.within("guidance.rtl_type", f64::from(self.rtl_type), 0.0, 3.0)?;
+        v.within(
+            "guidance.auto_yaw_rate_rad_s",
+            self.auto_yaw_rate_rad_s,
+            0.01,
+            std::f64::consts::PI,
+        )?;
         if self.cruise_speed_m_s > self.max_speed_m_s {
             return Err(v.fail(
                 "guidance.cruise_speed_m_s",

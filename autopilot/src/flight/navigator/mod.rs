@@ -91,14 +91,17 @@ pub enum NavItem {
         /// Height above home, m.
         altitude_m: f64,
     },
-    /// Fly to a point, then wait (NAV_WAYPOINT).
+    /// Fly to a point, then wait (NAV_WAYPOINT, NAV_SPLINE_WAYPOINT flown straight,
+    /// NAV_LOITER_TIME, NAV_LOITER_UNLIM with an infinite wait).
     Waypoint {
         /// Target, NED, m.
         pos_ned_m: [f64; 3],
-        /// Time to wait there, s.
+        /// Time to wait there, s (infinite: until the mission is changed).
         hold_s: f64,
         /// Reached within this horizontal distance, m (None = the configured default).
         acceptance_m: Option<f64>,
+        /// The heading to turn to on the leg, rad (None = keep the heading).
+        yaw_rad: Option<f64>,
     },
     /// Orbit a centre for a number of turns (NAV_LOITER_TURNS).
     LoiterTurns {
@@ -128,7 +131,90 @@ pub enum NavItem {
         /// New horizontal speed, m/s; None = unchanged.
         speed_m_s: Option<f64>,
     },
+    /// Jump to item `target_seq`, `repeat` times; then go on past (DO_JUMP).
+    Jump {
+        /// The item to jump to (its MAVLink seq).
+        target_seq: u16,
+        /// How many times to jump.
+        repeat: u16,
+    },
+    /// Turn where the vehicle is, then go on (CONDITION_YAW).
+    Yaw {
+        /// The heading (absolute) or the angle to turn (relative), rad.
+        heading_rad: f64,
+        /// The turn rate, rad/s (None = MPC_YAWRAUTO_MAX).
+        rate_rad_s: Option<f64>,
+        /// −1 counter-clockwise, 1 clockwise, 0 the shorter way.
+        direction: i8,
+        /// `heading_rad` is an angle to turn by.
+        relative: bool,
+    },
+    /// Face a point from now on, or stop facing one (DO_SET_ROI_LOCATION, DO_SET_ROI_NONE).
+    Roi {
+        /// The point, NED, m (None: no ROI, the heading is kept).
+        point_ned_m: Option<[f64; 3]>,
+    },
+    /// Where the mission's landing begins (DO_LAND_START): Return may fly from here.
+    LandStart,
+    /// A camera, gimbal or payload item for a device the Mambo does not have: flown past
+    /// with a message where PX4 would act.
+    NoDevice {
+        /// "camera", "gimbal", "gripper" …
+        device: &'static str,
+    },
 }
+
+impl NavItem {
+    /// Items that complete as they start (nothing to fly).
+    pub fn is_immediate(&self) -> bool {
+        matches!(
+            self,
+            NavItem::ChangeSpeed { .. }
+                | NavItem::Jump { .. }
+                | NavItem::Roi { .. }
+                | NavItem::LandStart
+                | NavItem::NoDevice { .. }
+        )
+    }
+}
+
+/// A heading the navigator steers the reference to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum YawGoal {
+    /// Turn to `rad` at `rate_rad_s` (−1 counter-clockwise, 1 clockwise, 0 the shorter way).
+    Heading {
+        rad: f64,
+        rate_rad_s: f64,
+        direction: i8,
+    },
+    /// Face this point, NED, m.
+    Roi([f64; 3]),
+}
+
+impl YawGoal {
+    fn heading(rad: f64, config: &GuidanceConfig) -> Self {
+        YawGoal::Heading {
+            rad: wrap_pi(rad),
+            rate_rad_s: config.auto_yaw_rate_rad_s,
+            direction: 0,
+        }
+    }
+}
+
+/// An angle in (−π, π].
+fn wrap_pi(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    let w = a - t * (a / t).round();
+    if w <= -std::f64::consts::PI { w + t } else { w }
+}
+
+/// A heading within this of its goal is reached, rad (and the item of a CONDITION_YAW is
+/// done when the vehicle's heading is within [`TURN_REACHED_RAD`]).
+const YAW_GOAL_REACHED_RAD: f64 = 1e-3;
+/// A CONDITION_YAW is complete when the vehicle's heading is this close to it, rad (3°).
+const TURN_REACHED_RAD: f64 = 0.052;
+/// An ROI closer than this horizontally gives no heading: the heading is kept, m.
+const ROI_MIN_DISTANCE_M: f64 = 0.3;
 
 /// A mission item with its MAVLink sequence number.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -313,6 +399,8 @@ enum Stage {
     },
     /// Holding at `point` until `until_s`.
     Wait { point: [f64; 3], until_s: f64 },
+    /// Holding at `point` while the heading turns to `heading_rad` (CONDITION_YAW).
+    Turn { point: [f64; 3], heading_rad: f64 },
     /// Orbiting.
     Orbit {
         center: [f64; 3],
@@ -389,6 +477,16 @@ pub struct Navigator {
     sticks: Sticks,
     /// Full collective thrust, N, and the hovering fraction of it.
     thrust: (f64, f64),
+    /// How many times each mission item (by index) has jumped (DO_JUMP).
+    jumps_done: Vec<u16>,
+    /// The heading being steered to (CONDITION_YAW, a waypoint's yaw, an ROI).
+    yaw_goal: Option<YawGoal>,
+    /// The rally points, NED, m.
+    rally_points: Vec<[f64; 3]>,
+    /// Where a return goes after its climb, north/east, m.
+    return_ne_m: [f64; 2],
+    /// The return flies the mission's landing from its DO_LAND_START.
+    landing_by_mission: bool,
 }
 
 /// An Offboard setpoint as the navigator keeps it.
@@ -448,7 +546,17 @@ impl Navigator {
             attitude_slew_rad: None,
             sticks: Sticks::default(),
             thrust: (1.0, 0.5),
+            jumps_done: Vec::new(),
+            yaw_goal: None,
+            rally_points: Vec::new(),
+            return_ne_m: [0.0; 2],
+            landing_by_mission: false,
         }
+    }
+
+    /// The rally points Return may go to (RTL_TYPE 1 and 3), NED, m.
+    pub fn set_rally_points(&mut self, points: Vec<[f64; 3]>) {
+        self.rally_points = points;
     }
 
     /// The thrust model of the airframe: full collective thrust, N, and the fraction of it
@@ -560,6 +668,8 @@ impl Navigator {
                 self.state = MissionState::Paused;
             }
             self.mode = mode;
+            self.yaw_goal = None;
+            self.landing_by_mission = false;
             self.emit(NavEvent::ModeChanged(mode));
         }
     }
@@ -571,6 +681,7 @@ impl Navigator {
         let was_flying_it = self.mode == Mode::Mission && self.state == MissionState::Active;
         self.mission = items;
         self.current = 0;
+        self.jumps_done = vec![0; self.mission.len()];
         self.state = if self.mission.is_empty() {
             MissionState::NoMission
         } else {
@@ -772,6 +883,10 @@ impl Navigator {
                     self.current = 0;
                     self.emit(NavEvent::CurrentChanged(self.current_seq()));
                 }
+                if self.current == 0 {
+                    // A mission flown from its start jumps its full counts again.
+                    self.jumps_done = vec![0; self.mission.len()];
+                }
                 self.set_mode(Mode::Mission);
                 self.state = MissionState::Active;
                 self.stage = Stage::Idle;
@@ -911,11 +1026,48 @@ impl Navigator {
     fn begin_return(&mut self, cx: &Cx) {
         let here = self.carrot.unwrap_or(cx.view.reference.pos_ned_m);
         let return_z = (self.home_ned_m[2] - self.config.rtl_return_alt_m).min(here[2]);
+        let (to, by_mission) = self.return_destination(here);
+        self.return_ne_m = to;
+        self.landing_by_mission = by_mission;
+        if by_mission {
+            self.text(Severity::Info, "return: flying the mission landing");
+        } else if to != [self.home_ned_m[0], self.home_ned_m[1]] {
+            self.text(Severity::Info, "return: to the closest rally point");
+        }
         self.carrot = Some(here);
         self.stage = Stage::Climb {
             target: [here[0], here[1], return_z],
             returning: true,
         };
+    }
+
+    /// Where a return from `here` goes (north/east, m), and whether it flies the mission's
+    /// landing, by RTL_TYPE (as PX4's `RTL_TYPE`, the landing reached directly): 0 home;
+    /// 1 the closest of the mission landing and the rally points, else home; 2 the mission
+    /// landing if there is one, else home; 3 the closest of home, the mission landing and
+    /// the rally points.
+    fn return_destination(&self, here: [f64; 3]) -> ([f64; 2], bool) {
+        let home = [self.home_ned_m[0], self.home_ned_m[1]];
+        let dist = |p: [f64; 2]| (p[0] - here[0]).hypot(p[1] - here[1]);
+        let landing = self.land_start_ne_m().map(|p| (p, true));
+        let rally = self
+            .rally_points
+            .iter()
+            .map(|p| ([p[0], p[1]], false))
+            .min_by(|a, b| dist(a.0).total_cmp(&dist(b.0)));
+        let closest = |options: &[Option<([f64; 2], bool)>]| {
+            options
+                .iter()
+                .flatten()
+                .copied()
+                .min_by(|a, b| dist(a.0).total_cmp(&dist(b.0)))
+        };
+        match self.config.rtl_type {
+            1 => closest(&[landing, rally]).unwrap_or((home, false)),
+            2 => landing.unwrap_or((home, false)),
+            3 => closest(&[Some((home, false)), landing, rally]).unwrap_or((home, false)),
+            _ => (home, false),
+        }
     }
 
     fn land_now(&mut self, cx: &mut Cx) {
@@ -934,7 +1086,58 @@ impl Navigator {
     fn step(&mut self, now_s: f64, state: &VehicleState, cx: &mut Cx) {
         let dt = (now_s - self.now_s).clamp(0.0, 0.1);
         self.guide(now_s, dt, state, cx);
+        self.steer_yaw(cx, state, dt);
         self.slew_attitude(cx, state, dt);
+    }
+
+    /// Turn this step's reference heading towards the yaw goal at its rate (from the
+    /// heading the commander holds); a reached heading goal is dropped (the commander then
+    /// holds it).
+    fn steer_yaw(&mut self, cx: &mut Cx, state: &VehicleState, dt: f64) {
+        let Some(goal) = self.yaw_goal else {
+            return;
+        };
+        let Some(mut r) = cx.out.track else {
+            return;
+        };
+        if r.attitude.is_some() {
+            return;
+        }
+        let prev = cx.view.reference.yaw_rad;
+        let (target, rate, direction) = match goal {
+            YawGoal::Heading {
+                rad,
+                rate_rad_s,
+                direction,
+            } => (rad, rate_rad_s, direction),
+            YawGoal::Roi(p) => {
+                let dn = p[0] - state.pos_ned_m[0];
+                let de = p[1] - state.pos_ned_m[1];
+                if dn.hypot(de) < ROI_MIN_DISTANCE_M {
+                    return;
+                }
+                (de.atan2(dn), self.config.auto_yaw_rate_rad_s, 0)
+            }
+        };
+        let mut err = wrap_pi(target - prev);
+        if err.abs() > 10.0 * YAW_GOAL_REACHED_RAD {
+            let t = std::f64::consts::TAU;
+            if direction > 0 && err < 0.0 {
+                err += t;
+            } else if direction < 0 && err > 0.0 {
+                err -= t;
+            }
+        }
+        let max = rate * dt;
+        let step = err.clamp(-max, max);
+        r.yaw_rad = wrap_pi(prev + step);
+        r.yaw_rate_rad_s = if dt > 0.0 { step / dt } else { 0.0 };
+        if matches!(goal, YawGoal::Heading { .. }) && (err - step).abs() <= YAW_GOAL_REACHED_RAD {
+            r.yaw_rad = target;
+            r.yaw_rate_rad_s = 0.0;
+            self.yaw_goal = None;
+        }
+        cx.track(r);
     }
 
     /// Slew a given roll and pitch of this step's reference at [`ATTITUDE_SLEW_RAD_S`] from
@@ -1062,15 +1265,21 @@ impl Navigator {
                 if (state.pos_ned_m[2] - target[2]).abs() < 0.05
                     && self.carrot.is_some_and(|c| c == target)
                 {
-                    if returning {
-                        let home = [self.home_ned_m[0], self.home_ned_m[1], target[2]];
-                        self.begin_leg(
-                            state,
-                            home,
-                            self.config.acceptance_radius_m,
-                            AfterLeg::Land,
-                        );
-                    } else {
+                    if returning && self.landing_by_mission {
+                        match self.land_start_index() {
+                            Some(i) => {
+                                self.current = i;
+                                self.state = MissionState::Active;
+                                self.emit(NavEvent::CurrentChanged(self.current_seq()));
+                                self.start_item(cx, state);
+                            }
+                            None => self.landing_by_mission = false,
+                        }
+                    }
+                    if returning && !self.landing_by_mission {
+                        let to = [self.return_ne_m[0], self.return_ne_m[1], target[2]];
+                        self.begin_leg(state, to, self.config.acceptance_radius_m, AfterLeg::Land);
+                    } else if !returning {
                         self.stage = Stage::HoldAt { point: target };
                         self.verify_item(StageEnd::Arrived, cx, state);
                     }
@@ -1111,6 +1320,15 @@ impl Navigator {
                         AfterLeg::Land => self.land_now(cx),
                         AfterLeg::Hold => self.stage = Stage::HoldAt { point: target },
                     }
+                }
+            }
+            Stage::Turn { point, heading_rad } => {
+                let r = self.step_carrot(point, dt);
+                self.track(cx, r);
+                let off = wrap_pi(state.euler_rad[2] - heading_rad).abs();
+                if self.yaw_goal.is_none() && off <= TURN_REACHED_RAD {
+                    self.stage = Stage::HoldAt { point };
+                    self.verify_item(StageEnd::Arrived, cx, state);
                 }
             }
             Stage::Wait { point, until_s } => {

@@ -78,25 +78,61 @@ fn here(item: &Item) -> bool {
     zero(item.x) && zero(item.y)
 }
 
+/// The device a payload item (`validate::is_payload_command`) is for.
+fn device(cmd: MavCmd) -> &'static str {
+    use MavCmd::*;
+    match cmd {
+        MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW
+        | MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE
+        | MAV_CMD_DO_MOUNT_CONFIGURE
+        | MAV_CMD_DO_MOUNT_CONTROL => "gimbal",
+        MAV_CMD_DO_GRIPPER => "gripper",
+        MAV_CMD_DO_WINCH => "winch",
+        MAV_CMD_DO_SET_SERVO | MAV_CMD_DO_REPEAT_SERVO => "servo",
+        MAV_CMD_DO_SET_RELAY | MAV_CMD_DO_REPEAT_RELAY => "relay",
+        _ => "camera",
+    }
+}
+
+/// A yaw parameter in degrees (NaN = none) as radians.
+fn yaw_of(deg: f64) -> Option<f64> {
+    deg.is_finite().then(|| deg.to_radians())
+}
+
 /// Convert one stored item; None for items the navigator has nothing to do with.
 pub fn nav_item(item: &Item, a: &Anchor) -> Option<MissionItem> {
+    use MavCmd::*;
     let p = item.param.map(f64::from);
+    let hold = |v: f64| if v.is_finite() { v.max(0.0) } else { 0.0 };
     let nav = match item.command {
-        MavCmd::MAV_CMD_NAV_TAKEOFF => NavItem::Takeoff {
+        MAV_CMD_NAV_TAKEOFF => NavItem::Takeoff {
             altitude_m: height_above_home(item, a),
         },
-        MavCmd::MAV_CMD_NAV_WAYPOINT => NavItem::Waypoint {
+        MAV_CMD_NAV_WAYPOINT => NavItem::Waypoint {
             pos_ned_m: position_ned(item, a),
-            hold_s: if p[0].is_finite() { p[0].max(0.0) } else { 0.0 },
+            hold_s: hold(p[0]),
             acceptance_m: (p[1].is_finite() && p[1] > 0.0).then_some(p[1]),
+            yaw_rad: yaw_of(p[3]),
         },
-        MavCmd::MAV_CMD_NAV_LOITER_TURNS => NavItem::LoiterTurns {
+        MAV_CMD_NAV_SPLINE_WAYPOINT | MAV_CMD_NAV_LOITER_TIME => NavItem::Waypoint {
+            pos_ned_m: position_ned(item, a),
+            hold_s: hold(p[0]),
+            acceptance_m: None,
+            yaw_rad: None,
+        },
+        MAV_CMD_NAV_LOITER_UNLIM => NavItem::Waypoint {
+            pos_ned_m: position_ned(item, a),
+            hold_s: f64::INFINITY,
+            acceptance_m: None,
+            yaw_rad: yaw_of(p[3]),
+        },
+        MAV_CMD_NAV_LOITER_TURNS => NavItem::LoiterTurns {
             center_ned_m: position_ned(item, a),
             radius_m: p[2].abs(),
             clockwise: p[2] >= 0.0,
             turns: p[0],
         },
-        MavCmd::MAV_CMD_NAV_LAND => NavItem::Land {
+        MAV_CMD_NAV_LAND => NavItem::Land {
             pos_ne_m: if here(item) {
                 None
             } else {
@@ -104,11 +140,11 @@ pub fn nav_item(item: &Item, a: &Anchor) -> Option<MissionItem> {
                 Some([n[0], n[1]])
             },
         },
-        MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => NavItem::ReturnToLaunch,
-        MavCmd::MAV_CMD_NAV_DELAY => NavItem::Delay {
+        MAV_CMD_NAV_RETURN_TO_LAUNCH => NavItem::ReturnToLaunch,
+        MAV_CMD_NAV_DELAY | MAV_CMD_CONDITION_DELAY => NavItem::Delay {
             seconds: p[0].max(0.0),
         },
-        MavCmd::MAV_CMD_DO_CHANGE_SPEED => NavItem::ChangeSpeed {
+        MAV_CMD_DO_CHANGE_SPEED => NavItem::ChangeSpeed {
             speed_m_s: if p[1] == -2.0 {
                 Some(a.default_speed_m_s)
             } else if p[1] > 0.0 {
@@ -116,6 +152,33 @@ pub fn nav_item(item: &Item, a: &Anchor) -> Option<MissionItem> {
             } else {
                 None
             },
+        },
+        MAV_CMD_DO_JUMP => NavItem::Jump {
+            target_seq: p[0] as u16,
+            repeat: p[1] as u16,
+        },
+        MAV_CMD_CONDITION_YAW => NavItem::Yaw {
+            heading_rad: p[0].to_radians(),
+            rate_rad_s: (p[1].is_finite() && p[1] > 0.0).then(|| p[1].to_radians()),
+            direction: if p[2] == -1.0 {
+                -1
+            } else if p[2] == 1.0 {
+                1
+            } else {
+                0
+            },
+            relative: p[3] == 1.0,
+        },
+        MAV_CMD_DO_SET_ROI_LOCATION => NavItem::Roi {
+            point_ned_m: Some(position_ned(item, a)),
+        },
+        MAV_CMD_DO_SET_ROI if p[0] == 3.0 => NavItem::Roi {
+            point_ned_m: Some(position_ned(item, a)),
+        },
+        MAV_CMD_DO_SET_ROI | MAV_CMD_DO_SET_ROI_NONE => NavItem::Roi { point_ned_m: None },
+        MAV_CMD_DO_LAND_START => NavItem::LandStart,
+        cmd if crate::mission::validate::is_payload_command(cmd) => NavItem::NoDevice {
+            device: device(cmd),
         },
         _ => return None,
     };

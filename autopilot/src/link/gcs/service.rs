@@ -28,6 +28,7 @@ use crate::flight::commander::Phase;
 use crate::flight::guidance::geo::{GeoPoint, LocalFrame};
 use crate::flight::navigator::{Mode, NavCommand, NavEvent, Severity};
 use crate::flight::stack::{FlightStack, StackConfig};
+use crate::mission::fence::{geofence, rally_points};
 use crate::mission::{Event as MissionEvent, Limits, MissionServer, Peer, PlanKind, ServerConfig};
 use crate::params::ParamService;
 
@@ -111,6 +112,7 @@ fn limits(stack: &FlightStack) -> Limits {
         home_lon_deg: c.home.lon_deg,
         fence_max_horizontal_m: c.failsafe.fence_max_horizontal_m,
         fence_max_vertical_m: c.failsafe.fence_max_vertical_m,
+        max_first_waypoint_m: c.guidance.max_first_waypoint_m,
     }
 }
 
@@ -413,7 +415,17 @@ impl Service {
                     let items = nav_mission(&self.missions.plan(PlanKind::Mission).items, &anchor);
                     stack.set_mission(items);
                 }
-                MissionEvent::Replaced(_) | MissionEvent::Cleared(_) => {}
+                MissionEvent::Replaced(PlanKind::Fence)
+                | MissionEvent::Cleared(PlanKind::Fence) => {
+                    // The server checked the plan whole before it stored it.
+                    let items = &self.missions.plan(PlanKind::Fence).items;
+                    stack.set_geofence(geofence(items, &self.frame).unwrap_or_default());
+                }
+                MissionEvent::Replaced(PlanKind::Rally)
+                | MissionEvent::Cleared(PlanKind::Rally) => {
+                    let items = &self.missions.plan(PlanKind::Rally).items;
+                    stack.set_rally_points(rally_points(items, &self.frame));
+                }
                 MissionEvent::SetCurrent(seq) => {
                     if let Err(e) = stack.navigate(NavCommand::SetCurrent(seq)) {
                         let m = telemetry::status_text(
