@@ -6,8 +6,10 @@
 
 use autopilot::flight::commander::{Command, Phase, Refusal};
 use autopilot::flight::failsafe::{BatteryAction, EstimatorAction, FenceAction, LinkLossAction};
+use autopilot::flight::geofence::{Geofence, Zone};
 use autopilot::flight::injection::{Mode as FailureMode, Sensor};
 use autopilot::flight::navigator::{Mode, NavCommand, NavEvent};
+use autopilot::flight::offboard::{LocalFrame as OffboardFrame, LocalTarget};
 use autopilot::flight::stack::{FlightStack, StackConfig};
 use autopilot::link::gcs::telemetry::{Snapshot, system_status};
 use mavlink::dialects::common::MavState;
@@ -322,4 +324,107 @@ fn a_runaway_adaptation_is_stopped_at_its_bound_and_the_hover_holds() {
     assert_eq!(f.text_time("APID"), None);
     let top = f.records.iter().map(height).fold(0.0, f64::max);
     assert!(top > 5.0, "climbed only to {top} m");
+}
+
+/// Push the hovering vehicle north at 0.5 m/s with Offboard velocity setpoints (10 Hz from
+/// 6 s, Offboard from 7.2 s) inside the fence plan `zones`, GF_ACTION Hold: where the
+/// breach is said, and the mode after it.
+fn pushed_north_through(zones: Vec<Zone>) -> (Flight, Option<f64>) {
+    let (_, mut c) = config();
+    c.failsafe.fence_action = FenceAction::Hold;
+    let push = LocalTarget {
+        vel_m_s: [Some(0.5), Some(0.0), None],
+        pos_m: [None, None, Some(-1.0)],
+        ..LocalTarget::default()
+    };
+    let mut zones = Some(zones);
+    let mut next_send = 6.0;
+    let mut switched = false;
+    let f = hover(c, 20.0, |t, st| {
+        if let Some(z) = zones.take() {
+            st.set_geofence(Geofence::new(z));
+        }
+        if t >= next_send {
+            next_send += 0.1;
+            let _ = st.offboard_local(OffboardFrame::LocalNed, &push);
+        }
+        if t >= 7.2 && !switched {
+            switched = true;
+            st.navigate(NavCommand::SetMode(Mode::Offboard))
+                .expect("offboard");
+        }
+    });
+    let breach = f.text_time("geofence breached");
+    (f, breach)
+}
+
+#[test]
+fn pushing_the_vehicle_out_of_an_inclusion_polygon_or_into_an_exclusion_circle_holds_it() {
+    let square = Zone::Polygon {
+        inclusion: true,
+        vertices_ne_m: vec![[-1.5, -1.5], [-1.5, 1.5], [1.5, 1.5], [1.5, -1.5]],
+    };
+    let circle = Zone::Circle {
+        inclusion: false,
+        center_ne_m: [2.5, 0.0],
+        radius_m: 0.5,
+    };
+    for (zones, edge_m, what) in [
+        (
+            vec![square],
+            1.5,
+            "geofence breached, outside the inclusion zones: Hold",
+        ),
+        (
+            vec![circle],
+            2.0,
+            "geofence breached, inside exclusion circle 1: Hold",
+        ),
+    ] {
+        let (f, breach) = pushed_north_through(zones);
+        let breach = breach.unwrap_or_else(|| panic!("no breach: {:?}", f.texts));
+        assert!(f.texts.iter().any(|(_, t)| t == what), "{:?}", f.texts);
+        let north = f.at(breach).pos_ned_m[0];
+        // Judged on the estimate: within its error of the edge.
+        assert!(
+            (edge_m - 0.05..edge_m + 0.1).contains(&north),
+            "{what}: said at {north} m"
+        );
+        let hold = f
+            .records
+            .iter()
+            .map(|r| (r.time_us as f64 * 1e-6, r.status.mode))
+            .find(|&(t, m)| t > 7.3 && m == Mode::Hold)
+            .expect("holds")
+            .0;
+        assert!(
+            hold >= breach && hold - breach < 0.011,
+            "Hold at {hold} s, breach {breach} s"
+        );
+        // It stops: 3 s later it is within 0.5 m of where it broke the fence.
+        let stopped = f.at(breach + 3.0).pos_ned_m[0];
+        assert!(stopped - north < 0.5, "{what}: drifted to {stopped} m");
+    }
+}
+
+#[test]
+fn a_reposition_outside_an_inclusion_circle_is_refused() {
+    let (_, c) = config();
+    let mut answers = Vec::new();
+    hover(c, 6.1, |t, st| {
+        if answers.is_empty() && t >= 6.0 {
+            st.set_geofence(Geofence::new(vec![Zone::Circle {
+                inclusion: true,
+                center_ne_m: [0.0, 0.0],
+                radius_m: 2.0,
+            }]));
+            for north_m in [3.0, 1.0] {
+                answers.push(st.navigate(NavCommand::Reposition {
+                    north_east_m: [north_m, 0.0],
+                    down_m: Some(-1.0),
+                }));
+            }
+        }
+    });
+    assert_eq!(answers, [Err(Refusal::OutsideFence), Ok(())]);
 }
