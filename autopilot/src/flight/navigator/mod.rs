@@ -211,6 +211,8 @@ fn wrap_pi(a: f64) -> f64 {
 /// A heading within this of its goal is reached, rad (and the item of a CONDITION_YAW is
 /// done when the vehicle's heading is within [`TURN_REACHED_RAD`]).
 const YAW_GOAL_REACHED_RAD: f64 = 1e-3;
+/// The yaw acceleration of the headings the navigator steers to, rad/s² (90°/s²) [E].
+const YAW_ACCEL_RAD_S2: f64 = std::f64::consts::FRAC_PI_2;
 /// A CONDITION_YAW is complete when the vehicle's heading is this close to it, rad (3°).
 const TURN_REACHED_RAD: f64 = 0.052;
 /// An ROI closer than this horizontally gives no heading: the heading is kept, m.
@@ -481,6 +483,8 @@ pub struct Navigator {
     jumps_done: Vec<u16>,
     /// The heading being steered to (CONDITION_YAW, a waypoint's yaw, an ROI).
     yaw_goal: Option<YawGoal>,
+    /// The rate the heading is being turned at, rad/s.
+    yaw_rate_rad_s: f64,
     /// The rally points, NED, m.
     rally_points: Vec<[f64; 3]>,
     /// Where a return goes after its climb, north/east, m.
@@ -548,6 +552,7 @@ impl Navigator {
             thrust: (1.0, 0.5),
             jumps_done: Vec::new(),
             yaw_goal: None,
+            yaw_rate_rad_s: 0.0,
             rally_points: Vec::new(),
             return_ne_m: [0.0; 2],
             landing_by_mission: false,
@@ -1095,6 +1100,7 @@ impl Navigator {
     /// holds it).
     fn steer_yaw(&mut self, cx: &mut Cx, state: &VehicleState, dt: f64) {
         let Some(goal) = self.yaw_goal else {
+            self.yaw_rate_rad_s = 0.0;
             return;
         };
         let Some(mut r) = cx.out.track else {
@@ -1128,13 +1134,21 @@ impl Navigator {
                 err -= t;
             }
         }
-        let max = rate * dt;
-        let step = err.clamp(-max, max);
+        // A trapezoid in rate: up at YAW_ACCEL_RAD_S2, at most `rate`, braking to stop at
+        // the heading (a rate step put straight into the APID yaw law drove its gains to
+        // their bound).
+        let braking = (2.0 * YAW_ACCEL_RAD_S2 * err.abs()).sqrt();
+        let want = err.signum() * rate.min(braking);
+        let dv = YAW_ACCEL_RAD_S2 * dt;
+        let rate_now = self.yaw_rate_rad_s + (want - self.yaw_rate_rad_s).clamp(-dv, dv);
+        let step = (rate_now * dt).clamp(-err.abs(), err.abs());
+        self.yaw_rate_rad_s = rate_now;
         r.yaw_rad = wrap_pi(prev + step);
-        r.yaw_rate_rad_s = if dt > 0.0 { step / dt } else { 0.0 };
+        r.yaw_rate_rad_s = rate_now;
         if matches!(goal, YawGoal::Heading { .. }) && (err - step).abs() <= YAW_GOAL_REACHED_RAD {
             r.yaw_rad = target;
             r.yaw_rate_rad_s = 0.0;
+            self.yaw_rate_rad_s = 0.0;
             self.yaw_goal = None;
         }
         cx.track(r);

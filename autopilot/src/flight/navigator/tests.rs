@@ -359,7 +359,7 @@ fn an_roi_is_faced_on_every_leg_until_roi_none() {
     for seq in [2, 3] {
         r.run_until(120.0, |r| r.reached().contains(&seq));
         let off = wrap_pi(r.state.euler_rad[2] - facing(&r));
-        assert!(off.abs() < 0.03, "item {seq}: {off} rad off the ROI");
+        assert!(off.abs() < 0.05, "item {seq}: {off} rad off the ROI");
     }
     let kept = r.state.euler_rad[2];
     r.run_until(120.0, |r| r.reached().contains(&5));
