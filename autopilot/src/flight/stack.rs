@@ -394,6 +394,14 @@ impl FlightStack {
         }
     }
 
+    /// A FOLLOW_TARGET (decoded by the link): the target's position, NED (z its altitude),
+    /// and velocity (NaN: unknown), flown in Follow Me.
+    pub fn follow_target(&mut self, pos_ned_m: [f64; 3], vel_ned_m_s: [f64; 3]) {
+        let now = self.now_s();
+        self.navigator
+            .set_follow_target(pos_ned_m, vel_ned_m_s, now);
+    }
+
     /// A MANUAL_CONTROL's sticks (decoded by the link): they keep the manual-control
     /// stream alive and are flown in the manual modes.
     pub fn manual_control(&mut self, sticks: Sticks) {

@@ -677,7 +677,7 @@ fn manual_params() -> [ParamDef; 6] {
     ]
 }
 
-fn general() -> [ParamDef; 15] {
+fn general() -> [ParamDef; 21] {
     [
         ParamDef {
             name: "CTRL_LAW",
@@ -704,6 +704,67 @@ fn general() -> [ParamDef; 15] {
             }),
             get: |c| c.commander.takeoff_altitude_m,
             set: |c, x| c.commander.takeoff_altitude_m = x,
+        },
+        ParamDef {
+            name: "FLW_TGT_HT",
+            kind: ParamType::Real32,
+            unit: "m",
+            description: "Follow Me height",
+            while_armed: true,
+            range: Range::closed(0.5, 10.0),
+            get: |c| c.guidance.follow_height_m,
+            set: |c, x| c.guidance.follow_height_m = x,
+        },
+        ParamDef {
+            name: "FLW_TGT_DST",
+            kind: ParamType::Real32,
+            unit: "m",
+            description: "Follow Me distance to the target",
+            while_armed: true,
+            range: Range::closed(1.0, 50.0),
+            get: |c| c.guidance.follow_distance_m,
+            set: |c, x| c.guidance.follow_distance_m = x,
+        },
+        ParamDef {
+            name: "FLW_TGT_FA",
+            kind: ParamType::Real32,
+            unit: "deg",
+            description: "Follow Me angle from the target's course (180 behind)",
+            while_armed: true,
+            range: Range::closed(-180.0, 180.0),
+            get: |c| c.guidance.follow_angle_rad.to_degrees(),
+            set: |c, x| c.guidance.follow_angle_rad = x.to_radians(),
+        },
+        ParamDef {
+            name: "FLW_TGT_RS",
+            kind: ParamType::Real32,
+            unit: "",
+            description: "Follow Me responsiveness (weight of the estimate)",
+            while_armed: true,
+            range: Range::closed(0.0, 1.0),
+            get: |c| c.guidance.follow_responsiveness,
+            set: |c, x| c.guidance.follow_responsiveness = x,
+        },
+        ParamDef {
+            name: "FLW_TGT_ALT_M",
+            kind: ParamType::Int32,
+            unit: "",
+            description: "Follow Me altitude mode",
+            while_armed: true,
+            range: Range::closed(0.0, 2.0)
+                .codes("0 above home, 1 terrain (as 0), 2 above the target"),
+            get: |c| f64::from(c.guidance.follow_altitude_mode),
+            set: |c, x| c.guidance.follow_altitude_mode = x as u8,
+        },
+        ParamDef {
+            name: "FLW_TGT_MAX_VEL",
+            kind: ParamType::Real32,
+            unit: "m/s",
+            description: "Follow Me speed limit",
+            while_armed: true,
+            range: Range::closed(0.1, 5.0),
+            get: |c| c.guidance.follow_max_speed_m_s,
+            set: |c, x| c.guidance.follow_max_speed_m_s = x,
         },
         ParamDef {
             name: "MIS_DIST_1WP",

@@ -96,8 +96,8 @@ fn the_table_is_sorted_with_unique_upper_case_names_of_at_most_16_chars() {
         .collect();
     assert_eq!(
         names.len(),
-        95,
-        "1 + 6 channels x 10 + 14 general + 14 failsafe and adaptation + 6 manual"
+        101,
+        "1 + 6 channels x 10 + 20 general + 14 failsafe and adaptation + 6 manual"
     );
     assert!(names.windows(2).all(|w| w[0] < w[1]), "sorted and unique");
     for (i, n) in names.iter().enumerate() {
@@ -110,9 +110,9 @@ fn the_table_is_sorted_with_unique_upper_case_names_of_at_most_16_chars() {
         assert_eq!(ParamTable::index_of(n), Some(i as u16));
     }
     assert!(names.contains(&"APID_ROLL_BETA_P") && names.contains(&"APID_PTCH_KD0"));
-    assert_eq!(ParamTable::describe().count(), 95);
+    assert_eq!(ParamTable::describe().count(), 101);
     assert_eq!(ParamTable::index_of("NOPE"), None);
-    assert_eq!(ParamTable::name(95), None);
+    assert_eq!(ParamTable::name(101), None);
 }
 
 #[test]
@@ -521,7 +521,7 @@ fn requests_for_another_system_or_component_are_ignored_and_zero_means_us() {
     };
     assert!(s.handle(&mut c, false, &list(2, 1)).messages.is_empty());
     assert!(s.handle(&mut c, false, &list(1, 190)).messages.is_empty());
-    assert_eq!(s.handle(&mut c, false, &list(0, 0)).messages.len(), 95);
+    assert_eq!(s.handle(&mut c, false, &list(0, 0)).messages.len(), 101);
     let mut set = PARAM_SET_DATA {
         param_value: 3.0,
         target_system: 7,
@@ -553,7 +553,7 @@ fn save_then_load_gives_back_every_value_bit_for_bit() {
 
     let mut fresh = config();
     let n = file::load(&path, &mut fresh).unwrap();
-    assert_eq!(n, 95);
+    assert_eq!(n, 101);
     assert_eq!(snapshot(&fresh), snapshot(&c));
     assert_eq!(fresh.controller, ControllerKind::Sta);
     assert_eq!(fresh.controller_config.apid.channels.x.k2, 0.1 + 0.2);

@@ -71,6 +71,19 @@ pub struct GuidanceConfig {
     /// Yaw rate of the headings a mission sets (waypoint yaw, CONDITION_YAW without a rate,
     /// ROI), rad/s (PX4 MPC_YAWRAUTO_MAX, 45°/s).
     pub auto_yaw_rate_rad_s: f64,
+    /// Follow Me height, m (PX4 FLW_TGT_HT, 8; MAVSDK refuses less than 8).
+    pub follow_height_m: f64,
+    /// Follow Me horizontal distance to the target, m (PX4 FLW_TGT_DST, 8).
+    pub follow_distance_m: f64,
+    /// Follow Me angle from the target's course, rad (PX4 FLW_TGT_FA, 180° = behind).
+    pub follow_angle_rad: f64,
+    /// Follow Me responsiveness, 0..1 (PX4 FLW_TGT_RS, 0.1).
+    pub follow_responsiveness: f64,
+    /// Follow Me altitude mode (PX4 FLW_TGT_ALT_M): 0 height above home, 2 above the
+    /// target (1, terrain, is flown as 0: no terrain data).
+    pub follow_altitude_mode: u8,
+    /// Follow Me speed limit, m/s (PX4 FLW_TGT_MAX_VEL, 5).
+    pub follow_max_speed_m_s: f64,
 }
 
 impl Default for GuidanceConfig {
@@ -102,6 +115,12 @@ impl Default for GuidanceConfig {
             max_first_waypoint_m: crate::mission::validate::DEFAULT_MAX_FIRST_WAYPOINT_M,
             rtl_type: 0,
             auto_yaw_rate_rad_s: 45f64.to_radians(),
+            follow_height_m: 8.0,
+            follow_distance_m: 8.0,
+            follow_angle_rad: std::f64::consts::PI,
+            follow_responsiveness: 0.1,
+            follow_altitude_mode: 0,
+            follow_max_speed_m_s: envelope::MAX_SPEED_M_S,
         }
     }
 }
@@ -187,6 +206,42 @@ impl GuidanceConfig {
             10_000.0,
         )?;
         v.within("guidance.rtl_type", f64::from(self.rtl_type), 0.0, 3.0)?;
+        v.within(
+            "guidance.follow_height_m",
+            self.follow_height_m,
+            0.5,
+            envelope::MAX_HEIGHT_M,
+        )?;
+        v.within(
+            "guidance.follow_distance_m",
+            self.follow_distance_m,
+            1.0,
+            50.0,
+        )?;
+        v.within(
+            "guidance.follow_angle_rad",
+            self.follow_angle_rad,
+            -std::f64::consts::PI,
+            std::f64::consts::PI,
+        )?;
+        v.within(
+            "guidance.follow_responsiveness",
+            self.follow_responsiveness,
+            0.0,
+            1.0,
+        )?;
+        v.within(
+            "guidance.follow_altitude_mode",
+            f64::from(self.follow_altitude_mode),
+            0.0,
+            2.0,
+        )?;
+        v.within(
+            "guidance.follow_max_speed_m_s",
+            self.follow_max_speed_m_s,
+            0.1,
+            envelope::MAX_SPEED_M_S,
+        )?;
         v.within(
             "guidance.auto_yaw_rate_rad_s",
             self.auto_yaw_rate_rad_s,

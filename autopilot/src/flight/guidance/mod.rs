@@ -2,6 +2,7 @@
 //!
 //! - [`geo`]: the home point and the projection between the local NED frame (metres from
 //!   home) and WGS84 latitude, longitude and altitude (azimuthal-equidistant on a sphere).
+//! - [`follow`]: Follow Me's point beside a moving target (PX4's FLW_TGT_* parameters).
 //! - [`orbit`]: the UAV Orbit Follower of §6.2 (circle about a centre, lookahead point,
 //!   turn counter).
 //! - [`profile`]: the speed profile of legs faster than the waypoint follower can fly.
@@ -14,6 +15,7 @@
 //! from north towards east (so a course of +π/2 is due east).
 
 pub mod config;
+pub mod follow;
 pub mod geo;
 pub mod orbit;
 pub mod profile;

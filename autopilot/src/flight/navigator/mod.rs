@@ -33,6 +33,7 @@ mod mission;
 mod tests;
 
 use super::commander::{Command, CommanderView, Phase, Refusal};
+use super::guidance::follow::{FollowSettings, Target, follow_point};
 use super::guidance::{
     GuidanceConfig, OrbitFollower, OrbitTrim, ProfileLimits, SpeedProfile, TurnDirection,
     WaypointFollower,
@@ -69,6 +70,9 @@ pub enum Mode {
     Altitude,
     /// PX4 STABILIZED: the sticks tilt, the throttle is the thrust.
     Stabilized,
+    /// PX4 AUTO.FOLLOW_TARGET: keep a point beside the target that FOLLOW_TARGET reports
+    /// ([`crate::flight::guidance::follow`]).
+    Follow,
 }
 
 impl Mode {
@@ -418,6 +422,8 @@ enum Stage {
     Offboard,
     /// Flying the sticks of a manual mode.
     Manual(ManualReference),
+    /// Following the target (Follow Me).
+    Follow,
 }
 
 /// What follows a leg.
@@ -491,6 +497,10 @@ pub struct Navigator {
     return_ne_m: [f64; 2],
     /// The return flies the mission's landing from its DO_LAND_START.
     landing_by_mission: bool,
+    /// The Follow Me target, as estimated from FOLLOW_TARGET.
+    follow_target: Option<Target>,
+    /// Follow Me said that it has no target (said once until one comes).
+    follow_lost_said: bool,
 }
 
 /// An Offboard setpoint as the navigator keeps it.
@@ -556,6 +566,32 @@ impl Navigator {
             rally_points: Vec::new(),
             return_ne_m: [0.0; 2],
             landing_by_mission: false,
+            follow_target: None,
+            follow_lost_said: false,
+        }
+    }
+
+    /// A FOLLOW_TARGET sample at `now_s`: the target's position and velocity, NED (z its
+    /// altitude, NaN if unknown).
+    pub fn set_follow_target(&mut self, pos_ned_m: [f64; 3], vel_ned_m_s: [f64; 3], now_s: f64) {
+        self.follow_target = Target::sample(
+            self.follow_target,
+            pos_ned_m,
+            vel_ned_m_s,
+            now_s,
+            self.config.follow_responsiveness,
+        );
+        self.follow_lost_said = false;
+    }
+
+    fn follow_settings(&self) -> FollowSettings {
+        let c = &self.config;
+        FollowSettings {
+            height_m: c.follow_height_m,
+            distance_m: c.follow_distance_m,
+            angle_rad: c.follow_angle_rad,
+            responsiveness: c.follow_responsiveness,
+            track_target_altitude: c.follow_altitude_mode == 2,
         }
     }
 
@@ -936,6 +972,15 @@ impl Navigator {
                     Phase::Landing => return Err(Refusal::NotFlying),
                 }
                 self.set_mode(mode);
+                Ok(())
+            }
+            Mode::Follow => {
+                if !phase.is_flying() || phase == Phase::Landing {
+                    return Err(Refusal::NotFlying);
+                }
+                self.begin_guiding(cx, state);
+                self.stage = Stage::Follow;
+                self.set_mode(Mode::Follow);
                 Ok(())
             }
             Mode::Orbit => self.start_orbit(
@@ -1408,7 +1453,37 @@ impl Navigator {
                 let r = self.step_carrot(point, dt);
                 self.track(cx, r);
             }
+            Stage::Follow => self.follow(cx, state, dt),
         }
+    }
+
+    /// Follow Me: fly the speed profile to the point beside the target (at most
+    /// FLW_TGT_MAX_VEL), facing the target; without a live target, hold.
+    fn follow(&mut self, cx: &mut Cx, state: &VehicleState, dt: f64) {
+        let target = self.follow_target.filter(|t| !t.is_lost(self.now_s));
+        let Some(target) = target else {
+            if !self.follow_lost_said {
+                self.follow_lost_said = true;
+                self.text(Severity::Warning, "Follow: no target position, holding");
+            }
+            let point = self.carrot.unwrap_or(state.pos_ned_m);
+            let r = self.step_carrot(point, dt);
+            self.track(cx, r);
+            return;
+        };
+        let settings = self.follow_settings();
+        let mut goal = follow_point(&target, &settings, self.now_s, self.home_ned_m[2]);
+        // Never above the envelope's height.
+        let ceiling = self.home_ned_m[2] - super::envelope::MAX_HEIGHT_M;
+        goal[2] = goal[2].max(ceiling);
+        let cruise = self.cruise_m_s;
+        self.cruise_m_s = self
+            .config
+            .follow_max_speed_m_s
+            .min(self.config.max_speed_m_s);
+        self.step_profile(cx, goal, dt);
+        self.cruise_m_s = cruise;
+        self.yaw_goal = Some(YawGoal::Roi(target.position_at(self.now_s)));
     }
 
     /// The reference of an Offboard step ([`offboard::advance`]). A position on every axis

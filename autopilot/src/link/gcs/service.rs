@@ -344,6 +344,21 @@ impl Service {
                     }
                 }
             }
+            // Follow Me's target (MAVSDK FollowMe sends one a second): lat/lon degE7, alt
+            // AMSL m, velocity NED m/s (bit 1 of est_capabilities; else unknown).
+            MavMessage::FOLLOW_TARGET(m) => {
+                let p = self.frame.to_ned(crate::flight::guidance::geo::GeoPoint {
+                    lat_deg: f64::from(m.lat) * 1e-7,
+                    lon_deg: f64::from(m.lon) * 1e-7,
+                    alt_amsl_m: f64::from(m.alt),
+                });
+                let vel = if m.est_capabilities & 0b10 != 0 {
+                    m.vel.map(f64::from)
+                } else {
+                    [f64::NAN; 3]
+                };
+                stack.follow_target(p, vel);
+            }
             // Manual control (PX4: target 0 or our system; an axis out of range drops the
             // message, as a garbled RC frame is dropped).
             MavMessage::MANUAL_CONTROL(m) => {
