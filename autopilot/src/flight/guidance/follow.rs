@@ -46,6 +46,9 @@ pub struct Target {
     pub vel_ned_m_s: [f64; 3],
     /// Simulated time of the last sample, s.
     pub sampled_s: f64,
+    /// The last sample's position as it came, NED, m (velocities are differenced from
+    /// it when the samples carry none).
+    pub raw_ned_m: [f64; 3],
     /// Course, rad from north (None until the target has moved).
     pub course_rad: Option<f64>,
 }
@@ -53,6 +56,8 @@ pub struct Target {
 impl Target {
     /// Take a sample at `now_s`, filtered with `responsiveness` against the estimate
     /// carried to now (the first sample is taken as it is). A non-finite sample is ignored.
+    /// A sample without a velocity (NaN: MAVSDK's FollowMe sends positions only) gets the
+    /// one between it and the previous sample.
     pub fn sample(
         previous: Option<Target>,
         pos_ned_m: [f64; 3],
@@ -63,10 +68,22 @@ impl Target {
         if pos_ned_m[..2].iter().any(|v| !v.is_finite()) {
             return previous;
         }
-        let vel = vel_ned_m_s.map(|v| if v.is_finite() { v } else { 0.0 });
+        let live = previous.filter(|p| now_s - p.sampled_s <= TARGET_TIMEOUT_S);
+        let vel = [0, 1, 2].map(|i| {
+            if vel_ned_m_s[i].is_finite() {
+                return vel_ned_m_s[i];
+            }
+            match live {
+                Some(p) if now_s > p.sampled_s && pos_ned_m[i].is_finite() => {
+                    (pos_ned_m[i] - p.raw_ned_m[i]) / (now_s - p.sampled_s)
+                }
+                _ => 0.0,
+            }
+        });
+        let vel = vel.map(|v| if v.is_finite() { v } else { 0.0 });
         let k = responsiveness.clamp(0.0, 0.95);
-        let (pos, vel, course) = match previous {
-            Some(p) if now_s - p.sampled_s <= TARGET_TIMEOUT_S => {
+        let (pos, vel, course) = match live {
+            Some(p) => {
                 let carried = p.position_at(now_s);
                 let mix = |a: f64, b: f64| {
                     if b.is_finite() {
@@ -92,6 +109,7 @@ impl Target {
             pos_ned_m: pos,
             vel_ned_m_s: vel,
             sampled_s: now_s,
+            raw_ned_m: pos_ned_m,
             course_rad: course,
         })
     }
@@ -184,6 +202,11 @@ mod tests {
             Some(0.0),
             "a stopped target keeps its course"
         );
+        // Positions only: the velocity is differenced (1 m east in 2 s), the course east.
+        let a = Target::sample(None, [0.0; 3], [f64::NAN; 3], 0.0, 0.0).unwrap();
+        let b = Target::sample(Some(a), [0.0, 1.0, 0.0], [f64::NAN; 3], 2.0, 0.0).unwrap();
+        assert!((b.vel_ned_m_s[1] - 0.5).abs() < 1e-12);
+        assert!((b.course_rad.unwrap() - PI / 2.0).abs() < 1e-12);
         // A NaN sample changes nothing.
         let nan = Target::sample(Some(stopped), [f64::NAN, 0.0, 0.0], [0.0; 3], 3.0, 0.0);
         assert_eq!(nan, Some(stopped));
