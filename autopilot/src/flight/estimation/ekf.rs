@@ -177,18 +177,32 @@ impl Ekf {
         variance: f64,
         gate_std: Option<f64>,
     ) -> Fusion {
+        self.fuse_tested(h, innovation, variance, gate_std).0
+    }
+
+    /// [`Self::fuse`], also giving the innovation test ratio innovation² / (gate²·S) (S the
+    /// innovation variance; above 1 = rejected, as PX4's EKF2 test ratios) when there is a
+    /// gate and the measurement was usable.
+    pub fn fuse_tested(
+        &mut self,
+        h: &Row,
+        innovation: f64,
+        variance: f64,
+        gate_std: Option<f64>,
+    ) -> (Fusion, Option<f64>) {
         if !innovation.is_finite() || !variance.is_finite() || variance <= 0.0 {
-            return Fusion::Rejected;
+            return (Fusion::Rejected, None);
         }
         let ph = sparse_product(&self.p, h);
         let s = h.dot(&ph) + variance;
         if !s.is_finite() || s <= 0.0 {
-            return Fusion::Rejected;
+            return (Fusion::Rejected, None);
         }
-        if let Some(g) = gate_std {
-            if innovation * innovation > g * g * s {
-                return Fusion::Rejected;
-            }
+        let ratio = gate_std
+            .filter(|g| *g > 0.0)
+            .map(|g| innovation * innovation / (g * g * s));
+        if gate_std.is_some_and(|g| innovation * innovation > g * g * s) {
+            return (Fusion::Rejected, ratio);
         }
         let k = ph / s;
         // P − k·phᵀ a column at a time (16-wide), then made symmetric in place.
@@ -198,7 +212,7 @@ impl Ekf {
         }
         self.condition();
         self.inject(&(k * innovation));
-        Fusion::Accepted
+        (Fusion::Accepted, ratio)
     }
 
     /// Add `extra` (≥ 0) to the variance of error state `i` (used to re-open a gate).

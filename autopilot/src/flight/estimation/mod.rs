@@ -109,6 +109,25 @@ pub struct EstimatorStatus {
     pub recoveries: u32,
 }
 
+/// The latest innovation test ratios, innovation² / (gate²·S) with S the innovation
+/// variance, of the sensors fused within the aiding timeout (None: not tested lately).
+/// Above 1 the sample was rejected (PX4 EKF2's convention); the largest of a step's axes.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TestRatios {
+    /// Magnetometer heading.
+    pub heading: Option<f64>,
+    /// Barometric height.
+    pub baro: Option<f64>,
+    /// Sonar height above the ground.
+    pub sonar: Option<f64>,
+    /// Optical-flow body velocity (x and y).
+    pub flow: Option<f64>,
+    /// GNSS position (north, east and down share one gate).
+    pub gps_pos: Option<f64>,
+    /// GNSS velocity, NED.
+    pub gps_vel: Option<f64>,
+}
+
 /// The estimator's output for one step.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Estimate {
@@ -130,6 +149,8 @@ pub struct Estimate {
     pub vel_std_ned_m_s: [f64; 3],
     /// 1σ of the attitude error about NED x, y, z, rad.
     pub att_std_ned_rad: [f64; 3],
+    /// Innovation test ratios of the aiding sensors.
+    pub test_ratios: TestRatios,
 }
 
 impl Estimate {
@@ -274,6 +295,8 @@ pub struct Estimator {
     landing: Landing,
     fused: LastFused,
     rejections: [u32; Gate::COUNT],
+    /// Per gate: the filter time of the last test, s, and its ratio (the largest that step).
+    test_ratios: [Option<(f64, f64)>; Gate::COUNT],
     rejected_inputs: u64,
     recoveries: u32,
     last: Estimate,
@@ -318,6 +341,7 @@ impl Estimator {
             landing: Landing::default(),
             fused: LastFused::default(),
             rejections: [0; Gate::COUNT],
+            test_ratios: [None; Gate::COUNT],
             rejected_inputs: 0,
             recoveries: 0,
             last: Estimate::default(),
@@ -627,6 +651,26 @@ impl Estimator {
         t.is_some_and(|t| self.landing.constrained_s.is_none_or(|l| t > l))
     }
 
+    /// The test ratios of the gates tested within the aiding timeout.
+    fn test_ratios(&self) -> TestRatios {
+        let of = |g: Gate| {
+            self.test_ratios
+                .get(g.index())
+                .copied()
+                .flatten()
+                .filter(|(t, _)| self.recent(Some(*t)))
+                .map(|(_, r)| r)
+        };
+        TestRatios {
+            heading: of(Gate::Heading),
+            baro: of(Gate::Baro),
+            sonar: of(Gate::Sonar),
+            flow: of(Gate::Flow),
+            gps_pos: of(Gate::GpsPos),
+            gps_vel: of(Gate::GpsVel),
+        }
+    }
+
     fn recent_within(&self, t: Option<f64>, age_s: f64) -> bool {
         t.is_some_and(|t| self.time_s - t <= age_s)
     }
@@ -648,7 +692,14 @@ impl Estimator {
         let Some(count) = self.rejections.get_mut(gate.index()) else {
             return Fusion::Rejected;
         };
-        match ekf.fuse(h, innovation, variance, gate_std) {
+        let (fusion, ratio) = ekf.fuse_tested(h, innovation, variance, gate_std);
+        if let (Some(r), Some(slot)) = (ratio, self.test_ratios.get_mut(gate.index())) {
+            *slot = Some(match *slot {
+                Some((t, prev)) if t == self.time_s => (t, prev.max(r)),
+                _ => (self.time_s, r),
+            });
+        }
+        match fusion {
             Fusion::Accepted => {
                 *count = 0;
                 Fusion::Accepted
@@ -1094,6 +1145,7 @@ impl Estimator {
             pos_std_ned_m: std3(idx::POS),
             vel_std_ned_m_s: vel_std,
             att_std_ned_rad: att_std,
+            test_ratios: self.test_ratios(),
         }
     }
 }

@@ -718,3 +718,38 @@ fn horizontal_force_variance(ekf: &super::ekf::Ekf, f: &Vector3<f64>, row: usize
     }
     (ekf.p * j).dot(&j)
 }
+
+#[test]
+fn test_ratios_come_from_the_sensors_fused_in_hover_and_pass_their_gates() {
+    // GIVEN the synthetic hover (flow, sonar, baro and magnetometer, no GNSS used)
+    let steps = default_flight(4);
+    let est = run(EstimatorConfig::default(), &steps);
+    let hover: Vec<_> = window(&est, &steps, CLIMB_END_S + 1.0, HOVER_END_S)
+        .map(|(e, _)| e.test_ratios)
+        .collect();
+    // THEN every step has a recent ratio for each of them, none for GNSS
+    let series = |f: fn(&super::TestRatios) -> Option<f64>| -> Vec<f64> {
+        hover.iter().map(|r| f(r).expect("a recent test")).collect()
+    };
+    assert!(
+        hover
+            .iter()
+            .all(|r| r.gps_pos.is_none() && r.gps_vel.is_none())
+    );
+    for (name, values) in [
+        ("baro", series(|r| r.baro)),
+        ("heading", series(|r| r.heading)),
+        ("sonar", series(|r| r.sonar)),
+        ("flow", series(|r| r.flow)),
+    ] {
+        // AND the ratios innovation² / (gate²·S) average about 1/gate² = 0.04 where the
+        // filter's noise figures are the sensor's (baro 0.03; the flow, the larger of two
+        // axes, 0.06), less where they are generous (heading, sonar 0.01); none is beyond
+        // the gate.
+        let mean = values.iter().sum::<f64>() / values.len() as f64;
+        let max = values.iter().copied().fold(0.0, f64::max);
+        println!("{name}: mean test ratio {mean:.4}, max {max:.3}");
+        assert!((0.005..0.2).contains(&mean), "{name}: mean {mean}");
+        assert!(max < 1.0, "{name}: max {max}");
+    }
+}
