@@ -7,6 +7,8 @@
 //!   - [`flight::nominal`]: the nominal airframe model the controllers assume.
 //!   - [`flight::types`]: vehicle state, references and control outputs (NED/FRD, SI).
 //!   - [`flight::sensors`]: the sensor frame the stack receives each step.
+//!   - [`flight::readings`]: the last raw samples, vibration levels and motor commands
+//!     (for the telemetry streams).
 //!   - [`flight::estimation`]: the EKF that turns sensor frames into a state estimate.
 //!   - [`flight::commander`]: arming, take-off, hold, landing, disarm (a state machine).
 //!   - [`flight::stack`]: `FlightStack::step(sensors, now)`: estimator → commander → law →

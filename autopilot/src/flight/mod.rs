@@ -14,6 +14,7 @@ pub mod manual;
 pub mod navigator;
 pub mod nominal;
 pub mod offboard;
+pub mod readings;
 pub mod sensors;
 pub mod stack;
 pub mod types;

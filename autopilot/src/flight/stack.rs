@@ -28,6 +28,7 @@ use super::navigator::{
 };
 use super::nominal::NominalModel;
 use super::offboard::{self, AttitudeTarget, LocalFrame, LocalTarget, ProofOfLife, Rejection};
+use super::readings::Readings;
 use super::sensors::SensorFrame;
 use super::types::{PositionReference, VehicleState};
 
@@ -188,6 +189,8 @@ pub struct FlightStack {
     offboard_said: Vec<(String, f64)>,
     /// The manual-control stream's proof of life.
     manual_life: ProofOfLife,
+    /// The raw samples and motor commands of the last steps (for telemetry).
+    readings: Readings,
 }
 
 fn battery_model(config: &StackConfig) -> BatteryModel {
@@ -223,6 +226,7 @@ impl FlightStack {
             offboard_life: ProofOfLife::default(),
             offboard_said: Vec::new(),
             manual_life: ProofOfLife::default(),
+            readings: Readings::default(),
             config,
         }
         .with_thrust_model()
@@ -253,6 +257,12 @@ impl FlightStack {
     /// The status of the last step (None before the first).
     pub fn status(&self) -> Option<Status> {
         self.last
+    }
+
+    /// The raw sensor samples the estimator received (after failure injection), the
+    /// vibration levels and the last motor commands.
+    pub fn readings(&self) -> Readings {
+        self.readings
     }
 
     /// Simulated time of the last step, µs.
@@ -580,6 +590,7 @@ impl FlightStack {
         let now_s = now_us as f64 * 1e-6;
         let landed = self.commander.on_ground();
         let sensors = &self.injection.apply(sensors);
+        self.readings.record(sensors, dt);
         let estimate = self.estimator.update(sensors, dt, landed);
         self.check_failsafes(now_s, sensors.imu.is_plausible(), &estimate);
         let nav = self
@@ -633,6 +644,7 @@ impl FlightStack {
             failsafes: self.failsafes.active(),
         };
         self.last = Some(status);
+        self.readings.motor_cmd = motor_cmd;
         StackOutput { motor_cmd, status }
     }
 
