@@ -1,7 +1,8 @@
 //! Telemetry at `--speed max`: each link streams every configured stream (PX4's "normal"
 //! table on the GCS link, "onboard" on the API link) and never faster than its configured
 //! wall-clock rate, however fast the simulation runs (a stream paced by simulated time would
-//! come some hundred times faster); SET_MESSAGE_INTERVAL changes a rate on its link only.
+//! come some hundred times faster); SET_MESSAGE_INTERVAL changes a rate on its link only and
+//! turns on a stream that is off by default (HIGHRES_IMU on the GCS link).
 //!
 //! A machine under load can only deliver fewer messages, never more, so the checks are
 //! upper bounds and presence, plus "faster than the default could ever be" for a raised
@@ -110,14 +111,36 @@ fn streams_keep_their_wall_clock_rates_at_full_simulation_speed() {
         window.as_secs_f64(),
     );
     assert!(sim_ms > 0);
+    // HIGHRES_IMU (105) is off in PX4's normal profile and on (50 Hz) in the onboard one.
+    assert_eq!(
+        gcs_counts.get(&105),
+        None,
+        "HIGHRES_IMU on the GCS link by default"
+    );
 
-    // SET_MESSAGE_INTERVAL: ATTITUDE (30) at 40 Hz on the GCS link.
-    gcs.command_accepted(
-        MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-        [30.0, 25_000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-    )
-    .unwrap();
+    // SET_MESSAGE_INTERVAL: ATTITUDE (30) at 40 Hz and HIGHRES_IMU (105) at 50 Hz on the
+    // GCS link.
+    for (id, interval_us) in [(30.0, 25_000.0), (105.0, 20_000.0)] {
+        gcs.command_accepted(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [id, interval_us, 0.0, 0.0, 0.0, 0.0, 0.0],
+        )
+        .unwrap();
+    }
     let c = count(&gcs_socket, Duration::from_secs(2));
+    let imu = f64::from(c.get(&105).copied().unwrap_or(0));
+    eprintln!(
+        "gcs: HIGHRES_IMU after SET_MESSAGE_INTERVAL {:.1} Hz",
+        imu / 2.0
+    );
+    assert!(
+        imu <= 1.2 * 50.0 * 2.0 + 1.0,
+        "HIGHRES_IMU {imu} in 2 s after asking 50 Hz"
+    );
+    assert!(
+        imu >= 0.25 * 50.0 * 2.0,
+        "HIGHRES_IMU {imu} in 2 s after asking 50 Hz"
+    );
     let got = f64::from(c.get(&30).copied().unwrap_or(0));
     eprintln!(
         "gcs: ATTITUDE after SET_MESSAGE_INTERVAL {:.1} Hz",

@@ -130,3 +130,40 @@ pub struct SensorFrame {
     /// GNSS (when a fix arrived this step; it describes the vehicle some time ago).
     pub gps: Option<GpsSample>,
 }
+
+/// Frames of a Mambo resting level on the ground at home, heading north, for tests: the
+/// IMU every 5 ms step, the magnetometer every 2nd, the barometer every 4th (488 m), the
+/// sonar every 10th (5 cm), and with `gps` a 3-D fix of 10 satellites every 20th, at the
+/// simulator's default rates. No noise: the values are exact.
+#[cfg(test)]
+pub(crate) fn resting_frame(step: u64, gps: bool) -> SensorFrame {
+    SensorFrame {
+        time_us: step * 5000,
+        imu: ImuSample {
+            accel_frd_m_s2: [0.0, 0.0, -9.81],
+            gyro_frd_rad_s: [0.0; 3],
+        },
+        mag_frd_gauss: (step % 2 == 0).then_some([0.21, 0.0, 0.43]),
+        baro: (step % 4 == 0).then_some(BaroSample {
+            pressure_pa: 95_598.0,
+            pressure_alt_m: 488.0,
+            temperature_c: 15.0,
+        }),
+        range: (step % 10 == 0).then_some(RangeSample {
+            distance_m: 0.05,
+            min_distance_m: 0.02,
+            max_distance_m: 4.0,
+        }),
+        flow: None,
+        gps: (gps && step % 20 == 0).then_some(GpsSample {
+            fix_type: 3,
+            lat_deg: 47.397742,
+            lon_deg: 8.545594,
+            alt_amsl_m: 488.0,
+            vel_ned_m_s: [0.0; 3],
+            eph_m: 0.3,
+            epv_m: 0.5,
+            satellites: 10,
+        }),
+    }
+}

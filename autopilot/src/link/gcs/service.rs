@@ -71,6 +71,9 @@ pub struct Outgoing {
 struct LinkState {
     schedule: Schedule,
     last_peer: Option<SocketAddr>,
+    /// Simulated time of the step this link's last streamed HIGHRES_IMU described, µs: its
+    /// `fields_updated` flags the samples that came after it.
+    highres_imu_us: Option<u64>,
 }
 
 /// The service settings.
@@ -124,6 +127,7 @@ impl Service {
             .map(|l| LinkState {
                 schedule: Schedule::new(l.profile),
                 last_peer: None,
+                highres_imu_us: None,
             })
             .collect();
         let missions = MissionServer::new(ServerConfig {
@@ -594,6 +598,37 @@ impl Service {
                 .into_iter()
                 .collect(),
             Stream::AttitudeTarget => telemetry::attitude_target(snap).into_iter().collect(),
+            Stream::GpsRaw => vec![telemetry::gps_raw_int(snap)],
+            Stream::VfrHud => telemetry::vfr_hud(snap, &self.frame).into_iter().collect(),
+            Stream::Altitude => telemetry::altitude(snap, &self.frame).into_iter().collect(),
+            Stream::HighresImu => telemetry::highres_imu(snap, None).into_iter().collect(),
+            Stream::ScaledImu => telemetry::scaled_imu(snap).into_iter().collect(),
+            Stream::EstimatorStatus => telemetry::estimator_status(snap).into_iter().collect(),
+            Stream::Vibration => telemetry::vibration(snap).into_iter().collect(),
+            Stream::ServoOutput => vec![telemetry::servo_output_raw(snap)],
+            Stream::ActuatorOutput => vec![telemetry::actuator_output_status(snap)],
+            Stream::Odometry => telemetry::odometry(snap).into_iter().collect(),
+        }
+    }
+
+    /// A stream's messages for `link`'s schedule: as [`Self::stream_messages`], except that
+    /// HIGHRES_IMU flags only the samples that came since this link's previous one.
+    fn scheduled_messages(
+        &mut self,
+        link: usize,
+        stream: Stream,
+        snap: &Snapshot,
+    ) -> Vec<MavMessage> {
+        match (stream, self.links.get_mut(link)) {
+            (Stream::HighresImu, Some(l)) => {
+                let since = l.highres_imu_us;
+                let msg = telemetry::highres_imu(snap, since);
+                if msg.is_some() {
+                    l.highres_imu_us = snap.readings.imu.map(|i| i.time_us);
+                }
+                msg.into_iter().collect()
+            }
+            _ => self.stream_messages(stream, snap),
         }
     }
 
@@ -663,7 +698,7 @@ impl Service {
             let due = self.links[link].schedule.due(now_ms);
             let mut bytes = Vec::new();
             for stream in due {
-                for m in self.stream_messages(stream, &snap) {
+                for m in self.scheduled_messages(link, stream, &snap) {
                     self.encoder.encode_into(&m, &mut bytes);
                 }
             }
@@ -983,6 +1018,122 @@ mod tests {
         assert_eq!(
             mc.map(|c| c.mission_state),
             Some(mavlink::dialects::common::MissionState::MISSION_STATE_NO_MISSION)
+        );
+    }
+
+    /// The message ids of the streams added for issue 16.
+    const NEW_STREAMS: [u32; 10] = [24, 26, 36, 74, 105, 141, 230, 241, 331, 375];
+
+    /// Step `st` on the resting frames `from..to` (5 ms each).
+    fn rest(st: &mut FlightStack, from: u64, to: u64) {
+        for k in from..to {
+            st.step(&crate::flight::sensors::resting_frame(k, true), k * 5000);
+        }
+    }
+
+    #[test]
+    fn request_message_answers_each_new_stream_with_its_message() {
+        use mavlink::Message as _;
+        let mut st = stack();
+        rest(&mut st, 0, 400);
+        let mut s = service(&st);
+        for id in NEW_STREAMS {
+            let mut p = [0.0; 7];
+            p[0] = id as f32;
+            let out = send(
+                &mut s,
+                &mut st,
+                &long(MavCmd::MAV_CMD_REQUEST_MESSAGE, p, 1),
+                0.0,
+            );
+            assert_eq!(
+                ack_of(&out).map(|a| a.1),
+                Some(MavResult::MAV_RESULT_ACCEPTED),
+                "{id}"
+            );
+            let got: Vec<u32> = replies(&out).iter().map(|m| m.message_id()).collect();
+            assert!(got.contains(&id), "REQUEST_MESSAGE {id}: got {got:?}");
+        }
+    }
+
+    /// The simulated times (µs) of the HIGHRES_IMU messages on the link from `from_ms` to
+    /// `to_ms` of one clock: the stack stepped every 5 ms, the links ticked every 2 ms (as
+    /// `gcs::run` does), wall time = simulated time.
+    fn highres_times(s: &mut Service, st: &mut FlightStack, from_ms: u64, to_ms: u64) -> Vec<u64> {
+        let mut times = Vec::new();
+        for ms in from_ms..to_ms {
+            if ms % 5 == 0 {
+                rest(st, ms / 5, ms / 5 + 1);
+            }
+            if ms % 2 == 0 {
+                for m in replies(&s.on_tick(ms as f64, st)) {
+                    if let MavMessage::HIGHRES_IMU(h) = m {
+                        times.push(h.time_usec);
+                    }
+                }
+            }
+        }
+        times
+    }
+
+    /// SET_MESSAGE_INTERVAL of message `id` to `interval_us` (−1 off, 0 default).
+    fn interval(id: f32, interval_us: f32) -> MavMessage {
+        let p = [id, interval_us, 0.0, 0.0, 0.0, 0.0, 0.0];
+        long(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, p, 1)
+    }
+
+    #[test]
+    fn set_message_interval_105_at_50_hz_streams_highres_imu_at_50_hz_of_simulated_time() {
+        // GIVEN the GCS link, PX4's normal profile: HIGHRES_IMU is off
+        let mut st = stack();
+        let mut s = service(&st);
+        assert!(highres_times(&mut s, &mut st, 0, 2000).is_empty());
+        // WHEN a client asks for it at 20 000 µs (MAVSDK's set_rate_imu(50))
+        let out = send(&mut s, &mut st, &interval(105.0, 20_000.0), 2000.0);
+        assert_eq!(
+            ack_of(&out).map(|a| a.1),
+            Some(MavResult::MAV_RESULT_ACCEPTED)
+        );
+        // THEN 10 s bring 500 of them, 20 ms of simulated time apart
+        let times = highres_times(&mut s, &mut st, 2000, 12_000);
+        assert!(
+            (499..=501).contains(&times.len()),
+            "{} in 10 s",
+            times.len()
+        );
+        let gaps: Vec<u64> = times.windows(2).map(|w| w[1] - w[0]).collect();
+        assert!(gaps.iter().all(|&g| g == 20_000), "gaps {:?}", &gaps[..10]);
+        // AND −1 turns it off again
+        send(&mut s, &mut st, &interval(105.0, -1.0), 12_000.0);
+        assert!(highres_times(&mut s, &mut st, 12_000, 13_000).is_empty());
+    }
+
+    #[test]
+    fn the_new_streams_are_off_on_the_gcs_link_unless_px4_streams_them_in_normal_mode() {
+        let normal = Schedule::new(LinkProfile::Normal);
+        let onboard = Schedule::new(LinkProfile::Onboard);
+        let rates: Vec<(u32, f64, f64)> = NEW_STREAMS
+            .iter()
+            .filter_map(|&id| Stream::from_message_id(id))
+            .map(|st| {
+                let hz = |s: &Schedule| (s.rate_hz(st) * 1e6).round() / 1e6;
+                (st.message_id(), hz(&normal), hz(&onboard))
+            })
+            .collect();
+        assert_eq!(
+            rates,
+            [
+                (24, 5.0, 10.0),
+                (26, 0.0, 0.0),
+                (36, 1.0, 10.0),
+                (74, 4.0, 10.0),
+                (105, 0.0, 50.0),
+                (141, 1.0, 10.0),
+                (230, 0.5, 1.0),
+                (241, 0.1, 0.5),
+                (331, 0.0, 30.0),
+                (375, 0.0, 0.0),
+            ]
         );
     }
 }

@@ -3,10 +3,20 @@
 //! 200× real time must not flood a client). Default rates are PX4's: "normal" mode on the
 //! GCS link, "onboard" mode on the API link (`spec/reliability.md` §5).
 
+mod navigation;
+mod raw;
+#[cfg(test)]
+mod stream_tests;
+
 use std::collections::BTreeMap;
 
 use mavlink::MessageData as _;
 
+use mavlink::dialects::common::{
+    ACTUATOR_OUTPUT_STATUS_DATA, ALTITUDE_DATA, ESTIMATOR_STATUS_DATA, GPS_RAW_INT_DATA,
+    HIGHRES_IMU_DATA, ODOMETRY_DATA, SCALED_IMU_DATA, SERVO_OUTPUT_RAW_DATA, VFR_HUD_DATA,
+    VIBRATION_DATA,
+};
 use mavlink::dialects::common::{
     ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, ATTITUDE_TARGET_DATA, AUTOPILOT_VERSION_DATA,
     AttitudeTargetTypemask, BATTERY_STATUS_DATA, EXTENDED_SYS_STATE_DATA, GLOBAL_POSITION_INT_DATA,
@@ -19,11 +29,18 @@ use mavlink::dialects::common::{
     PositionTargetTypemask, STATUSTEXT_DATA, SYS_STATUS_DATA,
 };
 
+pub use self::navigation::{RANGE_STALE_AFTER_US, altitude, estimator_status, odometry, vfr_hud};
+pub use self::raw::{
+    GPS_LOST_AFTER_US, actuator_output_status, gps_raw_int, highres_imu, scaled_imu,
+    servo_output_raw, vibration,
+};
+
 use crate::flight::commander::Phase;
 use crate::flight::control::Axis;
 use crate::flight::failsafe;
 use crate::flight::guidance::geo::{GeoPoint, LocalFrame};
 use crate::flight::navigator::{MissionState, Mode, Severity};
+use crate::flight::readings::Readings;
 use crate::flight::stack::{FlightStack, Status};
 
 /// Everything the streams need, copied out of the flight stack under its lock.
@@ -49,6 +66,8 @@ pub struct Snapshot {
     pub failsafe_action: Option<failsafe::Action>,
     /// Full collective thrust, N (ATTITUDE_TARGET's thrust is U1 over it).
     pub full_thrust_n: f64,
+    /// The raw sensor samples, vibration levels and motor commands of the last steps.
+    pub readings: Readings,
 }
 
 impl Snapshot {
@@ -75,6 +94,16 @@ impl Snapshot {
             failsafes: stack.failsafes(),
             failsafe_action: stack.failsafe_action(),
             full_thrust_n: stack.config().nominal.full_thrust_n(),
+            readings: stack.readings(),
+        }
+    }
+
+    /// The last step's collective thrust U1 as a fraction of full thrust, 0..1 (0 before the
+    /// first step and on the ground).
+    fn thrust_fraction(&self) -> f64 {
+        match self.status {
+            Some(st) if self.full_thrust_n > 0.0 => (st.u[0] / self.full_thrust_n).clamp(0.0, 1.0),
+            _ => 0.0,
         }
     }
 
@@ -377,11 +406,7 @@ pub fn attitude_target(s: &Snapshot) -> Option<MavMessage> {
     let [roll, pitch, yaw] = st.att_ref_rad?;
     let q = nalgebra::UnitQuaternion::from_euler_angles(roll, pitch, yaw);
     let q = [q.w, q.i, q.j, q.k].map(|v| v as f32);
-    let thrust = if s.full_thrust_n > 0.0 {
-        (st.u[0] / s.full_thrust_n).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
+    let thrust = s.thrust_fraction();
     Some(MavMessage::ATTITUDE_TARGET(ATTITUDE_TARGET_DATA {
         time_boot_ms: s.time_boot_ms(),
         q,
@@ -595,11 +620,31 @@ pub enum Stream {
     PositionTargetGlobal,
     /// ATTITUDE_TARGET (83): the attitude reference and thrust (in flight only).
     AttitudeTarget,
+    /// GPS_RAW_INT (24): the last GNSS fix received (NO_GPS without one).
+    GpsRaw,
+    /// VFR_HUD (74): speeds, heading, throttle, altitude AMSL, climb rate.
+    VfrHud,
+    /// ALTITUDE (141): the altitudes of the estimate, the baro and the sonar.
+    Altitude,
+    /// HIGHRES_IMU (105): the raw IMU, magnetometer and barometer samples, SI units.
+    HighresImu,
+    /// SCALED_IMU (26): the raw IMU and magnetometer samples, milli-units.
+    ScaledImu,
+    /// ESTIMATOR_STATUS (230): the EKF's validity, test ratios and accuracy.
+    EstimatorStatus,
+    /// VIBRATION (241): the accelerometer's vibration levels.
+    Vibration,
+    /// SERVO_OUTPUT_RAW (36): the motor commands as PWM.
+    ServoOutput,
+    /// ACTUATOR_OUTPUT_STATUS (375): the same as an array.
+    ActuatorOutput,
+    /// ODOMETRY (331): the estimate as pose and body-frame twist with covariances.
+    Odometry,
 }
 
 impl Stream {
     /// Every stream.
-    pub const ALL: [Stream; 13] = [
+    pub const ALL: [Stream; 23] = [
         Stream::SysStatus,
         Stream::Attitude,
         Stream::AttitudeQuaternion,
@@ -613,6 +658,16 @@ impl Stream {
         Stream::PositionTarget,
         Stream::PositionTargetGlobal,
         Stream::AttitudeTarget,
+        Stream::GpsRaw,
+        Stream::VfrHud,
+        Stream::Altitude,
+        Stream::HighresImu,
+        Stream::ScaledImu,
+        Stream::EstimatorStatus,
+        Stream::Vibration,
+        Stream::ServoOutput,
+        Stream::ActuatorOutput,
+        Stream::Odometry,
     ];
 
     /// The MAVLink message id.
@@ -631,6 +686,16 @@ impl Stream {
             Stream::PositionTarget => POSITION_TARGET_LOCAL_NED_DATA::ID,
             Stream::PositionTargetGlobal => POSITION_TARGET_GLOBAL_INT_DATA::ID,
             Stream::AttitudeTarget => ATTITUDE_TARGET_DATA::ID,
+            Stream::GpsRaw => GPS_RAW_INT_DATA::ID,
+            Stream::VfrHud => VFR_HUD_DATA::ID,
+            Stream::Altitude => ALTITUDE_DATA::ID,
+            Stream::HighresImu => HIGHRES_IMU_DATA::ID,
+            Stream::ScaledImu => SCALED_IMU_DATA::ID,
+            Stream::EstimatorStatus => ESTIMATOR_STATUS_DATA::ID,
+            Stream::Vibration => VIBRATION_DATA::ID,
+            Stream::ServoOutput => SERVO_OUTPUT_RAW_DATA::ID,
+            Stream::ActuatorOutput => ACTUATOR_OUTPUT_STATUS_DATA::ID,
+            Stream::Odometry => ODOMETRY_DATA::ID,
         }
     }
 
@@ -650,7 +715,26 @@ pub enum LinkProfile {
 }
 
 impl LinkProfile {
-    /// The default rate of a stream on this link, Hz (0 = off).
+    /// The default rate of a stream on this link, Hz (0 = off until a client asks with
+    /// SET_MESSAGE_INTERVAL; REQUEST_MESSAGE answers any stream at any time).
+    ///
+    /// The rates of the messages added for issue 16 are PX4's, from the tables that
+    /// `Mavlink::configure_streams_to_default` applies (`streams_mode_normal` for
+    /// MAVLINK_MODE_NORMAL, `streams_mode_onboard` for MAVLINK_MODE_ONBOARD) in
+    /// PX4-Autopilot `src/modules/mavlink/mavlink_main.cpp` @002d0ab4:
+    ///
+    /// | message | normal | onboard |
+    /// |---|---|---|
+    /// | GPS_RAW_INT | 5 | unlimited (every fix): 10 here, the simulated receiver's rate |
+    /// | VFR_HUD | 4 | 10 |
+    /// | ALTITUDE | 1 | 10 |
+    /// | HIGHRES_IMU | – (off) | 50 |
+    /// | SCALED_IMU | – (off) | – (off; PX4's "config" mode only) |
+    /// | ESTIMATOR_STATUS | 0.5 | 1 |
+    /// | VIBRATION | 0.1 | 0.5 |
+    /// | SERVO_OUTPUT_RAW (`SERVO_OUTPUT_RAW_0`) | 1 | 10 |
+    /// | ACTUATOR_OUTPUT_STATUS | – (off) | – (off; in no default table) |
+    /// | ODOMETRY | – (off) | 30 |
     pub fn default_rate_hz(self, s: Stream) -> f64 {
         match (self, s) {
             (LinkProfile::Normal, Stream::SysStatus) => 1.0,
@@ -677,6 +761,23 @@ impl LinkProfile {
             (_, Stream::MissionCurrent) => 1.0,
             (_, Stream::Battery) => 0.5,
             (_, Stream::Home) => 0.5,
+            (LinkProfile::Normal, Stream::GpsRaw) => 5.0,
+            (LinkProfile::Onboard, Stream::GpsRaw) => 10.0,
+            (LinkProfile::Normal, Stream::VfrHud) => 4.0,
+            (LinkProfile::Onboard, Stream::VfrHud) => 10.0,
+            (LinkProfile::Normal, Stream::Altitude) => 1.0,
+            (LinkProfile::Onboard, Stream::Altitude) => 10.0,
+            (LinkProfile::Normal, Stream::HighresImu) => 0.0,
+            (LinkProfile::Onboard, Stream::HighresImu) => 50.0,
+            (LinkProfile::Normal, Stream::EstimatorStatus) => 0.5,
+            (LinkProfile::Onboard, Stream::EstimatorStatus) => 1.0,
+            (LinkProfile::Normal, Stream::Vibration) => 0.1,
+            (LinkProfile::Onboard, Stream::Vibration) => 0.5,
+            (LinkProfile::Normal, Stream::ServoOutput) => 1.0,
+            (LinkProfile::Onboard, Stream::ServoOutput) => 10.0,
+            (LinkProfile::Normal, Stream::Odometry) => 0.0,
+            (LinkProfile::Onboard, Stream::Odometry) => 30.0,
+            (_, Stream::ScaledImu | Stream::ActuatorOutput) => 0.0,
         }
     }
 }
