@@ -36,8 +36,8 @@ from mavsdk_grpc import System
 
 from mambo_gcs.mavsdk_link import DEFAULT_URL, FlightError
 
-__all__ = ["DEFAULT_URL", "FlightError", "Telemetry", "connect", "run_main", "server_binary",
-           "start_server", "wait_until", "watching"]
+__all__ = ["DEFAULT_URL", "FlightError", "Telemetry", "bounded", "connect", "run_main",
+           "server_binary", "start_server", "wait_until", "watching"]
 
 SERVER_LOG = logging.getLogger("mavsdk_server")
 _LISTEN = re.compile(r"Server set to listen on \S+:(\d+)")
@@ -119,7 +119,8 @@ async def start_server(url: str, timeout: float) -> _Server:
     return _Server(proc, port)
 
 
-async def _bounded(what: str, aw, timeout: float):
+async def bounded(what: str, aw, timeout: float):
+    """Await `aw`; FlightError naming `what` after `timeout` s."""
     try:
         return await asyncio.wait_for(aw, timeout)
     except asyncio.TimeoutError:
@@ -150,8 +151,8 @@ async def connect(url: str = DEFAULT_URL, timeout: float = 15.0,
             host, _, port_text = server.rpartition(":")
             host, port = host or "127.0.0.1", int(port_text)
         drone = System(mavsdk_server_address=host, port=port)
-        await _bounded(f"mavsdk_server on {host}:{port}", drone.connect(), timeout)
-        await _bounded(f"an autopilot on {url}", _until_connected(drone), timeout)
+        await bounded(f"mavsdk_server on {host}:{port}", drone.connect(), timeout)
+        await bounded(f"an autopilot on {url}", _until_connected(drone), timeout)
         yield drone
     finally:
         if started is not None:
