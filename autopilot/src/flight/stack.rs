@@ -29,6 +29,7 @@ use super::navigator::{
 };
 use super::nominal::NominalModel;
 use super::offboard::{self, AttitudeTarget, LocalFrame, LocalTarget, ProofOfLife, Rejection};
+use super::readings::Readings;
 use super::sensors::SensorFrame;
 use super::types::{PositionReference, VehicleState};
 
@@ -191,6 +192,8 @@ pub struct FlightStack {
     manual_life: ProofOfLife,
     /// The fence plan's zones (checked with the simple fence).
     geofence: Geofence,
+    /// The raw samples and motor commands of the last steps (for telemetry).
+    readings: Readings,
 }
 
 fn battery_model(config: &StackConfig) -> BatteryModel {
@@ -227,6 +230,7 @@ impl FlightStack {
             offboard_said: Vec::new(),
             manual_life: ProofOfLife::default(),
             geofence: Geofence::default(),
+            readings: Readings::default(),
             config,
         }
         .with_thrust_model()
@@ -257,6 +261,12 @@ impl FlightStack {
     /// The status of the last step (None before the first).
     pub fn status(&self) -> Option<Status> {
         self.last
+    }
+
+    /// The raw sensor samples the estimator received (after failure injection), the
+    /// vibration levels and the last motor commands.
+    pub fn readings(&self) -> Readings {
+        self.readings
     }
 
     /// Simulated time of the last step, µs.
@@ -620,6 +630,7 @@ impl FlightStack {
         let now_s = now_us as f64 * 1e-6;
         let landed = self.commander.on_ground();
         let sensors = &self.injection.apply(sensors);
+        self.readings.record(sensors, dt);
         let estimate = self.estimator.update(sensors, dt, landed);
         self.check_failsafes(now_s, sensors.imu.is_plausible(), &estimate);
         let nav = self
@@ -673,6 +684,7 @@ impl FlightStack {
             failsafes: self.failsafes.active(),
         };
         self.last = Some(status);
+        self.readings.motor_cmd = motor_cmd;
         StackOutput { motor_cmd, status }
     }
 
