@@ -596,7 +596,8 @@ pub struct PlanContext<'a> {
 }
 
 /// Check a valid mission item against the plan around it, as PX4's feasibility checker
-/// does: the first item with a position within `MIS_DIST_1WP` of home, every item and every
+/// does: the first waypoint (the first item with a position, a take-off's excepted) within
+/// `MIS_DIST_1WP` of home, every item and every
 /// leg between them inside the geofence (the simple fence and the fence plan's zones), a
 /// DO_JUMP's target inside the mission and not itself.
 pub fn validate_in_plan(item: &Item, cx: &PlanContext, limits: &Limits) -> Result<(), Refused> {
@@ -626,10 +627,10 @@ pub fn validate_in_plan(item: &Item, cx: &PlanContext, limits: &Limits) -> Resul
         .filter(|i| flies_to(i))
         .find_map(|i| position_ne_m(i, &home));
     let d_home = p[0].hypot(p[1]);
-    if previous.is_none()
-        && limits.max_first_waypoint_m > 0.0
-        && d_home > limits.max_first_waypoint_m
-    {
+    // The first waypoint: the first place flown to that is not the take-off's own.
+    let takeoff = |i: &Item| i.command == MavCmd::MAV_CMD_NAV_TAKEOFF;
+    let first = !takeoff(item) && !cx.earlier.iter().any(|i| flies_to(i) && !takeoff(i));
+    if first && limits.max_first_waypoint_m > 0.0 && d_home > limits.max_first_waypoint_m {
         let far = if d_home >= 10_000.0 {
             format!("{:.0} km", d_home / 1000.0)
         } else {
@@ -1369,6 +1370,14 @@ mod tests {
             "{}",
             r.text
         );
+        // A take-off at home before it does not make it the second.
+        let takeoff = Item {
+            command: MavCmd::MAV_CMD_NAV_TAKEOFF,
+            seq: 0,
+            ..wp_ne(0, 0.0, 0.0)
+        };
+        let r = in_plan(&far, &[takeoff], 3, &none, &LIMITS).expect_err("after a take-off");
+        assert_eq!(r.text, "Item 1 refused: 10 km > MIS_DIST_1WP 900");
         // Only the first: later legs may go on (MIS_DIST_WPS is not checked).
         let near = wp_ne(1, 5.0, 0.0);
         assert_eq!(
