@@ -188,6 +188,8 @@ pub struct FlightStack {
     offboard_said: Vec<(String, f64)>,
     /// The manual-control stream's proof of life.
     manual_life: ProofOfLife,
+    /// Home as DO_SET_HOME put it (NED, m): kept when the vehicle arms (PX4's manual home).
+    manual_home: Option<[f64; 3]>,
 }
 
 fn battery_model(config: &StackConfig) -> BatteryModel {
@@ -223,6 +225,7 @@ impl FlightStack {
             offboard_life: ProofOfLife::default(),
             offboard_said: Vec::new(),
             manual_life: ProofOfLife::default(),
+            manual_home: None,
             config,
         }
         .with_thrust_model()
@@ -268,6 +271,7 @@ impl FlightStack {
     /// Apply a navigation command (mode, mission, orbit …) now. A reposition or an orbit
     /// that would leave the geofence is refused.
     pub fn navigate(&mut self, cmd: NavCommand) -> Result<(), Refusal> {
+        let arming = cmd == NavCommand::Basic(Command::Arm);
         let target = match &cmd {
             NavCommand::Reposition {
                 north_east_m,
@@ -333,6 +337,10 @@ impl FlightStack {
             .navigator
             .command(cmd, self.commander.view(), &est.state)?;
         self.hand_to_commander(out, &est.state, est.is_valid())?;
+        // Arming sets home where the vehicle is, unless DO_SET_HOME put it somewhere.
+        if arming && let Some(home) = self.manual_home {
+            self.navigator.set_home_ned_m(home);
+        }
         if let Some((note, min_m)) = takeoff {
             let severity = match note {
                 TakeoffNote::Default => Severity::Info,
@@ -344,6 +352,29 @@ impl FlightStack {
             ));
         }
         Ok(())
+    }
+
+    /// [`Self::navigate`], and whether the stack told the operator something on the way (a
+    /// STATUSTEXT among its events): a link says a refusal's reason itself only when the
+    /// stack did not, so that each refusal is said once.
+    pub fn navigate_told(&mut self, cmd: NavCommand) -> (Result<(), Refusal>, bool) {
+        self.events.extend(self.navigator.take_events());
+        let before = self.events.len();
+        let result = self.navigate(cmd);
+        self.events.extend(self.navigator.take_events());
+        let told = self.events[before..]
+            .iter()
+            .any(|e| matches!(e, NavEvent::Text(..)));
+        (result, told)
+    }
+
+    /// Move home (DO_SET_HOME): to `home_ned_m` (NED, m), where it stays when the vehicle
+    /// arms (PX4's manual home); or with None to where the vehicle is now, and arming moves
+    /// it again (PX4's "use current position"). The geofence and returns follow home.
+    pub fn set_home(&mut self, home_ned_m: Option<[f64; 3]>) {
+        self.manual_home = home_ned_m;
+        let home = home_ned_m.unwrap_or(self.estimator.estimate().state.pos_ned_m);
+        self.navigator.set_home_ned_m(home);
     }
 
     /// A SET_POSITION_TARGET_LOCAL_NED (decoded by the link) in `frame`: checked and

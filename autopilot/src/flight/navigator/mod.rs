@@ -521,6 +521,11 @@ impl Navigator {
         self.home_ned_m
     }
 
+    /// Move home to `home_ned_m` (NED, m; DO_SET_HOME); arming sets it again.
+    pub fn set_home_ned_m(&mut self, home_ned_m: [f64; 3]) {
+        self.home_ned_m = home_ned_m;
+    }
+
     /// The current cruise speed, m/s.
     pub fn cruise_speed_m_s(&self) -> f64 {
         self.cruise_m_s
