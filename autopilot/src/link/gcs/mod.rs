@@ -10,6 +10,7 @@
 //! signing key ([`signing`]) it checks every incoming frame's signature before the services
 //! see it and signs every outgoing frame (link id = the link's index: 0 GCS, 1 API).
 
+pub mod calibration;
 pub mod codec;
 pub mod commands;
 pub mod mission_glue;
