@@ -9,12 +9,16 @@
 
 use mavlink::dialects::common::{COMMAND_INT_DATA, COMMAND_LONG_DATA, MavCmd, MavFrame, MavResult};
 
+use std::fmt::Display;
+
+use super::calibration;
 use super::telemetry::{self, Stream};
 use crate::flight::commander::{Command, Refusal};
 use crate::flight::guidance::geo::{GeoPoint, LocalFrame};
 use crate::flight::injection::{Mode as FailureMode, Sensor};
-use crate::flight::navigator::{Mode, NavCommand, OrbitRequest};
+use crate::flight::navigator::{MissionState, Mode, NavCommand, OrbitRequest, Severity};
 use crate::flight::stack::FlightStack;
+use crate::refusal;
 
 /// `param2` of COMPONENT_ARM_DISARM that forces a disarm in flight.
 pub const FORCE_DISARM_MAGIC: f32 = 21196.0;
@@ -31,6 +35,11 @@ impl CommandKey {
     /// Who sent it (system, component).
     pub fn sender(&self) -> (u8, u8) {
         self.sender
+    }
+
+    /// The command id.
+    pub fn command(&self) -> u16 {
+        self.command
     }
 }
 
@@ -121,12 +130,12 @@ pub enum Action {
     Nav(NavCommand),
     /// Make this mission item current (and resend MISSION_CURRENT).
     SetCurrent(u16),
-    /// Change the speed first if given, then fly to the target (None: DENIED).
+    /// Change the speed first if given, then fly to the target.
     Reposition {
         /// The new speed, m/s.
         speed_m_s: Option<f64>,
-        /// The target (None: a frame we do not take).
-        target: Option<CommandPoint>,
+        /// The target.
+        target: CommandPoint,
     },
     /// Accept without acting (DO_CHANGE_SPEED with "no change").
     Accept,
@@ -143,15 +152,163 @@ pub enum Action {
         /// The interval, µs (as param2: 0 = default rate, -1 = off).
         interval_us: f32,
     },
-    /// MAV_CMD_INJECT_FAILURE with its parameters ([`inject_failure`]).
-    InjectFailure([f32; 4]),
+    /// Fail (or restore) a sensor (MAV_CMD_INJECT_FAILURE, checked).
+    InjectFailure(Sensor, FailureMode),
+    /// Start or cancel a simulated calibration (MAV_CMD_PREFLIGHT_CALIBRATION).
+    Calibrate(calibration::Request),
+    /// Move home (DO_SET_HOME): to this NED point (m), or None = where the vehicle is.
+    SetHome(Option<[f64; 3]>),
+    /// DO_PAUSE_CONTINUE 0: hold where the vehicle is.
+    Pause,
+    /// DO_PAUSE_CONTINUE 1: fly the paused mission on from where it was.
+    Continue,
 }
 
-/// Check `cmd`'s parameters and say what it asks for, or the result that refuses it. `frame`
-/// turns global coordinates into NED; `stack` gives home and the current position.
-pub fn decode(cmd: &Cmd, frame: &LocalFrame, stack: &FlightStack) -> Result<Action, MavResult> {
+/// A refused command: the result the COMMAND_ACK carries and the operator's text, said once
+/// as a STATUSTEXT ([`crate::refusal`]'s "`{what} refused: {why}`").
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refused {
+    /// DENIED, TEMPORARILY_REJECTED, UNSUPPORTED or FAILED.
+    pub result: MavResult,
+    /// The STATUSTEXT's severity.
+    pub severity: Severity,
+    /// The STATUSTEXT; None when the flight stack has said why already (its own event).
+    pub text: Option<String>,
+}
+
+impl Refused {
+    fn new(result: MavResult, severity: Severity, what: &str, why: impl Display) -> Self {
+        Self {
+            result,
+            severity,
+            text: Some(refusal::text(what, why)),
+        }
+    }
+
+    /// DENIED (not possible now, or a bad parameter), a warning.
+    pub fn denied(what: &str, why: impl Display) -> Self {
+        Self::new(MavResult::MAV_RESULT_DENIED, Severity::Warning, what, why)
+    }
+
+    /// TEMPORARILY_REJECTED (try again shortly, e.g. the estimate is not valid yet): for
+    /// information, as clients retry these on their own.
+    pub fn later(what: &str, why: impl Display) -> Self {
+        Self::new(
+            MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+            Severity::Info,
+            what,
+            why,
+        )
+    }
+
+    /// UNSUPPORTED, for information (PX4 says nothing; clients probe with these).
+    pub fn unsupported(what: &str, why: impl Display) -> Self {
+        Self::new(MavResult::MAV_RESULT_UNSUPPORTED, Severity::Info, what, why)
+    }
+
+    /// FAILED, a warning.
+    pub fn failed(what: &str, why: impl Display) -> Self {
+        Self::new(MavResult::MAV_RESULT_FAILED, Severity::Warning, what, why)
+    }
+
+    /// A request for a message or a rate refused (DENIED), for information: ground
+    /// stations probe for what a vehicle sends.
+    pub fn request_denied(what: &str, why: impl Display) -> Self {
+        Self::new(MavResult::MAV_RESULT_DENIED, Severity::Info, what, why)
+    }
+
+    /// The same refusal said as a warning.
+    pub fn warning(self) -> Self {
+        Self {
+            severity: Severity::Warning,
+            ..self
+        }
+    }
+
+    /// A flight-stack refusal of the command named `what`; `told` = the stack said why
+    /// itself. None for [`Refusal::AlreadyThere`] (accepted: commands are idempotent).
+    pub fn from_stack(what: &str, r: Refusal, told: bool) -> Option<Self> {
+        let mut refused = match r {
+            Refusal::AlreadyThere => return None,
+            Refusal::EstimateInvalid => Self::later(what, r),
+            Refusal::BadParameter
+            | Refusal::NoMission
+            | Refusal::NotArmed
+            | Refusal::NotLanded
+            | Refusal::NotFlying
+            | Refusal::OutsideFence
+            | Refusal::NoSetpointStream
+            | Refusal::NoManualInput => Self::denied(what, r),
+        };
+        if told {
+            refused.text = None;
+        }
+        Some(refused)
+    }
+}
+
+/// The name of `cmd` in refusal texts ("Arm", "Takeoff", "Mission mode", "Command 183" ...).
+pub fn what(cmd: &Cmd) -> String {
     let p = cmd.p;
-    let denied = Err(MavResult::MAV_RESULT_DENIED);
+    let name = match cmd.command {
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM if p[0] == 0.0 => "Disarm",
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => "Arm",
+        MavCmd::MAV_CMD_DO_SET_MODE => {
+            return match telemetry::mode_from_px4(p[1] as u32, p[2] as u32) {
+                Some(mode) if (p[0] as u32) & 1 == 1 => format!("{mode:?} mode"),
+                _ => "Mode".to_string(),
+            };
+        }
+        MavCmd::MAV_CMD_MISSION_START => "Mission start",
+        MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT => "Set current",
+        MavCmd::MAV_CMD_NAV_TAKEOFF => "Takeoff",
+        MavCmd::MAV_CMD_NAV_LAND => "Land",
+        MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => "Return",
+        MavCmd::MAV_CMD_DO_ORBIT => "Orbit",
+        MavCmd::MAV_CMD_DO_REPOSITION => "Reposition",
+        MavCmd::MAV_CMD_DO_CHANGE_SPEED => "Speed",
+        MavCmd::MAV_CMD_REQUEST_MESSAGE => "Message request",
+        MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => "Interval",
+        MavCmd::MAV_CMD_INJECT_FAILURE => "Inject failure",
+        MavCmd::MAV_CMD_PREFLIGHT_CALIBRATION => "Calibration",
+        MavCmd::MAV_CMD_DO_SET_HOME => "Set home",
+        MavCmd::MAV_CMD_DO_PAUSE_CONTINUE if p[0] == 0.0 => "Pause",
+        MavCmd::MAV_CMD_DO_PAUSE_CONTINUE if p[0] == 1.0 => "Continue",
+        MavCmd::MAV_CMD_DO_PAUSE_CONTINUE => "Pause/continue",
+        MavCmd::MAV_CMD_DO_GRIPPER => "Gripper",
+        MavCmd::MAV_CMD_DO_WINCH => "Winch",
+        MavCmd::MAV_CMD_CONDITION_DELAY => "CONDITION_DELAY",
+        MavCmd::MAV_CMD_CONDITION_CHANGE_ALT => "CONDITION_CHANGE_ALT",
+        MavCmd::MAV_CMD_CONDITION_DISTANCE => "CONDITION_DISTANCE",
+        MavCmd::MAV_CMD_CONDITION_YAW => "CONDITION_YAW",
+        MavCmd::MAV_CMD_CONDITION_LAST => "CONDITION_LAST",
+        other => return unknown_command(other as u32),
+    };
+    name.to_string()
+}
+
+/// The name of a command id in refusal texts: "Command 31010".
+pub fn unknown_command(id: u32) -> String {
+    format!("Command {id}")
+}
+
+/// The text for a command id this vehicle does not take (UNSUPPORTED).
+pub fn unsupported(id: u32) -> Refused {
+    Refused::unsupported(&unknown_command(id), "unsupported")
+}
+
+/// A frame's name without MAVLink's prefix, for refusal texts.
+fn frame_name(frame: Option<MavFrame>) -> String {
+    let f = format!("{:?}", frame.unwrap_or(MavFrame::MAV_FRAME_GLOBAL));
+    f.trim_start_matches("MAV_FRAME_").to_string()
+}
+
+/// Check `cmd`'s parameters and say what it asks for, or the refusal (result and text). `frame`
+/// turns global coordinates into NED; `stack` gives home, the current position and state.
+pub fn decode(cmd: &Cmd, frame: &LocalFrame, stack: &FlightStack) -> Result<Action, Refused> {
+    let p = cmd.p;
+    let what = what(cmd);
+    let what = what.as_str();
     match cmd.command {
         MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
             if p[0] == 1.0 {
@@ -161,17 +318,27 @@ pub fn decode(cmd: &Cmd, frame: &LocalFrame, stack: &FlightStack) -> Result<Acti
                     force: p[1] == FORCE_DISARM_MAGIC,
                 })))
             } else {
-                denied
+                Err(Refused::denied(
+                    what,
+                    format_args!("param1 {}, must be 0 or 1", p[0]),
+                ))
             }
         }
         MavCmd::MAV_CMD_DO_SET_MODE => {
             // Only the custom-mode bit matters (pymavlink sends 29, MAVSDK 1 | 128).
-            if (p[0] as u32) & 1 == 0 {
-                return denied;
+            if !p[0].is_finite() || (p[0] as u32) & 1 == 0 {
+                return Err(Refused::denied(
+                    what,
+                    format_args!("param1 {}, custom mode bit unset", p[0]),
+                ));
             }
-            match telemetry::mode_from_px4(p[1] as u32, p[2] as u32) {
+            let (main, sub) = (p[1] as u32, p[2] as u32);
+            match telemetry::mode_from_px4(main, sub) {
                 Some(mode) => Ok(Action::Nav(NavCommand::SetMode(mode))),
-                None => denied,
+                None => Err(Refused::denied(
+                    what,
+                    format_args!("custom mode {main}/{sub} not supported"),
+                )),
             }
         }
         MavCmd::MAV_CMD_MISSION_START => {
@@ -180,7 +347,10 @@ pub fn decode(cmd: &Cmd, frame: &LocalFrame, stack: &FlightStack) -> Result<Acti
         }
         MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT => {
             if !(p[0].is_finite() && p[0] >= 0.0) {
-                return denied;
+                return Err(Refused::denied(
+                    what,
+                    format_args!("param1 {}, must be >= 0", p[0]),
+                ));
             }
             Ok(Action::SetCurrent(p[0] as u16))
         }
@@ -205,7 +375,7 @@ pub fn decode(cmd: &Cmd, frame: &LocalFrame, stack: &FlightStack) -> Result<Acti
                 1.0
             };
             if radius == 0.0 {
-                return denied;
+                return Err(Refused::denied(what, "radius 0 m"));
             }
             let speed = (p[1].is_finite() && p[1] != 0.0).then(|| f64::from(p[1].abs()));
             let turns = if p[3].is_finite() && p[3] > 0.0 {
@@ -213,9 +383,7 @@ pub fn decode(cmd: &Cmd, frame: &LocalFrame, stack: &FlightStack) -> Result<Acti
             } else {
                 None
             };
-            let Some(center) = command_point(cmd, frame, stack) else {
-                return denied;
-            };
+            let center = point_in_frame(cmd, frame, stack, what)?;
             Ok(Action::Nav(NavCommand::Orbit(OrbitRequest {
                 center_ne_m: Some(center.north_east_m),
                 down_m: center.down_m,
@@ -227,7 +395,7 @@ pub fn decode(cmd: &Cmd, frame: &LocalFrame, stack: &FlightStack) -> Result<Acti
         }
         MavCmd::MAV_CMD_DO_REPOSITION => Ok(Action::Reposition {
             speed_m_s: (p[0].is_finite() && p[0] > 0.0).then(|| f64::from(p[0])),
-            target: command_point(cmd, frame, stack),
+            target: point_in_frame(cmd, frame, stack, what)?,
         }),
         MavCmd::MAV_CMD_DO_CHANGE_SPEED => {
             if p[1] == -1.0 {
@@ -240,7 +408,10 @@ pub fn decode(cmd: &Cmd, frame: &LocalFrame, stack: &FlightStack) -> Result<Acti
         }
         MavCmd::MAV_CMD_REQUEST_MESSAGE => {
             if !p[0].is_finite() || p[0] < 0.0 {
-                return denied;
+                return Err(Refused::request_denied(
+                    what,
+                    format_args!("param1 {}, not an id", p[0]),
+                ));
             }
             Ok(Action::RequestMessage(p[0] as u32))
         }
@@ -251,19 +422,134 @@ pub fn decode(cmd: &Cmd, frame: &LocalFrame, stack: &FlightStack) -> Result<Acti
                 .then(|| Stream::from_message_id(p[0] as u32))
                 .flatten()
             else {
-                return denied;
+                return Err(Refused::request_denied(
+                    what,
+                    format_args!("message {} not streamed", p[0]),
+                ));
             };
             if !p[1].is_finite() {
-                return denied;
+                return Err(Refused::request_denied(
+                    what,
+                    format_args!("param2 {}, not an interval", p[1]),
+                ));
             }
             Ok(Action::SetInterval {
                 stream,
                 interval_us: p[1],
             })
         }
-        MavCmd::MAV_CMD_INJECT_FAILURE => Ok(Action::InjectFailure(p)),
-        _ => Err(MavResult::MAV_RESULT_UNSUPPORTED),
+        MavCmd::MAV_CMD_INJECT_FAILURE => inject_failure(p, stack, what),
+        MavCmd::MAV_CMD_PREFLIGHT_CALIBRATION => {
+            let all = [p[0], p[1], p[2], p[3], cmd.x as f32, cmd.y as f32, cmd.z];
+            let request =
+                calibration::request(all).map_err(|why| Refused::unsupported(what, why))?;
+            // PX4: TEMPORARILY_REJECTED while armed (MAVSDK checks this before sending).
+            if request != calibration::Request::Cancel && stack.phase().is_armed() {
+                return Err(Refused::later(what, "vehicle armed").warning());
+            }
+            Ok(Action::Calibrate(request))
+        }
+        MavCmd::MAV_CMD_DO_SET_HOME => set_home(cmd, frame, stack, what),
+        MavCmd::MAV_CMD_DO_PAUSE_CONTINUE => {
+            if p[0] == 0.0 {
+                Ok(Action::Pause)
+            } else if p[0] == 1.0 {
+                Ok(Action::Continue)
+            } else {
+                Err(Refused::denied(
+                    what,
+                    format_args!("param1 {}, must be 0 or 1", p[0]),
+                ))
+            }
+        }
+        // PX4 SITL without the device: its payload deliverer answers DO_GRIPPER FAILED; no
+        // module answers DO_WINCH.
+        MavCmd::MAV_CMD_DO_GRIPPER => Err(Refused::failed(what, "the Mambo has no gripper")),
+        MavCmd::MAV_CMD_DO_WINCH => {
+            Err(Refused::unsupported(what, "the Mambo has no winch").warning())
+        }
+        // PX4's commander does not take the CONDITION_* commands outside a mission.
+        MavCmd::MAV_CMD_CONDITION_DELAY
+        | MavCmd::MAV_CMD_CONDITION_CHANGE_ALT
+        | MavCmd::MAV_CMD_CONDITION_DISTANCE
+        | MavCmd::MAV_CMD_CONDITION_YAW
+        | MavCmd::MAV_CMD_CONDITION_LAST => {
+            Err(Refused::unsupported(what, "only in missions").warning())
+        }
+        other => Err(unsupported(other as u32)),
     }
+}
+
+/// DO_PAUSE_CONTINUE 1 against where the mission is: Ok(true) = fly it on (Mission mode, from
+/// the item it was paused at), Ok(false) = nothing to do (it is being flown), or why not.
+pub fn resume(state: MissionState, what: &str) -> Result<bool, Refused> {
+    match state {
+        MissionState::Paused => Ok(true),
+        MissionState::Active => Ok(false),
+        MissionState::NoMission => Err(Refused::denied(what, "no mission uploaded")),
+        MissionState::NotStarted => Err(Refused::denied(what, "mission not started")),
+        MissionState::Complete => Err(Refused::denied(what, "mission complete")),
+    }
+}
+
+/// The command's point ([`command_point`]), or its frame refused.
+fn point_in_frame(
+    cmd: &Cmd,
+    frame: &LocalFrame,
+    stack: &FlightStack,
+    what: &str,
+) -> Result<CommandPoint, Refused> {
+    command_point(cmd, frame, stack).ok_or_else(|| {
+        Refused::denied(
+            what,
+            format_args!("frame {} unsupported", frame_name(cmd.frame)),
+        )
+    })
+}
+
+/// MAV_CMD_DO_SET_HOME, as PX4's commander: param1 1 = where the vehicle is (rejected for
+/// now without a valid estimate), else x, y, z (lat, lon, alt AMSL as PX4 reads param7),
+/// all needed (DENIED otherwise). Ours: a home farther than the geofence's limits from the
+/// vehicle is refused, as the vehicle would stand outside its own fence at once.
+fn set_home(
+    cmd: &Cmd,
+    frame: &LocalFrame,
+    stack: &FlightStack,
+    what: &str,
+) -> Result<Action, Refused> {
+    if cmd.p[0] > 0.5 {
+        if !stack.estimate().is_valid() {
+            return Err(Refused::later(what, "no position estimate"));
+        }
+        return Ok(Action::SetHome(None));
+    }
+    if cmd.xy_unset || !cmd.z.is_finite() {
+        return Err(Refused::denied(what, "lat, lon and alt needed"));
+    }
+    let p = point_in_frame(cmd, frame, stack, what)?;
+    let Some(down_m) = p.down_m else {
+        return Err(Refused::denied(what, "lat, lon and alt needed"));
+    };
+    let home = [p.north_east_m[0], p.north_east_m[1], down_m];
+    let here = stack.estimate().state.pos_ned_m;
+    let fence = &stack.config().failsafe;
+    let away_m = (home[0] - here[0]).hypot(home[1] - here[1]);
+    if fence.fence_max_horizontal_m > 0.0 && away_m > fence.fence_max_horizontal_m {
+        let why = format_args!(
+            "{away_m:.1} m away, fence {:.1} m",
+            fence.fence_max_horizontal_m
+        );
+        return Err(Refused::denied(what, why));
+    }
+    let above_m = home[2] - here[2];
+    if fence.fence_max_vertical_m > 0.0 && above_m > fence.fence_max_vertical_m {
+        let why = format_args!(
+            "{above_m:.1} m below us, fence {:.1} m",
+            fence.fence_max_vertical_m
+        );
+        return Err(Refused::denied(what, why));
+    }
+    Ok(Action::SetHome(Some(home)))
 }
 
 /// A command's point in the local frame, decoded from MAVLink's x, y, z.
@@ -327,42 +613,39 @@ pub fn command_point(cmd: &Cmd, frame: &LocalFrame, stack: &FlightStack) -> Opti
 
 /// MAV_CMD_INJECT_FAILURE (param1 FAILURE_UNIT, param2 FAILURE_TYPE), as PX4: DENIED
 /// unless SYS_FAILURE_EN is set, UNSUPPORTED for a unit or type this vehicle cannot fail.
-pub fn inject_failure(
-    p: [f32; 4],
-    stack: &mut FlightStack,
-    mut text: impl FnMut(&str),
-) -> MavResult {
+fn inject_failure(p: [f32; 4], stack: &FlightStack, what: &str) -> Result<Action, Refused> {
     if !stack.config().failsafe.failure_injection {
-        text("failure injection is off (SYS_FAILURE_EN 0)");
-        return MavResult::MAV_RESULT_DENIED;
+        return Err(Refused::denied(what, "SYS_FAILURE_EN is 0"));
     }
     let as_u32 =
         |v: f32| (v.is_finite() && v >= 0.0 && v.fract() == 0.0 && v <= 255.0).then_some(v as u32);
     let sensor = as_u32(p[0]).and_then(Sensor::from_failure_unit);
     let mode = as_u32(p[1]).and_then(FailureMode::from_failure_type);
-    let (Some(sensor), Some(mode)) = (sensor, mode) else {
-        return MavResult::MAV_RESULT_UNSUPPORTED;
-    };
-    stack.inject_failure(sensor, mode);
-    text(&format!("failure injected: {sensor:?} {mode:?}"));
-    MavResult::MAV_RESULT_ACCEPTED
+    match (sensor, mode) {
+        (Some(sensor), Some(mode)) => Ok(Action::InjectFailure(sensor, mode)),
+        _ => Err(Refused::unsupported(
+            what,
+            format_args!("unit {} type {} unsupported", p[0], p[1]),
+        )
+        .warning()),
+    }
 }
 
-/// A refusal as a MAVLink command result.
-pub fn refusal_result(r: Result<(), Refusal>) -> MavResult {
-    match r {
-        Ok(()) | Err(Refusal::AlreadyThere) => MavResult::MAV_RESULT_ACCEPTED,
-        Err(Refusal::EstimateInvalid) => MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
-        Err(
-            Refusal::BadParameter
-            | Refusal::NoMission
-            | Refusal::NotArmed
-            | Refusal::NotLanded
-            | Refusal::NotFlying
-            | Refusal::OutsideFence
-            | Refusal::NoSetpointStream
-            | Refusal::NoManualInput,
-        ) => MavResult::MAV_RESULT_DENIED,
+/// A COMMAND_LONG's fields: `command` with params `p`, for system `target` (tests).
+#[cfg(test)]
+pub(crate) fn long_data(command: MavCmd, p: [f32; 7], target: u8) -> COMMAND_LONG_DATA {
+    COMMAND_LONG_DATA {
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        command,
+        target_system: target,
+        target_component: 0,
+        confirmation: 0,
     }
 }
 
@@ -451,10 +734,349 @@ mod tests {
             3.0,
             (home.alt_amsl_m + 2.0) as f32,
         );
-        let Ok(Action::Reposition { target, .. }) = decode(&cmd, &origin, &st) else {
+        let Ok(Action::Reposition { target: t, .. }) = decode(&cmd, &origin, &st) else {
             panic!("not a reposition");
         };
-        let t = target.expect("a target");
         assert!((t.down_m.expect("an altitude") + 2.0).abs() < 1e-3, "{t:?}");
+    }
+
+    /// A COMMAND_LONG with params `p`.
+    fn long(command: MavCmd, p: [f32; 7]) -> Cmd {
+        Cmd::from_long(&long_data(command, p, 1))
+    }
+
+    /// `cmd` decoded against `st`: its refusal's result, severity and text.
+    fn refused(cmd: &Cmd, st: &FlightStack) -> (MavResult, Severity, String) {
+        let origin = LocalFrame::new(GeoPoint::from(st.config().home));
+        match decode(cmd, &origin, st) {
+            Ok(a) => panic!("{:?} accepted: {a:?}", cmd.command),
+            Err(r) => (r.result, r.severity, r.text.expect("a text")),
+        }
+    }
+
+    const N: f32 = f32::NAN;
+
+    #[test]
+    fn every_parameter_refusal_names_the_command_and_the_reason() {
+        use MavCmd::*;
+        use MavResult::*;
+        use Severity::{Info, Warning};
+        let st = stack();
+        let cases: Vec<(MavCmd, [f32; 7], MavResult, Severity, &str)> = vec![
+            (
+                MAV_CMD_COMPONENT_ARM_DISARM,
+                [2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                MAV_RESULT_DENIED,
+                Warning,
+                "Arm refused: param1 2, must be 0 or 1",
+            ),
+            (
+                MAV_CMD_DO_SET_MODE,
+                [4.0, 4.0, 3.0, 0.0, 0.0, 0.0, 0.0],
+                MAV_RESULT_DENIED,
+                Warning,
+                "Mode refused: param1 4, custom mode bit unset",
+            ),
+            (
+                MAV_CMD_DO_SET_MODE,
+                [1.0, 5.0, 0.0, N, N, N, N],
+                MAV_RESULT_DENIED,
+                Warning,
+                "Mode refused: custom mode 5/0 not supported",
+            ),
+            (
+                MAV_CMD_DO_SET_MODE,
+                [1.0, 4.0, 9.0, N, N, N, N],
+                MAV_RESULT_DENIED,
+                Warning,
+                "Mode refused: custom mode 4/9 not supported",
+            ),
+            (
+                MAV_CMD_DO_SET_MISSION_CURRENT,
+                [-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                MAV_RESULT_DENIED,
+                Warning,
+                "Set current refused: param1 -1, must be >= 0",
+            ),
+            (
+                MAV_CMD_DO_ORBIT,
+                [0.0, N, N, N, N, N, N],
+                MAV_RESULT_DENIED,
+                Warning,
+                "Orbit refused: radius 0 m",
+            ),
+            (
+                MAV_CMD_REQUEST_MESSAGE,
+                [-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                MAV_RESULT_DENIED,
+                Info,
+                "Message request refused: param1 -1, not an id",
+            ),
+            (
+                MAV_CMD_SET_MESSAGE_INTERVAL,
+                [9999.0, 1e5, 0.0, 0.0, 0.0, 0.0, 0.0],
+                MAV_RESULT_DENIED,
+                Info,
+                "Interval refused: message 9999 not streamed",
+            ),
+            (
+                MAV_CMD_SET_MESSAGE_INTERVAL,
+                [30.0, N, 0.0, 0.0, 0.0, 0.0, 0.0],
+                MAV_RESULT_DENIED,
+                Info,
+                "Interval refused: param2 NaN, not an interval",
+            ),
+            (
+                MAV_CMD_INJECT_FAILURE,
+                [0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                MAV_RESULT_DENIED,
+                Warning,
+                "Inject failure refused: SYS_FAILURE_EN is 0",
+            ),
+            (
+                MAV_CMD_PREFLIGHT_CALIBRATION,
+                [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+                MAV_RESULT_UNSUPPORTED,
+                Info,
+                "Calibration refused: baro not simulated",
+            ),
+            (
+                MAV_CMD_PREFLIGHT_CALIBRATION,
+                [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+                MAV_RESULT_UNSUPPORTED,
+                Info,
+                "Calibration refused: the Mambo has no RC",
+            ),
+            (
+                MAV_CMD_DO_SET_HOME,
+                [0.0, N, N, N, N, N, N],
+                MAV_RESULT_DENIED,
+                Warning,
+                "Set home refused: lat, lon and alt needed",
+            ),
+            (
+                MAV_CMD_DO_SET_HOME,
+                [1.0, N, N, N, N, N, N],
+                MAV_RESULT_TEMPORARILY_REJECTED,
+                Info,
+                "Set home refused: no position estimate",
+            ),
+            (
+                MAV_CMD_DO_PAUSE_CONTINUE,
+                [2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                MAV_RESULT_DENIED,
+                Warning,
+                "Pause/continue refused: param1 2, must be 0 or 1",
+            ),
+            (
+                MAV_CMD_DO_GRIPPER,
+                [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                MAV_RESULT_FAILED,
+                Warning,
+                "Gripper refused: the Mambo has no gripper",
+            ),
+            (
+                MAV_CMD_DO_WINCH,
+                [1.0, 1.0, 0.5, 0.5, 0.0, 0.0, 0.0],
+                MAV_RESULT_UNSUPPORTED,
+                Warning,
+                "Winch refused: the Mambo has no winch",
+            ),
+            (
+                MAV_CMD_CONDITION_DELAY,
+                [5.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                MAV_RESULT_UNSUPPORTED,
+                Warning,
+                "CONDITION_DELAY refused: only in missions",
+            ),
+            (
+                MAV_CMD_CONDITION_CHANGE_ALT,
+                [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2.0],
+                MAV_RESULT_UNSUPPORTED,
+                Warning,
+                "CONDITION_CHANGE_ALT refused: only in missions",
+            ),
+            (
+                MAV_CMD_CONDITION_DISTANCE,
+                [3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                MAV_RESULT_UNSUPPORTED,
+                Warning,
+                "CONDITION_DISTANCE refused: only in missions",
+            ),
+            (
+                MAV_CMD_CONDITION_YAW,
+                [90.0, 10.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+                MAV_RESULT_UNSUPPORTED,
+                Warning,
+                "CONDITION_YAW refused: only in missions",
+            ),
+            (
+                MAV_CMD_CONDITION_LAST,
+                [0.0; 7],
+                MAV_RESULT_UNSUPPORTED,
+                Warning,
+                "CONDITION_LAST refused: only in missions",
+            ),
+            (
+                MAV_CMD_DO_SET_SERVO,
+                [1.0; 7],
+                MAV_RESULT_UNSUPPORTED,
+                Info,
+                "Command 183 refused: unsupported",
+            ),
+        ];
+        for (command, p, result, severity, text) in cases {
+            let got = refused(&long(command, p), &st);
+            assert_eq!(
+                got,
+                (result, severity, text.to_string()),
+                "{command:?} {p:?}"
+            );
+            assert!(text.len() <= crate::refusal::STATUSTEXT_LEN, "{text}");
+        }
+    }
+
+    #[test]
+    fn a_frame_the_vehicle_does_not_take_is_refused_by_name() {
+        let st = stack();
+        for (command, what) in [
+            (MavCmd::MAV_CMD_DO_ORBIT, "Orbit"),
+            (MavCmd::MAV_CMD_DO_REPOSITION, "Reposition"),
+            (MavCmd::MAV_CMD_DO_SET_HOME, "Set home"),
+        ] {
+            let cmd = int_at(command, MavFrame::MAV_FRAME_BODY_FRD, 1.0, 490.0);
+            let (result, severity, text) = refused(&cmd, &st);
+            assert_eq!(result, MavResult::MAV_RESULT_DENIED);
+            assert_eq!(severity, Severity::Warning);
+            assert_eq!(text, format!("{what} refused: frame BODY_FRD unsupported"));
+        }
+    }
+
+    #[test]
+    fn failure_injection_of_a_unit_or_type_the_vehicle_lacks_is_unsupported() {
+        let mut st = stack();
+        let mut cfg = st.config().clone();
+        cfg.failsafe.failure_injection = true;
+        st.set_config(cfg);
+        for (p, text) in [
+            (
+                [8.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                "Inject failure refused: unit 8 type 1 unsupported",
+            ),
+            (
+                [0.0, 2.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                "Inject failure refused: unit 0 type 2 unsupported",
+            ),
+        ] {
+            let got = refused(&long(MavCmd::MAV_CMD_INJECT_FAILURE, p), &st);
+            assert_eq!(
+                got,
+                (
+                    MavResult::MAV_RESULT_UNSUPPORTED,
+                    Severity::Warning,
+                    text.to_string()
+                )
+            );
+        }
+        let origin = LocalFrame::new(GeoPoint::from(st.config().home));
+        let gyro_off = long(
+            MavCmd::MAV_CMD_INJECT_FAILURE,
+            [0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        assert_eq!(
+            decode(&gyro_off, &origin, &st),
+            Ok(Action::InjectFailure(Sensor::Imu, FailureMode::Off))
+        );
+    }
+
+    #[test]
+    fn set_home_farther_than_the_fence_from_the_vehicle_is_refused_with_the_limit() {
+        let mut st = stack();
+        let mut cfg = st.config().clone();
+        cfg.failsafe.fence_max_horizontal_m = 50.0;
+        cfg.failsafe.fence_max_vertical_m = 10.0;
+        st.set_config(cfg);
+        let home = st.config().home;
+        let set_home = |north_m: f64, alt_amsl_m: f64| {
+            let lat = home.lat_deg + (north_m / 6_371_000.0).to_degrees();
+            long(
+                MavCmd::MAV_CMD_DO_SET_HOME,
+                [
+                    0.0,
+                    N,
+                    N,
+                    N,
+                    lat as f32,
+                    home.lon_deg as f32,
+                    alt_amsl_m as f32,
+                ],
+            )
+        };
+        let (result, _, text) = refused(&set_home(80.0, home.alt_amsl_m), &st);
+        assert_eq!(result, MavResult::MAV_RESULT_DENIED);
+        // 80 m north, as far as f32 latitudes resolve it.
+        let away: f64 = text
+            .strip_prefix("Set home refused: ")
+            .and_then(|t| t.strip_suffix(" m away, fence 50.0 m"))
+            .and_then(|d| d.parse().ok())
+            .unwrap_or_else(|| panic!("{text}"));
+        assert!((away - 80.0).abs() < 0.5, "{text}");
+        let (result, _, text) = refused(&set_home(0.0, home.alt_amsl_m - 20.0), &st);
+        assert_eq!(result, MavResult::MAV_RESULT_DENIED);
+        assert_eq!(text, "Set home refused: 20.0 m below us, fence 10.0 m");
+        // Within the fence: home moves there (NED, 10 m north, 2 m up; f32 latitudes resolve
+        // about 0.4 m).
+        let origin = LocalFrame::new(GeoPoint::from(home));
+        let Ok(Action::SetHome(Some(h))) =
+            decode(&set_home(10.0, home.alt_amsl_m + 2.0), &origin, &st)
+        else {
+            panic!("not a home");
+        };
+        assert!(
+            (h[0] - 10.0).abs() < 0.5 && h[1].abs() < 0.5 && (h[2] + 2.0).abs() < 0.01,
+            "{h:?}"
+        );
+    }
+
+    #[test]
+    fn continue_resumes_only_a_paused_mission_and_says_why_not_otherwise() {
+        assert_eq!(resume(MissionState::Paused, "Continue"), Ok(true));
+        assert_eq!(resume(MissionState::Active, "Continue"), Ok(false));
+        for (state, text) in [
+            (
+                MissionState::NoMission,
+                "Continue refused: no mission uploaded",
+            ),
+            (
+                MissionState::NotStarted,
+                "Continue refused: mission not started",
+            ),
+            (MissionState::Complete, "Continue refused: mission complete"),
+        ] {
+            let r = resume(state, "Continue").expect_err("refused");
+            assert_eq!(r.result, MavResult::MAV_RESULT_DENIED, "{state:?}");
+            assert_eq!(r.severity, Severity::Warning, "{state:?}");
+            assert_eq!(r.text.as_deref(), Some(text), "{state:?}");
+        }
+    }
+
+    #[test]
+    fn stack_refusals_are_said_unless_the_stack_said_them_and_already_there_is_accepted() {
+        let r = Refused::from_stack("Land", Refusal::NotFlying, false).expect("a refusal");
+        assert_eq!(r.result, MavResult::MAV_RESULT_DENIED);
+        assert_eq!(r.text.as_deref(), Some("Land refused: not flying"));
+        let r = Refused::from_stack("Arm", Refusal::EstimateInvalid, false).expect("a refusal");
+        assert_eq!(r.result, MavResult::MAV_RESULT_TEMPORARILY_REJECTED);
+        assert_eq!(r.severity, Severity::Info);
+        assert_eq!(
+            r.text.as_deref(),
+            Some("Arm refused: state estimate not valid")
+        );
+        let r = Refused::from_stack("Speed", Refusal::BadParameter, true).expect("a refusal");
+        assert_eq!((r.result, r.text), (MavResult::MAV_RESULT_DENIED, None));
+        assert_eq!(
+            Refused::from_stack("Arm", Refusal::AlreadyThere, false),
+            None
+        );
     }
 }

@@ -15,18 +15,19 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 
 use mavlink::dialects::common::{
-    AUTOPILOT_VERSION_DATA, COMMAND_ACK_DATA, MavMessage, MavResult, MavType, PING_DATA,
+    AUTOPILOT_VERSION_DATA, COMMAND_ACK_DATA, MavCmd, MavMessage, MavResult, MavType, PING_DATA,
 };
 use mavlink::{MavHeader, MessageData as _};
 
+use super::calibration::{self, Calibration};
 use super::codec::{COMPONENT_ID, Encoder, Inbound, decode_datagram, unsupported_ack_frame};
-use super::commands::{self, Action, Cmd, CommandKey, inject_failure, refusal_result};
+use super::commands::{self, Action, Cmd, CommandKey, Refused};
 use super::mission_glue::{Anchor, nav_mission};
 use super::setpoints;
 use super::telemetry::{self, LinkProfile, Schedule, Snapshot, Stream};
-use crate::flight::commander::Phase;
+use crate::flight::commander::{Command, Phase};
 use crate::flight::guidance::geo::{GeoPoint, LocalFrame};
-use crate::flight::navigator::{Mode, NavCommand, NavEvent, Severity};
+use crate::flight::navigator::{MissionState, Mode, NavCommand, NavEvent, Severity};
 use crate::flight::stack::{FlightStack, StackConfig};
 use crate::mission::{Event as MissionEvent, Limits, MissionServer, Peer, PlanKind, ServerConfig};
 use crate::params::ParamService;
@@ -99,6 +100,8 @@ pub struct Service {
     last_phase: Option<Phase>,
     last_mission: Option<(u16, u16, u32, u8)>,
     pending_save: Option<StackConfig>,
+    /// The simulated calibration running (MAV_CMD_PREFLIGHT_CALIBRATION).
+    calibration: Option<Calibration>,
 }
 
 fn limits(stack: &FlightStack) -> Limits {
@@ -147,6 +150,7 @@ impl Service {
             last_phase: None,
             last_mission: None,
             pending_save: None,
+            calibration: None,
             config,
         }
     }
@@ -248,6 +252,7 @@ impl Service {
                         continue;
                     }
                     tracing::info!(command, "unknown command: UNSUPPORTED");
+                    self.say(&commands::unsupported(u32::from(command)), &mut out);
                     let seq = self.encoder.next_sequence();
                     out.push(Outgoing {
                         link,
@@ -453,7 +458,14 @@ impl Service {
                 // comes, an earlier one is new again (arm, disarm, arm within the window
                 // arms; it had been answered ACCEPTED from here and stayed disarmed).
                 self.recent.retain(|(k, _, _)| k.sender() != key.sender());
-                let r = self.execute(link, peer, cmd, stack, out);
+                // A refusal is said once (STATUSTEXT), before its COMMAND_ACK.
+                let r = match self.execute(link, peer, cmd, now_ms, stack, out) {
+                    Ok(()) => MavResult::MAV_RESULT_ACCEPTED,
+                    Err(refused) => {
+                        self.say(&refused, out);
+                        refused.result
+                    }
+                };
                 // Requests for messages are answered every time; accepted actions only once.
                 // A refusal changed nothing, so a repeat is judged again (it may succeed
                 // now, e.g. after SYS_FAILURE_EN was set).
@@ -479,38 +491,65 @@ impl Service {
         out.push(o);
     }
 
+    /// Say a refusal's text (if the flight stack has not said it already) on every link.
+    fn say(&mut self, refused: &Refused, out: &mut Vec<Outgoing>) {
+        if let Some(text) = &refused.text {
+            self.broadcast(&telemetry::status_text(refused.severity, text), out);
+        }
+    }
+
+    /// Carry out a command: Ok (ACCEPTED) or the refusal, with its text.
+    #[allow(clippy::too_many_arguments)]
     fn execute(
         &mut self,
         link: usize,
         peer: SocketAddr,
         cmd: Cmd,
+        now_ms: f64,
         stack: &mut FlightStack,
         out: &mut Vec<Outgoing>,
-    ) -> MavResult {
-        let action = match commands::decode(&cmd, &self.frame, stack) {
-            Ok(a) => a,
-            Err(refused) => return refused,
+    ) -> Result<(), Refused> {
+        let action = commands::decode(&cmd, &self.frame, stack)?;
+        let what = commands::what(&cmd);
+        // A flight-stack refusal with its text, unless the stack said why itself.
+        let nav = |stack: &mut FlightStack, c: NavCommand| -> Result<(), Refused> {
+            let (r, told) = stack.navigate_told(c);
+            match r {
+                Ok(()) => Ok(()),
+                Err(e) => Refused::from_stack(&what, e, told).map_or(Ok(()), Err),
+            }
         };
-        let nav = |stack: &mut FlightStack, c: NavCommand| refusal_result(stack.navigate(c));
         match action {
+            Action::Nav(NavCommand::Basic(Command::Arm)) if self.calibration.is_some() => {
+                // PX4: "Arming denied: calibrating".
+                Err(Refused::later(&what, "calibrating").warning())
+            }
+            Action::Nav(NavCommand::StartMission { first }) => {
+                // PX4: "Mission start denied! No valid mission".
+                if stack.mission_state() == MissionState::NoMission {
+                    return Err(Refused::denied(&what, "no mission uploaded"));
+                }
+                nav(stack, NavCommand::StartMission { first }).map_err(|r| match (first, &r.text) {
+                    (Some(seq), Some(_)) => {
+                        Refused::denied(&what, format_args!("no item {seq} in the mission"))
+                    }
+                    _ => r,
+                })
+            }
             Action::Nav(c) => nav(stack, c),
             Action::SetCurrent(seq) => {
-                let r = nav(stack, NavCommand::SetCurrent(seq));
-                if r == MavResult::MAV_RESULT_ACCEPTED {
-                    self.last_mission = None;
-                }
-                r
+                // The navigator refuses only an item the mission does not have.
+                nav(stack, NavCommand::SetCurrent(seq)).map_err(|r| match r.text {
+                    Some(_) => Refused::denied(&what, format_args!("no item {seq} in the mission")),
+                    None => r,
+                })?;
+                self.last_mission = None;
+                Ok(())
             }
             Action::Reposition { speed_m_s, target } => {
                 if let Some(speed) = speed_m_s {
-                    let r = nav(stack, NavCommand::ChangeSpeed(Some(speed)));
-                    if r != MavResult::MAV_RESULT_ACCEPTED {
-                        return r;
-                    }
+                    nav(stack, NavCommand::ChangeSpeed(Some(speed)))?;
                 }
-                let Some(target) = target else {
-                    return MavResult::MAV_RESULT_DENIED;
-                };
                 nav(
                     stack,
                     NavCommand::Reposition {
@@ -519,29 +558,32 @@ impl Service {
                     },
                 )
             }
-            Action::Accept => MavResult::MAV_RESULT_ACCEPTED,
-            Action::RequestMessage(id) => match self.message_by_id(id, stack) {
-                Some(msgs) => {
-                    for m in msgs {
-                        let o = self.reply(link, peer, &m);
-                        out.push(o);
-                    }
-                    MavResult::MAV_RESULT_ACCEPTED
+            Action::Accept => Ok(()),
+            Action::RequestMessage(id) => {
+                let Some(msgs) = self.message_by_id(id, stack) else {
+                    return Err(Refused::request_denied(
+                        &what,
+                        format_args!("message {id} not sent"),
+                    ));
+                };
+                for m in msgs {
+                    let o = self.reply(link, peer, &m);
+                    out.push(o);
                 }
-                None => MavResult::MAV_RESULT_DENIED,
-            },
+                Ok(())
+            }
             Action::AutopilotVersion => {
                 let m = telemetry::autopilot_version(self.config.system_id);
                 let o = self.reply(link, peer, &m);
                 out.push(o);
-                MavResult::MAV_RESULT_ACCEPTED
+                Ok(())
             }
             Action::HomePosition => {
                 let snap = Snapshot::take(stack);
                 let m = telemetry::home_position(&snap, &self.frame);
                 let o = self.reply(link, peer, &m);
                 out.push(o);
-                MavResult::MAV_RESULT_ACCEPTED
+                Ok(())
             }
             Action::SetInterval {
                 stream,
@@ -550,12 +592,77 @@ impl Service {
                 if let Some(l) = self.links.get_mut(link) {
                     l.schedule.set_interval(stream, interval_us, 0.0);
                 }
-                MavResult::MAV_RESULT_ACCEPTED
+                Ok(())
             }
-            Action::InjectFailure(p) => inject_failure(p, stack, |t| {
-                self.broadcast(&telemetry::status_text(Severity::Warning, t), out);
-            }),
+            Action::InjectFailure(sensor, mode) => {
+                stack.inject_failure(sensor, mode);
+                let text = format!("failure injected: {sensor:?} {mode:?}");
+                self.broadcast(&telemetry::status_text(Severity::Warning, &text), out);
+                Ok(())
+            }
+            Action::Calibrate(request) => self.calibrate(request, now_ms, out),
+            Action::SetHome(home) => {
+                stack.set_home(home);
+                Ok(())
+            }
+            Action::Pause => nav(stack, NavCommand::SetMode(Mode::Hold)),
+            Action::Continue => {
+                if commands::resume(stack.mission_state(), &what)? {
+                    nav(stack, NavCommand::SetMode(Mode::Mission))?;
+                }
+                Ok(())
+            }
         }
+    }
+
+    /// Start or cancel a simulated calibration ([`calibration`]): one at a time (PX4:
+    /// TEMPORARILY_REJECTED while one runs); a cancel with none running is accepted.
+    fn calibrate(
+        &mut self,
+        request: calibration::Request,
+        now_ms: f64,
+        out: &mut Vec<Outgoing>,
+    ) -> Result<(), Refused> {
+        match request {
+            calibration::Request::Start(sensor) => {
+                if let Some(running) = &self.calibration {
+                    let why = format_args!("{} calibration running", running.sensor().name());
+                    return Err(Refused::later("Calibration", why).warning());
+                }
+                self.calibration = Some(Calibration::start(sensor, now_ms));
+            }
+            calibration::Request::Cancel => {
+                if let Some(c) = self.calibration.take() {
+                    let (severity, text) = c.cancel();
+                    self.broadcast(&telemetry::status_text(severity, &text), out);
+                    self.calibration_ended();
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Say the running calibration's texts that are due; forget it once it is done.
+    fn poll_calibration(&mut self, now_ms: f64, out: &mut Vec<Outgoing>) {
+        let Some(c) = self.calibration.as_mut() else {
+            return;
+        };
+        let texts = c.poll(now_ms);
+        let done = c.is_done();
+        for (severity, text) in texts {
+            self.broadcast(&telemetry::status_text(severity, &text), out);
+        }
+        if done {
+            self.calibration = None;
+            self.calibration_ended();
+        }
+    }
+
+    /// A calibration ended: the same calibration asked again is a new one, not a
+    /// retransmission to answer from the duplicate window.
+    fn calibration_ended(&mut self) {
+        self.recent
+            .retain(|(k, _, _)| k.command() != MavCmd::MAV_CMD_PREFLIGHT_CALIBRATION as u16);
     }
 
     /// The messages REQUEST_MESSAGE can ask for.
@@ -602,6 +709,7 @@ impl Service {
     /// and mission re-requests.
     pub fn on_tick(&mut self, now_ms: f64, stack: &mut FlightStack) -> Vec<Outgoing> {
         let mut out = Vec::new();
+        self.poll_calibration(now_ms, &mut out);
         // Mission upload re-requests.
         for r in self.missions.poll(now_ms as u64) {
             if let Some(peer) = self.last_peer(r.link) {
@@ -683,8 +791,10 @@ impl Service {
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
+    use crate::flight::navigator::{MissionItem, NavItem};
+    use crate::flight::sensors::{BaroSample, GpsSample, ImuSample, RangeSample, SensorFrame};
     use crate::flight::stack::StackConfig;
-    use mavlink::dialects::common::{COMMAND_LONG_DATA, MavCmd, MavMessage};
+    use mavlink::dialects::common::{COMMAND_LONG_DATA, MavCmd, MavMessage, MavSeverity};
 
     const GCS: (u8, u8) = (255, 190);
     /// REQUEST_MESSAGE's parameters asking for AUTOPILOT_VERSION.
@@ -735,19 +845,7 @@ mod tests {
     }
 
     fn long(command: MavCmd, p: [f32; 7], target: u8) -> MavMessage {
-        MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            param1: p[0],
-            param2: p[1],
-            param3: p[2],
-            param4: p[3],
-            param5: p[4],
-            param6: p[5],
-            param7: p[6],
-            command,
-            target_system: target,
-            target_component: 0,
-            confirmation: 0,
-        })
+        MavMessage::COMMAND_LONG(commands::long_data(command, p, target))
     }
 
     fn replies(out: &[Outgoing]) -> Vec<MavMessage> {
@@ -896,7 +994,23 @@ mod tests {
         f[10 + 30] = 1;
         let crc = mavlink::calculate_crc(&f[1..43], MavMessage::extra_crc(COMMAND_LONG_DATA::ID));
         f[43..].copy_from_slice(&crc.to_le_bytes());
-        assert_eq!(s.on_datagram(0, peer, &f, 0.0, &mut st).len(), 1);
+        // For us: UNSUPPORTED (an ACK the dialect cannot decode, its id unknown to it), and
+        // said.
+        let out = s.on_datagram(0, peer, &f, 0.0, &mut st);
+        assert_eq!(out.len(), 2);
+        let ack = out
+            .iter()
+            .find(|o| o.dest == Dest::To(peer))
+            .expect("the ACK");
+        assert_eq!(ack.bytes[7], 77, "COMMAND_ACK");
+        assert_eq!(ack.bytes[12], MavResult::MAV_RESULT_UNSUPPORTED as u8);
+        assert_eq!(
+            texts(&out),
+            [(
+                MavSeverity::MAV_SEVERITY_INFO,
+                "Command 42424 refused: unsupported".to_string()
+            )]
+        );
     }
 
     #[test]
@@ -984,5 +1098,506 @@ mod tests {
             mc.map(|c| c.mission_state),
             Some(mavlink::dialects::common::MissionState::MISSION_STATE_NO_MISSION)
         );
+    }
+
+    /// The STATUSTEXTs in `out`, with their severity.
+    fn texts(out: &[Outgoing]) -> Said {
+        replies(out)
+            .into_iter()
+            .filter_map(|m| match m {
+                MavMessage::STATUSTEXT(t) => {
+                    let text = t.text.to_str().unwrap_or_default().to_string();
+                    Some((t.severity, text))
+                }
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// Send `msg` at `t` ms: its ACK's result and every STATUSTEXT it brings, with the next
+    /// tick's (the flight stack's own texts go out on the tick).
+    fn answer(
+        s: &mut Service,
+        st: &mut FlightStack,
+        msg: &MavMessage,
+        t: f64,
+    ) -> (MavResult, Said) {
+        let out = send(s, st, msg, t);
+        let result = ack_of(&out).expect("an ACK").1;
+        let mut said = texts(&out);
+        said.extend(texts(&s.on_tick(t + 1.0, st)));
+        (result, said)
+    }
+
+    fn cmd7(command: MavCmd, p: [f32; 7]) -> MavMessage {
+        long(command, p, 1)
+    }
+
+    /// A COMMAND_LONG with param1 `v`, the others 0.
+    fn p1(command: MavCmd, v: f32) -> MavMessage {
+        cmd7(command, [v, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    }
+
+    const N: f32 = f32::NAN;
+    const WARNING: MavSeverity = MavSeverity::MAV_SEVERITY_WARNING;
+    const INFO: MavSeverity = MavSeverity::MAV_SEVERITY_INFO;
+
+    /// Send `msg` at `t` ms: refused with `want`'s result and said once, as its text of its
+    /// severity.
+    fn assert_refused(
+        s: &mut Service,
+        st: &mut FlightStack,
+        msg: &MavMessage,
+        t: f64,
+        want: (MavResult, MavSeverity, &str),
+    ) {
+        assert_eq!(
+            answer(s, st, msg, t),
+            (want.0, said(want.1, want.2)),
+            "{msg:?}"
+        );
+    }
+
+    /// STATUSTEXTs with their severity.
+    type Said = Vec<(MavSeverity, String)>;
+
+    fn said(severity: MavSeverity, text: &str) -> Said {
+        vec![(severity, text.to_string())]
+    }
+
+    /// A sensor frame of the vehicle at rest on the ground at home, facing north (step `k`
+    /// of 5 ms): IMU every step, magnetometer, baro, range, GPS at their usual rates.
+    fn at_rest(k: u64, home: crate::flight::guidance::HomeConfig) -> SensorFrame {
+        SensorFrame {
+            time_us: k * 5000,
+            imu: ImuSample {
+                accel_frd_m_s2: [0.0, 0.0, -9.81],
+                gyro_frd_rad_s: [0.0; 3],
+            },
+            mag_frd_gauss: (k % 2 == 0).then_some([0.21, 0.0, 0.43]),
+            baro: (k % 4 == 0).then_some(BaroSample {
+                pressure_pa: 101_325.0 - 11.6 * home.alt_amsl_m,
+                pressure_alt_m: home.alt_amsl_m,
+                temperature_c: 20.0,
+            }),
+            range: (k % 10 == 0).then_some(RangeSample {
+                distance_m: 0.02,
+                min_distance_m: 0.02,
+                max_distance_m: 4.0,
+            }),
+            flow: None,
+            gps: (k % 20 == 0).then_some(GpsSample {
+                fix_type: 3,
+                lat_deg: home.lat_deg,
+                lon_deg: home.lon_deg,
+                alt_amsl_m: home.alt_amsl_m,
+                vel_ned_m_s: [0.0; 3],
+                eph_m: 0.5,
+                epv_m: 0.8,
+                satellites: 10,
+            }),
+        }
+    }
+
+    /// A stack that has rested on the ground until its estimate is valid (it can arm).
+    fn settled() -> FlightStack {
+        let mut st = stack();
+        let home = st.config().home;
+        for k in 1..=4000 {
+            st.step(&at_rest(k, home), k * 5000);
+            if k > 200 && st.estimate().is_valid() {
+                return st;
+            }
+        }
+        panic!("no valid estimate after 20 s at rest");
+    }
+
+    /// Send `msg` at `t` ms: accepted.
+    fn accept(s: &mut Service, st: &mut FlightStack, msg: &MavMessage, t: f64) {
+        let out = send(s, st, msg, t);
+        assert_eq!(
+            ack_of(&out).map(|a| a.1),
+            Some(MavResult::MAV_RESULT_ACCEPTED),
+            "{msg:?}"
+        );
+    }
+
+    fn arm(s: &mut Service, st: &mut FlightStack, t: f64) {
+        let arm = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        accept(s, st, &cmd7(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, arm), t);
+    }
+
+    #[test]
+    fn flight_stack_refusals_on_the_ground_are_said_once_naming_the_command() {
+        let mut st = stack();
+        let mut s = service(&st);
+        let denied = MavResult::MAV_RESULT_DENIED;
+        let mode =
+            |main: f32, sub: f32| cmd7(MavCmd::MAV_CMD_DO_SET_MODE, [1.0, main, sub, N, N, N, N]);
+        let cases: Vec<(MavMessage, MavResult, Said)> = vec![
+            (
+                cmd7(MavCmd::MAV_CMD_NAV_LAND, [N; 7]),
+                denied,
+                said(WARNING, "Land refused: not flying"),
+            ),
+            (
+                cmd7(MavCmd::MAV_CMD_NAV_TAKEOFF, [N; 7]),
+                denied,
+                said(WARNING, "Takeoff refused: not armed"),
+            ),
+            (
+                cmd7(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, [N; 7]),
+                denied,
+                said(WARNING, "Return refused: not flying"),
+            ),
+            (
+                mode(4.0, 5.0),
+                denied,
+                said(WARNING, "Return mode refused: not flying"),
+            ),
+            (
+                mode(4.0, 6.0),
+                denied,
+                said(WARNING, "Land mode refused: not flying"),
+            ),
+            (
+                cmd7(MavCmd::MAV_CMD_DO_ORBIT, [1.0, N, N, N, N, N, N]),
+                denied,
+                said(WARNING, "Orbit refused: not flying"),
+            ),
+            // The navigator's and the stack's own texts, said once.
+            (mode(4.0, 4.0), denied, said(WARNING, "no mission uploaded")),
+            (
+                cmd7(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]),
+                denied,
+                said(WARNING, "Mission start refused: no mission uploaded"),
+            ),
+            (
+                mode(6.0, 0.0),
+                denied,
+                said(WARNING, "Offboard refused: no setpoint stream"),
+            ),
+            (
+                mode(3.0, 0.0),
+                denied,
+                said(WARNING, "Position mode refused: no manual control"),
+            ),
+            (
+                cmd7(
+                    MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+                    [1.0, 6.0, -1.0, 0.0, 0.0, 0.0, 0.0],
+                ),
+                denied,
+                said(WARNING, "Speed refused: 6.0 m/s, limit 5.0 m/s"),
+            ),
+            // The navigator's refusal without a text: the link names it.
+            (
+                cmd7(
+                    MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+                    [1.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0],
+                ),
+                denied,
+                said(WARNING, "Speed refused: parameter out of range"),
+            ),
+            (
+                p1(MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT, 5.0),
+                denied,
+                said(WARNING, "Set current refused: no item 5 in the mission"),
+            ),
+            // Not yet: the estimator has not converged (the client tries again).
+            (
+                p1(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0),
+                MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+                said(INFO, "Arm refused: state estimate not valid"),
+            ),
+            (
+                p1(MavCmd::MAV_CMD_REQUEST_MESSAGE, 397.0),
+                denied,
+                said(INFO, "Message request refused: message 397 not sent"),
+            ),
+            (
+                p1(MavCmd::MAV_CMD_DO_PAUSE_CONTINUE, 1.0),
+                denied,
+                said(WARNING, "Continue refused: no mission uploaded"),
+            ),
+            (
+                p1(MavCmd::MAV_CMD_DO_GRIPPER, 1.0),
+                MavResult::MAV_RESULT_FAILED,
+                said(WARNING, "Gripper refused: the Mambo has no gripper"),
+            ),
+        ];
+        for (i, (msg, result, want)) in cases.into_iter().enumerate() {
+            let t = 100.0 * i as f64;
+            assert_eq!(answer(&mut s, &mut st, &msg, t), (result, want), "{msg:?}");
+        }
+    }
+
+    #[test]
+    fn a_reposition_outside_the_geofence_is_refused_with_its_reason() {
+        let mut st = stack();
+        let mut cfg = st.config().clone();
+        cfg.failsafe.fence_max_horizontal_m = 5.0;
+        st.set_config(cfg);
+        let mut s = service(&st);
+        let home = st.config().home;
+        let lat = home.lat_deg + (20.0 / 6_371_000.0_f64).to_degrees();
+        let go = MavMessage::COMMAND_INT(mavlink::dialects::common::COMMAND_INT_DATA {
+            param1: N,
+            param2: 1.0,
+            param3: 0.0,
+            param4: N,
+            x: (lat * 1e7).round() as i32,
+            y: (home.lon_deg * 1e7).round() as i32,
+            z: N,
+            command: MavCmd::MAV_CMD_DO_REPOSITION,
+            target_system: 1,
+            target_component: 1,
+            frame: mavlink::dialects::common::MavFrame::MAV_FRAME_GLOBAL_INT,
+            current: 0,
+            autocontinue: 0,
+        });
+        assert_refused(
+            &mut s,
+            &mut st,
+            &go,
+            0.0,
+            (
+                MavResult::MAV_RESULT_DENIED,
+                WARNING,
+                "Reposition refused: outside the geofence",
+            ),
+        );
+    }
+
+    #[test]
+    fn refusals_of_an_armed_or_flying_vehicle_are_said() {
+        let mut st = settled();
+        let mut s = service(&st);
+        arm(&mut s, &mut st, 0.0);
+        let gyro = p1(MavCmd::MAV_CMD_PREFLIGHT_CALIBRATION, 1.0);
+        assert_refused(
+            &mut s,
+            &mut st,
+            &gyro,
+            100.0,
+            (
+                MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+                WARNING,
+                "Calibration refused: vehicle armed",
+            ),
+        );
+        let takeoff = cmd7(MavCmd::MAV_CMD_NAV_TAKEOFF, [N; 7]);
+        let (result, _) = answer(&mut s, &mut st, &takeoff, 200.0);
+        assert_eq!(result, MavResult::MAV_RESULT_ACCEPTED);
+        let disarm = cmd7(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [0.0; 7]);
+        assert_refused(
+            &mut s,
+            &mut st,
+            &disarm,
+            300.0,
+            (
+                MavResult::MAV_RESULT_DENIED,
+                WARNING,
+                "Disarm refused: not on the ground",
+            ),
+        );
+    }
+
+    #[test]
+    fn pause_holds_a_mission_and_continue_flies_it_on_from_the_same_item() {
+        let mut st = settled();
+        let mut s = service(&st);
+        let delays = (0..2).map(|seq| MissionItem {
+            seq,
+            item: NavItem::Delay { seconds: 1.0 },
+        });
+        st.set_mission(delays.collect());
+        let pause = cmd7(MavCmd::MAV_CMD_DO_PAUSE_CONTINUE, [0.0; 7]);
+        let resume = p1(MavCmd::MAV_CMD_DO_PAUSE_CONTINUE, 1.0);
+        assert_refused(
+            &mut s,
+            &mut st,
+            &resume,
+            0.0,
+            (
+                MavResult::MAV_RESULT_DENIED,
+                WARNING,
+                "Continue refused: mission not started",
+            ),
+        );
+        arm(&mut s, &mut st, 100.0);
+        let start = cmd7(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]);
+        let past_the_end = p1(MavCmd::MAV_CMD_MISSION_START, 7.0);
+        assert_refused(
+            &mut s,
+            &mut st,
+            &past_the_end,
+            150.0,
+            (
+                MavResult::MAV_RESULT_DENIED,
+                WARNING,
+                "Mission start refused: no item 7 in the mission",
+            ),
+        );
+        assert_eq!(
+            answer(&mut s, &mut st, &start, 200.0).0,
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        assert_eq!(
+            (st.mode(), st.mission_state()),
+            (Mode::Mission, MissionState::Active)
+        );
+        // Continue while it is flown: nothing to do.
+        assert_eq!(
+            answer(&mut s, &mut st, &resume, 300.0),
+            (MavResult::MAV_RESULT_ACCEPTED, vec![])
+        );
+        assert_eq!(
+            answer(&mut s, &mut st, &pause, 400.0).0,
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        assert_eq!(
+            (st.mode(), st.mission_state()),
+            (Mode::Hold, MissionState::Paused)
+        );
+        assert_eq!(
+            answer(&mut s, &mut st, &resume, 500.0).0,
+            MavResult::MAV_RESULT_ACCEPTED
+        );
+        assert_eq!(
+            (st.mode(), st.mission_state()),
+            (Mode::Mission, MissionState::Active)
+        );
+        assert_eq!(st.mission_current(), 0);
+    }
+
+    #[test]
+    fn set_home_moves_home_resends_home_position_and_arming_keeps_it() {
+        let mut st = settled();
+        let mut s = service(&st);
+        let _ = s.on_tick(0.0, &mut st);
+        let home = st.config().home;
+        let lat = home.lat_deg + (3.0 / 6_371_000.0_f64).to_degrees();
+        let set = cmd7(
+            MavCmd::MAV_CMD_DO_SET_HOME,
+            [
+                0.0,
+                N,
+                N,
+                N,
+                lat as f32,
+                home.lon_deg as f32,
+                (home.alt_amsl_m + 1.0) as f32,
+            ],
+        );
+        accept(&mut s, &mut st, &set, 10.0);
+        let moved = st.home_ned_m();
+        assert!(
+            (moved[0] - 3.0).abs() < 0.5 && (moved[2] + 1.0).abs() < 0.01,
+            "{moved:?}"
+        );
+        let hp = replies(&s.on_tick(11.0, &mut st))
+            .into_iter()
+            .find_map(|m| match m {
+                MavMessage::HOME_POSITION(h) => Some(h),
+                _ => None,
+            });
+        let hp = hp.expect("HOME_POSITION after the change");
+        assert!((f64::from(hp.latitude) * 1e-7 - lat).abs() < 1e-5, "{hp:?}");
+        assert_eq!(
+            hp.altitude,
+            ((home.alt_amsl_m + 1.0) * 1000.0).round() as i32
+        );
+        arm(&mut s, &mut st, 20.0);
+        assert_eq!(st.home_ned_m(), moved);
+        // "Use the current position": home is where the vehicle is.
+        let here = cmd7(MavCmd::MAV_CMD_DO_SET_HOME, [1.0, N, N, N, N, N, N]);
+        accept(&mut s, &mut st, &here, 30.0);
+        let now = st.home_ned_m();
+        assert!(now[0].abs() < 0.2 && now[1].abs() < 0.2, "{now:?}");
+    }
+
+    /// The `[cal]` texts said from `from` ms to `to` ms, ticking every 10 ms.
+    fn cal_texts(s: &mut Service, st: &mut FlightStack, from: f64, to: f64) -> Vec<String> {
+        let mut all = Vec::new();
+        let mut t = from;
+        while t <= to {
+            all.extend(texts(&s.on_tick(t, st)).into_iter().map(|(_, t)| t));
+            t += 10.0;
+        }
+        all
+    }
+
+    #[test]
+    fn a_calibration_runs_on_the_tick_one_at_a_time_and_arming_waits_for_it() {
+        let mut st = settled();
+        let mut s = service(&st);
+        let gyro = p1(MavCmd::MAV_CMD_PREFLIGHT_CALIBRATION, 1.0);
+        let mag = cmd7(
+            MavCmd::MAV_CMD_PREFLIGHT_CALIBRATION,
+            [0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        accept(&mut s, &mut st, &gyro, 0.0);
+        assert_eq!(
+            cal_texts(&mut s, &mut st, 0.0, 0.0),
+            ["[cal] calibration started: 2 gyro"]
+        );
+        // MAVSDK's retry of the same command is answered, not started again.
+        accept(&mut s, &mut st, &gyro, 20.0);
+        assert_refused(
+            &mut s,
+            &mut st,
+            &mag,
+            30.0,
+            (
+                MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+                WARNING,
+                "Calibration refused: gyro calibration running",
+            ),
+        );
+        let arm_cmd = p1(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0);
+        assert_refused(
+            &mut s,
+            &mut st,
+            &arm_cmd,
+            40.0,
+            (
+                MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+                WARNING,
+                "Arm refused: calibrating",
+            ),
+        );
+        let rest = cal_texts(&mut s, &mut st, 50.0, 2000.0);
+        assert_eq!(
+            rest.first().map(String::as_str),
+            Some("[cal] progress <10>")
+        );
+        assert_eq!(
+            rest.last().map(String::as_str),
+            Some("[cal] calibration done: gyro")
+        );
+        // Done: the same command again (within the duplicate window) is a new calibration.
+        accept(&mut s, &mut st, &gyro, 2100.0);
+        assert_eq!(
+            cal_texts(&mut s, &mut st, 2100.0, 2100.0),
+            ["[cal] calibration started: 2 gyro"]
+        );
+        // All zeros cancels it, said once; nothing more comes.
+        let cancel = cmd7(MavCmd::MAV_CMD_PREFLIGHT_CALIBRATION, [0.0; 7]);
+        let (result, said_now) = answer(&mut s, &mut st, &cancel, 2200.0);
+        assert_eq!(result, MavResult::MAV_RESULT_ACCEPTED);
+        let cancelled: Vec<_> = said_now
+            .iter()
+            .filter(|(_, t)| t.contains("cancelled"))
+            .collect();
+        assert_eq!(
+            cancelled,
+            [&(
+                MavSeverity::MAV_SEVERITY_CRITICAL,
+                "[cal] calibration cancelled".to_string()
+            )]
+        );
+        assert!(cal_texts(&mut s, &mut st, 2210.0, 5000.0).is_empty());
+        arm(&mut s, &mut st, 5100.0);
     }
 }
