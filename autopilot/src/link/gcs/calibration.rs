@@ -270,7 +270,11 @@ fn sides(s: &mut Script, sensor: Sensor) {
         );
         done.push(side);
     }
-    s.say(STEP_MS / 2.0, progress(100));
+    // The magnetometer's fit (PX4: its own last progress); the accelerometer's sixth side
+    // said 100 already.
+    if sensor == Sensor::Mag {
+        s.say(STEP_MS / 2.0, progress(100));
+    }
 }
 
 #[cfg(test)]
@@ -349,8 +353,7 @@ mod tests {
         // The last pending list names the last side only.
         assert!(t.contains(&"[cal] pending: up"));
         let p: Vec<u32> = t.iter().filter_map(|t| percent(t)).collect();
-        assert!(p.windows(2).all(|w| w[0] <= w[1]), "{p:?}");
-        assert_eq!(p.last(), Some(&100));
+        assert_eq!(p, [17, 34, 51, 68, 85, 100]);
         assert_eq!(t.last(), Some(&"[cal] calibration done: accel"));
         let end = texts.last().unwrap().0;
         assert!((2000.0..4000.0).contains(&end), "{end} ms");
