@@ -264,6 +264,7 @@ pub fn what(cmd: &Cmd) -> String {
         MavCmd::MAV_CMD_NAV_TAKEOFF => "Takeoff",
         MavCmd::MAV_CMD_NAV_LAND => "Land",
         MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => "Return",
+        MavCmd::MAV_CMD_DO_FOLLOW => "Follow",
         MavCmd::MAV_CMD_DO_ORBIT => "Orbit",
         MavCmd::MAV_CMD_DO_REPOSITION => "Reposition",
         MavCmd::MAV_CMD_DO_CHANGE_SPEED => "Speed",
@@ -368,6 +369,20 @@ pub fn decode(cmd: &Cmd, frame: &LocalFrame, stack: &FlightStack) -> Result<Acti
         }
         MavCmd::MAV_CMD_NAV_LAND => Ok(Action::Nav(NavCommand::Basic(Command::Land))),
         MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => Ok(Action::Nav(NavCommand::SetMode(Mode::Return))),
+        // ArduPilot's DO_FOLLOW (PX4 has none): param1 the system to follow, 0 stops. The
+        // target is whatever FOLLOW_TARGET reports, so any non-zero id starts Follow Me.
+        MavCmd::MAV_CMD_DO_FOLLOW => {
+            if p[0] == 0.0 {
+                Ok(Action::Nav(NavCommand::SetMode(Mode::Hold)))
+            } else if p[0].is_finite() && p[0] > 0.0 && p[0] <= 255.0 {
+                Ok(Action::Nav(NavCommand::SetMode(Mode::Follow)))
+            } else {
+                Err(Refused::denied(
+                    what,
+                    format_args!("param1 {}, system 0..255", p[0]),
+                ))
+            }
+        }
         MavCmd::MAV_CMD_DO_ORBIT => {
             let radius = if p[0].is_finite() {
                 f64::from(p[0])
@@ -763,6 +778,13 @@ mod tests {
         use Severity::{Info, Warning};
         let st = stack();
         let cases: Vec<(MavCmd, [f32; 7], MavResult, Severity, &str)> = vec![
+            (
+                MAV_CMD_DO_FOLLOW,
+                [-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                MAV_RESULT_DENIED,
+                Warning,
+                "Follow refused: param1 -1, system 0..255",
+            ),
             (
                 MAV_CMD_COMPONENT_ARM_DISARM,
                 [2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
