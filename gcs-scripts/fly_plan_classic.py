@@ -36,8 +36,14 @@ async def fly(drone, plan_path: str, timeout: float = 300.0, log=print) -> dict:
     the vehicle has landed and disarmed. Returns what was observed."""
     imported = await drone.mission_raw.import_qgroundcontrol_mission(os.path.abspath(plan_path))
     items = imported.mission_items
+    # The plan's geofence and rally points first (the mission is checked against the fence).
+    if imported.geofence_items:
+        await drone.mission_raw.upload_geofence(imported.geofence_items)
+    if imported.rally_items:
+        await drone.mission_raw.upload_rally_points(imported.rally_items)
     await drone.mission_raw.upload_mission(items)
-    log(f"uploaded {len(items)} items from {os.path.basename(plan_path)}")
+    log(f"uploaded {len(items)} items, {len(imported.geofence_items)} fence items and "
+        f"{len(imported.rally_items)} rally points from {os.path.basename(plan_path)}")
     texts: list[str] = []
 
     async def follow_texts():
@@ -45,7 +51,8 @@ async def fly(drone, plan_path: str, timeout: float = 300.0, log=print) -> dict:
             texts.append(s.text)
             log(f"  [{s.type.name}] {s.text}")
 
-    out: dict = {"items": len(items), "texts": texts}
+    out: dict = {"items": len(items), "fence_items": len(imported.geofence_items),
+                 "rally_items": len(imported.rally_items), "texts": texts}
     text_task = asyncio.create_task(follow_texts())
     try:
         async with classic_link.watching(drone, drone.mission_raw.mission_progress) as tel:
@@ -68,7 +75,7 @@ async def fly(drone, plan_path: str, timeout: float = 300.0, log=print) -> dict:
                                           progress=progress)
             out["mission_s"] = time.monotonic() - t0
             out["progress"] = (tel.progress.current, tel.progress.total)
-            out["is_mission_finished"] = await drone.mission.is_mission_finished()
+            out["is_mission_finished"] = await drone.mission_raw.is_mission_finished()
             await classic_link.wait_until(
                 "landed and disarmed", lambda: tel.seen_in_air and tel.in_air is False
                 and tel.armed is False, timeout, progress=progress)

@@ -63,6 +63,18 @@ def command(master, cmd: int, *p: float, timeout: float = 5.0) -> tuple[int, lis
     raise AssertionError(f"no COMMAND_ACK for {cmd}")
 
 
+def arm(master, timeout: float = 15.0) -> None:
+    """Arm, retrying while the estimate is not valid yet (TEMPORARILY_REJECTED)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        result, texts = command(master, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        if result == mavlink.MAV_RESULT_ACCEPTED:
+            return
+        assert result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED, (result, texts)
+        time.sleep(0.2)
+    raise AssertionError("never armed")
+
+
 def local_position(master, timeout: float = 5.0):
     m = master.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=timeout)
     assert m is not None, "no LOCAL_POSITION_NED"
@@ -100,7 +112,7 @@ def test_fence_and_rally_plans_are_enforced_and_used_by_return(sitl):
                            mavlink.MAV_PARAM_TYPE_INT32)
     echo = mav.recv_match(type="PARAM_VALUE", blocking=True, timeout=5)
     assert struct.unpack("<i", struct.pack("<f", echo.param_value))[0] == 3
-    assert command(mav, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)[0] == mavlink.MAV_RESULT_ACCEPTED
+    arm(mav)
     result, _ = command(mav, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan,
                         math.nan, HOME_ALT_AMSL_M + 1.0)
     assert result == mavlink.MAV_RESULT_ACCEPTED
@@ -123,3 +135,45 @@ def test_fence_and_rally_plans_are_enforced_and_used_by_return(sitl):
          and math.hypot(m.x - 3.0, m.y - 3.0) < 0.5, 120, "a landing at the rally point")
     p = local_position(mav)
     assert math.hypot(p.x - 3.0, p.y - 3.0) < 0.3, (p.x, p.y)
+
+
+def test_return_with_rtl_type_2_flies_the_mission_landing_after_do_land_start(sitl):
+    mav = sitl.mav
+    land_start = Item(2, MISSION_FRAME, mavlink.MAV_CMD_DO_LAND_START, 0, 1,
+                      0, 0, 0, 0, 0.0, 0.0, 0.0)
+    land = at(4, mavlink.MAV_CMD_NAV_LAND, -2.0, -3.0, 0.0)
+    mission = [
+        at(0, mavlink.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 1.0),
+        at(1, mavlink.MAV_CMD_NAV_WAYPOINT, 2.0, 0.0, 1.0, p1=1200.0),  # hold 20 min there
+        land_start,
+        at(3, mavlink.MAV_CMD_NAV_WAYPOINT, -2.0, -2.0, 1.0),
+        land,
+    ]
+    um.upload(mav, mission, timeout=10)
+    as_float = struct.unpack("<f", struct.pack("<i", 2))[0]
+    mav.mav.param_set_send(mav.target_system, 1, b"RTL_TYPE", as_float,
+                           mavlink.MAV_PARAM_TYPE_INT32)
+    assert mav.recv_match(type="PARAM_VALUE", blocking=True, timeout=5) is not None
+    arm(mav)
+    assert command(mav, mavlink.MAV_CMD_MISSION_START, 0, 0)[0] == mavlink.MAV_RESULT_ACCEPTED
+    wait(mav, lambda m: math.hypot(m.x - 2.0, m.y) < 0.2, 60, "the first waypoint")
+    # Return while the mission holds there: it flies the mission's landing, items 3 and 4.
+    result, texts = command(mav, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+    assert result == mavlink.MAV_RESULT_ACCEPTED
+    reached, deadline = [], time.monotonic() + 120
+    while time.monotonic() < deadline:
+        m = mav.recv_match(type=["MISSION_ITEM_REACHED", "HEARTBEAT", "STATUSTEXT"],
+                           blocking=True, timeout=1)
+        if m is None:
+            continue
+        if m.get_type() == "STATUSTEXT":
+            texts.append(m.text)
+        elif m.get_type() == "MISSION_ITEM_REACHED":
+            reached.append(m.seq)
+        elif m.get_srcSystem() == mav.target_system and not (
+                m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED) and 4 in reached:
+            break
+    assert "return: flying the mission landing" in texts, texts
+    assert reached[-2:] == [3, 4], reached
+    p = local_position(mav)
+    assert math.hypot(p.x + 2.0, p.y + 3.0) < 0.3, (p.x, p.y)

@@ -68,10 +68,8 @@ def _heading_off_deg(yaw_rad: float, want_deg: float) -> float:
 def test_the_plan_is_flown_to_its_end_and_lands_at_home(flown):
     out, log = flown
     assert out["items"] == 12
-    # MissionRaw's progress: "current equal to total: the mission is finished". (The
-    # Mission plugin's is_mission_finished() knows only missions it uploaded or downloaded
-    # itself, and it cannot download DO_JUMP or CONDITION_YAW: it stays False here.)
     assert out["progress"] == (12, 12)
+    assert out["is_mission_finished"] is True
     assert math.hypot(log.n[-1], log.e[-1]) < 0.3, (log.n[-1], log.e[-1])
     assert -log.d[-1] < 0.05
     # The camera item is said and flown past; each jump is said.
@@ -110,3 +108,48 @@ def test_the_roi_is_faced_at_the_held_waypoint_and_over_the_loiter(flown):
     assert stay_s >= 3.0, f"over home for {stay_s:.1f} s"
     mid = over_home[len(over_home) // 2]
     assert _heading_off_deg(log.yaw[mid], 0.0) < HEADING_DEG
+
+
+# --- config/missions/px4_landing.plan: fence, rally, spline, payload items, land start ----------
+
+LANDING_PLAN = os.path.join(os.path.dirname(fly_plan_classic.DEFAULT_PLAN), "px4_landing.plan")
+
+
+@pytest.fixture(scope="module")
+def landing(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("px4-landing")
+    truth = os.path.join(str(tmp), "truth.csv")
+    s = Sitl(tmp, SPEED, extra_args=("--sim-log", truth))
+    lines: list[str] = []
+    try:
+        s.connect()
+        s.disconnect()
+
+        async def run():
+            async with classic_link.connect(s.api_url, 15) as drone:
+                return await fly_plan_classic.fly(drone, LANDING_PLAN, timeout=120,
+                                                  log=lines.append)
+        out = asyncio.run(run())
+    finally:
+        rc = s.stop()
+    assert rc == 0, f"sitl up exited {rc}:\n{s.log()}"
+    log = TruthLog(truth)
+    log.update()
+    print("\n" + "\n".join(lines))
+    return out, log
+
+
+def test_the_landing_plan_with_its_fence_and_rally_point_is_flown_to_its_landing(landing):
+    out, log = landing
+    assert (out["items"], out["fence_items"], out["rally_items"]) == (9, 5, 1)
+    assert out["progress"] == (9, 9) and out["is_mission_finished"] is True
+    for said in ("item 2: no gimbal on the Mambo, skipped",
+                 "item 3: no gripper on the Mambo, skipped"):
+        assert said in out["texts"], out["texts"]
+    # Through the spline waypoint and the land start's approach, down at the LAND point.
+    assert _visits(log, 1.5, 0.0) and _visits(log, 0.0, 2.0)
+    assert math.hypot(log.n[-1], log.e[-1] - 2.5) < 0.3, (log.n[-1], log.e[-1])
+    assert -log.d[-1] < 0.05
+    # CONDITION_DELAY: 2 s at the spline waypoint before the leg on.
+    stay = [k for k in range(len(log)) if math.hypot(log.n[k] - 1.5, log.e[k]) < 0.1]
+    assert log.t[stay[-1]] - log.t[stay[0]] >= 2.0
