@@ -742,6 +742,9 @@ impl Service {
             Stream::ServoOutput => vec![telemetry::servo_output_raw(snap)],
             Stream::ActuatorOutput => vec![telemetry::actuator_output_status(snap)],
             Stream::Odometry => telemetry::odometry(snap).into_iter().collect(),
+            Stream::UtmGlobalPosition => telemetry::utm_global_position(snap, &self.frame)
+                .into_iter()
+                .collect(),
         }
     }
 
@@ -1163,7 +1166,7 @@ mod tests {
     }
 
     /// The message ids of the streams added for issue 16.
-    const NEW_STREAMS: [u32; 10] = [24, 26, 36, 74, 105, 141, 230, 241, 331, 375];
+    const NEW_STREAMS: [u32; 11] = [24, 26, 36, 74, 105, 141, 230, 241, 331, 340, 375];
 
     /// Step `st` on the resting frames `from..to` (5 ms each).
     fn rest(st: &mut FlightStack, from: u64, to: u64) {
@@ -1273,6 +1276,7 @@ mod tests {
                 (230, 0.5, 1.0),
                 (241, 0.1, 0.5),
                 (331, 0.0, 30.0),
+                (340, 0.5, 0.0),
                 (375, 0.0, 0.0),
             ]
         );

@@ -14,8 +14,8 @@ use mavlink::MessageData as _;
 
 use mavlink::dialects::common::{
     ACTUATOR_OUTPUT_STATUS_DATA, ALTITUDE_DATA, ESTIMATOR_STATUS_DATA, GPS_RAW_INT_DATA,
-    HIGHRES_IMU_DATA, ODOMETRY_DATA, SCALED_IMU_DATA, SERVO_OUTPUT_RAW_DATA, VFR_HUD_DATA,
-    VIBRATION_DATA,
+    HIGHRES_IMU_DATA, ODOMETRY_DATA, SCALED_IMU_DATA, SERVO_OUTPUT_RAW_DATA,
+    UTM_GLOBAL_POSITION_DATA, UtmDataAvailFlags, UtmFlightState, VFR_HUD_DATA, VIBRATION_DATA,
 };
 use mavlink::dialects::common::{
     ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, ATTITUDE_TARGET_DATA, AUTOPILOT_VERSION_DATA,
@@ -441,6 +441,57 @@ pub fn global_position(s: &Snapshot, frame: &LocalFrame) -> Option<MavMessage> {
     }))
 }
 
+/// UTM_GLOBAL_POSITION (PX4 streams it at 0.5 Hz on a GCS link): the estimate's position,
+/// velocity and accuracy, the reference flown as the next point (in flight), and the
+/// flight state. No UTC clock and no UAS id here: their flags stay unset.
+pub fn utm_global_position(s: &Snapshot, frame: &LocalFrame) -> Option<MavMessage> {
+    use UtmDataAvailFlags as F;
+    let st = s.status?;
+    let e = st.estimate;
+    let g = frame.to_geo(e.state.pos_ned_m);
+    let cms = |v: f64| (v * 100.0).round().clamp(-32767.0, 32767.0) as i16;
+    let u16_of = |v: f64| v.round().clamp(0.0, f64::from(u16::MAX)) as u16;
+    let [vx, vy, vz] = e.state.vel_ned_m_s;
+    let h_acc_m = e.pos_std_ned_m[0].hypot(e.pos_std_ned_m[1]);
+    let vel_acc_m_s = e.vel_std_ned_m_s.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let mut flags = F::UTM_DATA_AVAIL_FLAGS_POSITION_AVAILABLE
+        | F::UTM_DATA_AVAIL_FLAGS_ALTITUDE_AVAILABLE
+        | F::UTM_DATA_AVAIL_FLAGS_RELATIVE_ALTITUDE_AVAILABLE
+        | F::UTM_DATA_AVAIL_FLAGS_HORIZONTAL_VELO_AVAILABLE
+        | F::UTM_DATA_AVAIL_FLAGS_VERTICAL_VELO_AVAILABLE;
+    let next = st.reference.map(|r| frame.to_geo(r.pos_ned_m));
+    if next.is_some() {
+        flags |= F::UTM_DATA_AVAIL_FLAGS_NEXT_WAYPOINT_AVAILABLE;
+    }
+    let flight_state = if s.failsafe_action == Some(failsafe::Action::Terminate) {
+        UtmFlightState::UTM_FLIGHT_STATE_EMERGENCY
+    } else if s.phase.is_flying() {
+        UtmFlightState::UTM_FLIGHT_STATE_AIRBORNE
+    } else {
+        UtmFlightState::UTM_FLIGHT_STATE_GROUND
+    };
+    Some(MavMessage::UTM_GLOBAL_POSITION(UTM_GLOBAL_POSITION_DATA {
+        time: 0,
+        uas_id: [0; 18],
+        lat: deg_e7(g.lat_deg),
+        lon: deg_e7(g.lon_deg),
+        alt: mm(g.alt_amsl_m),
+        relative_alt: mm(s.home_ned_m[2] - e.state.pos_ned_m[2]),
+        vx: cms(vx),
+        vy: cms(vy),
+        vz: cms(vz),
+        h_acc: u16_of(h_acc_m * 1000.0),
+        v_acc: u16_of(e.pos_std_ned_m[2] * 1000.0),
+        vel_acc: u16_of(vel_acc_m_s * 100.0),
+        next_lat: next.map_or(0, |n| deg_e7(n.lat_deg)),
+        next_lon: next.map_or(0, |n| deg_e7(n.lon_deg)),
+        next_alt: next.map_or(0, |n| mm(n.alt_amsl_m)),
+        update_rate: 0,
+        flight_state,
+        flags,
+    }))
+}
+
 /// HOME_POSITION.
 pub fn home_position(s: &Snapshot, frame: &LocalFrame) -> MavMessage {
     let h = s.home_ned_m;
@@ -642,11 +693,13 @@ pub enum Stream {
     ActuatorOutput,
     /// ODOMETRY (331): the estimate as pose and body-frame twist with covariances.
     Odometry,
+    /// UTM_GLOBAL_POSITION (340): the estimate for traffic management, with the target.
+    UtmGlobalPosition,
 }
 
 impl Stream {
     /// Every stream.
-    pub const ALL: [Stream; 23] = [
+    pub const ALL: [Stream; 24] = [
         Stream::SysStatus,
         Stream::Attitude,
         Stream::AttitudeQuaternion,
@@ -670,6 +723,7 @@ impl Stream {
         Stream::ServoOutput,
         Stream::ActuatorOutput,
         Stream::Odometry,
+        Stream::UtmGlobalPosition,
     ];
 
     /// The MAVLink message id.
@@ -698,6 +752,7 @@ impl Stream {
             Stream::ServoOutput => SERVO_OUTPUT_RAW_DATA::ID,
             Stream::ActuatorOutput => ACTUATOR_OUTPUT_STATUS_DATA::ID,
             Stream::Odometry => ODOMETRY_DATA::ID,
+            Stream::UtmGlobalPosition => UTM_GLOBAL_POSITION_DATA::ID,
         }
     }
 
@@ -737,6 +792,7 @@ impl LinkProfile {
     /// | SERVO_OUTPUT_RAW (`SERVO_OUTPUT_RAW_0`) | 1 | 10 |
     /// | ACTUATOR_OUTPUT_STATUS | – (off) | – (off; in no default table) |
     /// | ODOMETRY | – (off) | 30 |
+    /// | UTM_GLOBAL_POSITION | 0.5 | – (off) |
     pub fn default_rate_hz(self, s: Stream) -> f64 {
         match (self, s) {
             (LinkProfile::Normal, Stream::SysStatus) => 1.0,
@@ -779,6 +835,8 @@ impl LinkProfile {
             (LinkProfile::Onboard, Stream::ServoOutput) => 10.0,
             (LinkProfile::Normal, Stream::Odometry) => 0.0,
             (LinkProfile::Onboard, Stream::Odometry) => 30.0,
+            (LinkProfile::Normal, Stream::UtmGlobalPosition) => 0.5,
+            (LinkProfile::Onboard, Stream::UtmGlobalPosition) => 0.0,
             (_, Stream::ScaledImu | Stream::ActuatorOutput) => 0.0,
         }
     }

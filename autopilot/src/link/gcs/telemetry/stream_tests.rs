@@ -275,3 +275,27 @@ fn odometry_is_the_estimate_in_local_ned_with_body_frd_twist_and_its_variances()
     assert!(o.pose_covariance[1].is_nan() && o.velocity_covariance[15].is_nan());
     assert!((o.velocity_covariance[11] - var(e.vel_std_ned_m_s[2])).abs() < 1e-6);
 }
+
+#[test]
+fn utm_global_position_on_the_ground_is_home_with_its_accuracy_and_no_time_or_next_point() {
+    let (st, frame) = rested(400, false);
+    let snap = Snapshot::take(&st);
+    let Some(MavMessage::UTM_GLOBAL_POSITION(u)) = utm_global_position(&snap, &frame) else {
+        panic!("no UTM_GLOBAL_POSITION")
+    };
+    let home = st.config().home;
+    assert!((f64::from(u.lat) * 1e-7 - home.lat_deg).abs() < 1e-6);
+    assert!((f64::from(u.lon) * 1e-7 - home.lon_deg).abs() < 1e-6);
+    assert!((f64::from(u.alt) * 1e-3 - HOME_ALT_M).abs() < 0.05, "{}", u.alt);
+    assert!(u.relative_alt.abs() < 50, "{}", u.relative_alt);
+    assert_eq!((u.vx, u.vy), (0, 0));
+    let e = st.estimate();
+    let h_acc_mm = e.pos_std_ned_m[0].hypot(e.pos_std_ned_m[1]) * 1000.0;
+    assert!((f64::from(u.h_acc) - h_acc_mm).abs() <= 1.0);
+    assert_eq!(u.flight_state, UtmFlightState::UTM_FLIGHT_STATE_GROUND);
+    use UtmDataAvailFlags as F;
+    assert!(u.flags.contains(F::UTM_DATA_AVAIL_FLAGS_POSITION_AVAILABLE));
+    assert!(!u.flags.contains(F::UTM_DATA_AVAIL_FLAGS_TIME_VALID));
+    assert!(!u.flags.contains(F::UTM_DATA_AVAIL_FLAGS_UAS_ID_AVAILABLE));
+    assert!(!u.flags.contains(F::UTM_DATA_AVAIL_FLAGS_NEXT_WAYPOINT_AVAILABLE));
+}
