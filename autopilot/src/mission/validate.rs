@@ -1434,6 +1434,31 @@ mod tests {
             ),
             Ok(())
         );
+        // Both ends inside a notched inclusion polygon, the leg across the notch: refused.
+        let notch = Geofence::new(vec![Zone::Polygon {
+            inclusion: true,
+            vertices_ne_m: vec![
+                [0.0, 0.0],
+                [0.0, 4.0],
+                [4.0, 4.0],
+                [4.0, 3.0],
+                [1.0, 2.0],
+                [4.0, 1.0],
+                [4.0, 0.0],
+            ],
+        }]);
+        let r = in_plan(
+            &wp_ne(2, 3.5, 3.5),
+            &[wp_ne(1, 3.5, 0.5)],
+            9,
+            &notch,
+            &LIMITS,
+        )
+        .expect_err("leaves");
+        assert_eq!(
+            (r.code, r.text.as_str()),
+            (P5, "Item 2 refused: leg leaves fence zones")
+        );
         // The simple fence names its parameter.
         let simple = Limits {
             fence_max_horizontal_m: 5.0,

@@ -286,7 +286,11 @@ fn utm_global_position_on_the_ground_is_home_with_its_accuracy_and_no_time_or_ne
     let home = st.config().home;
     assert!((f64::from(u.lat) * 1e-7 - home.lat_deg).abs() < 1e-6);
     assert!((f64::from(u.lon) * 1e-7 - home.lon_deg).abs() < 1e-6);
-    assert!((f64::from(u.alt) * 1e-3 - HOME_ALT_M).abs() < 0.05, "{}", u.alt);
+    assert!(
+        (f64::from(u.alt) * 1e-3 - HOME_ALT_M).abs() < 0.05,
+        "{}",
+        u.alt
+    );
     assert!(u.relative_alt.abs() < 50, "{}", u.relative_alt);
     assert_eq!((u.vx, u.vy), (0, 0));
     let e = st.estimate();
@@ -297,5 +301,8 @@ fn utm_global_position_on_the_ground_is_home_with_its_accuracy_and_no_time_or_ne
     assert!(u.flags.contains(F::UTM_DATA_AVAIL_FLAGS_POSITION_AVAILABLE));
     assert!(!u.flags.contains(F::UTM_DATA_AVAIL_FLAGS_TIME_VALID));
     assert!(!u.flags.contains(F::UTM_DATA_AVAIL_FLAGS_UAS_ID_AVAILABLE));
-    assert!(!u.flags.contains(F::UTM_DATA_AVAIL_FLAGS_NEXT_WAYPOINT_AVAILABLE));
+    assert!(
+        !u.flags
+            .contains(F::UTM_DATA_AVAIL_FLAGS_NEXT_WAYPOINT_AVAILABLE)
+    );
 }
