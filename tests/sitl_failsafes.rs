@@ -260,7 +260,7 @@ fn a_mission_leaving_the_geofence_is_refused_at_upload_and_the_stored_one_kept()
     assert!(
         gcs.status_texts()
             .iter()
-            .any(|t| t.contains("m from home, fence 5.0 m")),
+            .any(|t| t.contains("m out, GF_MAX_HOR_DIST 5.0")),
         "{:?}",
         gcs.status_texts()
     );

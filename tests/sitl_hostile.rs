@@ -155,6 +155,11 @@ fn hostile_input_gets_refusals_or_silence_and_changes_nothing_stored() {
                 (2, MAV_MISSION_INVALID_PARAM3),
                 (3, MAV_MISSION_INVALID_PARAM4),
             ] {
+                // Param 3 (a fixed wing's pass radius) is ignored as PX4 ignores it: only
+                // an infinite value, which could not be sent back, is refused.
+                if k == 2 && v.is_finite() {
+                    continue;
+                }
                 let mut i = wp;
                 i.param[k] = v;
                 cases.push((i, code));
