@@ -24,24 +24,21 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import math
 import sys
 import time
 
 from mavsdk_grpc.follow_me import Config, TargetLocation
 
 from mambo_gcs import classic_link
+from mambo_gcs.geo import HOME_ALT_AMSL_M, ned_to_global
 
-HOME = (47.397742, 8.545594, 488.0)
 WALK_M_S = 0.5
-M_PER_DEG_LAT = 111_132.954
 
 
 def target_at(walked_m: float) -> TargetLocation:
     """The walker `walked_m` east of home, moving east at WALK_M_S."""
-    lat, lon, alt = HOME
-    m_per_deg_lon = 111_319.49 * math.cos(math.radians(lat))
-    return TargetLocation(lat, lon + walked_m / m_per_deg_lon, alt, 0.0, WALK_M_S, 0.0)
+    lat, lon = ned_to_global(0.0, walked_m)
+    return TargetLocation(lat, lon, HOME_ALT_AMSL_M, 0.0, WALK_M_S, 0.0)
 
 
 async def fly(drone, walk_s: float = 10.0, time_scale: float = 1.0, timeout: float = 120.0,

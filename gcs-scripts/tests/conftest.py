@@ -13,6 +13,7 @@ socket bound to port 0 is ever given it.
 
 from __future__ import annotations
 
+import asyncio
 import fcntl
 import os
 import signal
@@ -22,6 +23,7 @@ import time
 
 import pytest
 
+from mambo_gcs import classic_link, mavsdk_link
 from mambo_gcs.pymavlink_link import LinkError, connect
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -234,3 +236,25 @@ def make_sitl(tmp_path):
 
 def mission_path(name: str) -> str:
     return os.path.join(MISSIONS, name)
+
+
+def fly_classic(tmp_path, speed: str, flight, extra_args=()):
+    """Start `sitl up` (heartbeat seen, GCS port released), run `await flight(drone, log)`
+    with a classic-API `System` on its API link, stop it (exit 0 asserted) and print the
+    flight's log lines; returns what `flight` returned."""
+    mavsdk_link.quiet_mavsdk_logs()
+    s = Sitl(tmp_path, speed, extra_args=extra_args)
+    lines: list[str] = []
+    try:
+        s.connect()
+        s.disconnect()
+
+        async def run():
+            async with classic_link.connect(s.api_url, 15) as drone:
+                return await flight(drone, lines.append)
+        out = asyncio.run(run())
+    finally:
+        rc = s.stop()
+        print("\n" + "\n".join(lines))
+    assert rc == 0, f"sitl up exited {rc}:\n{s.log()}"
+    return out

@@ -7,43 +7,28 @@ At --speed 2 MAVSDK's 1 Hz FOLLOW_TARGET is a sample every 2 s of vehicle time, 
 
 from __future__ import annotations
 
-import asyncio
 import math
 
 import follow_me_classic
-from conftest import Sitl
-from mambo_gcs import classic_link, mavsdk_link
+from conftest import fly_classic
+from mambo_gcs.geo import global_to_ned
 
 SPEED = 2.0
 
 
 def test_follow_me_flies_behind_the_walker_with_the_flw_tgt_parameters(tmp_path):
-    mavsdk_link.quiet_mavsdk_logs()
-    s = Sitl(tmp_path, str(int(SPEED)))
-    lines: list[str] = []
-    try:
-        s.connect()
-        s.disconnect()
-
-        async def run():
-            async with classic_link.connect(s.api_url, 15) as drone:
-                return await follow_me_classic.fly(drone, walk_s=10.0, time_scale=SPEED,
-                                                   timeout=90, log=lines.append)
-        out = asyncio.run(run())
-    finally:
-        rc = s.stop()
-    print("\n" + "\n".join(lines))
-    assert rc == 0, s.log()
+    out = fly_classic(
+        tmp_path, str(int(SPEED)),
+        lambda drone, log: follow_me_classic.fly(drone, walk_s=10.0, time_scale=SPEED,
+                                                 timeout=90, log=log))
     p = out["params"]
     assert (p["FLW_TGT_HT"], p["FLW_TGT_DST"], p["FLW_TGT_FA"]) == (8.0, 3.0, 180.0)
     assert p["FLW_TGT_ALT_M"] == 0 and abs(p["FLW_TGT_RS"] - 0.1) < 1e-6
     assert out["is_active"] is True and out["is_active_after_stop"] is False
-    lat0 = follow_me_classic.HOME[0]
-    m_lon = 111_319.49 * math.cos(math.radians(lat0))
-    t_lat, t_lon = out["target_end"]
+    t_north, t_east = global_to_ned(*out["target_end"])
     v_lat, v_lon, v_alt = out["vehicle_end"]
-    north = (v_lat - t_lat) * follow_me_classic.M_PER_DEG_LAT
-    east = (v_lon - t_lon) * m_lon
+    v_north, v_east = global_to_ned(v_lat, v_lon)
+    north, east = v_north - t_north, v_east - t_east
     # 3 m behind an eastbound walker: west of it (estimate; the flow drifts at 8 m).
     assert math.hypot(north, east + 3.0) < 1.0, (north, east)
     assert abs(v_alt - 8.0) < 0.5, v_alt

@@ -8,15 +8,13 @@ the held waypoint, the loiter's time, and the landing at home."""
 
 from __future__ import annotations
 
-import asyncio
 import math
 import os
 
 import pytest
 
 import fly_plan_classic
-from conftest import Sitl
-from mambo_gcs import classic_link, mavsdk_link
+from conftest import fly_classic
 from mambo_gcs.offboard_flows import TruthLog
 
 SPEED = "max"
@@ -24,29 +22,23 @@ NEAR_M = 0.25       # "at" a waypoint on the truth, m
 HEADING_DEG = 6.0   # heading bar on the truth, deg
 
 
-@pytest.fixture(scope="module")
-def flown(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("px4-plan")
+def _fly_plan(tmp_path_factory, name: str, plan: str):
+    """Fly `plan` with fly_plan_classic against `sitl up --sim-log`: its result and the
+    truth log."""
+    tmp = tmp_path_factory.mktemp(name)
     truth = os.path.join(str(tmp), "truth.csv")
-    s = Sitl(tmp, SPEED, extra_args=("--sim-log", truth))
-    mavsdk_link.quiet_mavsdk_logs()
-    lines: list[str] = []
-    try:
-        s.connect()
-        s.disconnect()
-
-        async def run():
-            async with classic_link.connect(s.api_url, 15) as drone:
-                return await fly_plan_classic.fly(drone, fly_plan_classic.DEFAULT_PLAN,
-                                                  timeout=120, log=lines.append)
-        out = asyncio.run(run())
-    finally:
-        rc = s.stop()
-    assert rc == 0, f"sitl up exited {rc}:\n{s.log()}"
+    out = fly_classic(
+        tmp, SPEED,
+        lambda drone, log: fly_plan_classic.fly(drone, plan, timeout=120, log=log),
+        extra_args=("--sim-log", truth))
     log = TruthLog(truth)
     log.update()
-    print("\n" + "\n".join(lines))
     return out, log
+
+
+@pytest.fixture(scope="module")
+def flown(tmp_path_factory):
+    return _fly_plan(tmp_path_factory, "px4-plan", fly_plan_classic.DEFAULT_PLAN)
 
 
 def _visits(log: TruthLog, n: float, e: float) -> list[int]:
@@ -117,26 +109,7 @@ LANDING_PLAN = os.path.join(os.path.dirname(fly_plan_classic.DEFAULT_PLAN), "px4
 
 @pytest.fixture(scope="module")
 def landing(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("px4-landing")
-    truth = os.path.join(str(tmp), "truth.csv")
-    s = Sitl(tmp, SPEED, extra_args=("--sim-log", truth))
-    lines: list[str] = []
-    try:
-        s.connect()
-        s.disconnect()
-
-        async def run():
-            async with classic_link.connect(s.api_url, 15) as drone:
-                return await fly_plan_classic.fly(drone, LANDING_PLAN, timeout=120,
-                                                  log=lines.append)
-        out = asyncio.run(run())
-    finally:
-        rc = s.stop()
-    assert rc == 0, f"sitl up exited {rc}:\n{s.log()}"
-    log = TruthLog(truth)
-    log.update()
-    print("\n" + "\n".join(lines))
-    return out, log
+    return _fly_plan(tmp_path_factory, "px4-landing", LANDING_PLAN)
 
 
 def test_the_landing_plan_with_its_fence_and_rally_point_is_flown_to_its_landing(landing):

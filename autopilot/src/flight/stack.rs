@@ -562,8 +562,8 @@ impl FlightStack {
         &self.geofence
     }
 
-    /// Replace the rally points (NED, m) Return may go to.
-    pub fn set_rally_points(&mut self, points: Vec<[f64; 3]>) {
+    /// Replace the rally points (north/east, m) Return may go to.
+    pub fn set_rally_points(&mut self, points: Vec<[f64; 2]>) {
         self.navigator.set_rally_points(points);
     }
 

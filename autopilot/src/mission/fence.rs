@@ -6,7 +6,7 @@ use mavlink::dialects::common::{MavCmd, MavMissionResult};
 use super::item::{Item, PlanKind};
 use super::validate::{Refused, position_ne_m};
 use crate::flight::geofence::{Geofence, Zone};
-use crate::flight::guidance::geo::{GeoPoint, LocalFrame};
+use crate::flight::guidance::geo::LocalFrame;
 
 /// The zones of a fence plan (each item already valid on its own). A polygon is a run of
 /// `param1` consecutive vertices of one kind; a run that is cut short, or longer than its
@@ -66,24 +66,12 @@ pub fn geofence(items: &[Item], home: &LocalFrame) -> Result<Geofence, Refused> 
     Ok(Geofence::new(zones))
 }
 
-/// The rally points of a rally plan, NED in the local frame at home, m (z from the item's
-/// altitude: relative frames above home, the others AMSL).
-pub fn rally_points(items: &[Item], home: &LocalFrame) -> Vec<[f64; 3]> {
+/// The rally points of a rally plan, north/east in the local frame at home, m (Return flies
+/// to them at its return altitude: their own altitude is not used).
+pub fn rally_points(items: &[Item], home: &LocalFrame) -> Vec<[f64; 2]> {
     items
         .iter()
         .filter(|i| i.command == MavCmd::MAV_CMD_NAV_RALLY_POINT)
-        .map(|i| {
-            let relative = matches!(i.frame as u32, 3 | 6);
-            let alt = if relative {
-                home.origin().alt_amsl_m + f64::from(i.z)
-            } else {
-                f64::from(i.z)
-            };
-            home.to_ned(GeoPoint {
-                lat_deg: i.x,
-                lon_deg: i.y,
-                alt_amsl_m: alt,
-            })
-        })
+        .filter_map(|i| position_ne_m(i, home))
         .collect()
 }

@@ -142,6 +142,9 @@ struct Upload {
     last_request_ms: u64,
     /// Re-sends since the last progress.
     resends: u32,
+    /// The zones a mission is checked against: the fence plan stored when its upload began
+    /// (checked whole when it was uploaded); none for the other plans.
+    fence: Geofence,
 }
 
 impl Upload {
@@ -416,6 +419,12 @@ impl MissionServer {
         if self.finished.is_some_and(|f| f.peer == from) {
             self.finished = None;
         }
+        let fence = if kind == PlanKind::Mission {
+            let home = self.config.limits.home_frame();
+            geofence(&self.plans[PlanKind::Fence.index()].items, &home).unwrap_or_default()
+        } else {
+            Geofence::default()
+        };
         let up = Upload {
             peer: from,
             kind,
@@ -424,6 +433,7 @@ impl MissionServer {
             legacy: false,
             last_request_ms: now_ms,
             resends: 0,
+            fence,
         };
         let reply = Self::request(&up);
         self.upload = Some(up);
@@ -466,25 +476,12 @@ impl MissionServer {
             up.last_request_ms = now_ms;
             return vec![Self::request(up)];
         }
-        let fence = if kind == PlanKind::Mission {
-            // A stored fence plan was checked whole when it was uploaded.
-            geofence(
-                &self.plans[PlanKind::Fence.index()].items,
-                &limits.home_frame(),
-            )
-            .unwrap_or_default()
-        } else {
-            Geofence::default()
-        };
-        let Some(up) = self.upload.as_mut() else {
-            return Vec::new();
-        };
         let checked = validate(&item, kind, &limits).and_then(|()| match kind {
             PlanKind::Mission => {
                 let cx = PlanContext {
                     earlier: &up.items,
                     count: up.count,
-                    fence: &fence,
+                    fence: &up.fence,
                 };
                 validate_in_plan(&item, &cx, &limits)
             }

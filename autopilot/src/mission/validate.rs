@@ -123,19 +123,50 @@ impl Check<'_> {
         Refused::new(self.kind, self.item.seq, code, why)
     }
 
+    /// The value of the field a code names (param1..4, x, y, z).
+    fn value(&self, code: MavMissionResult) -> f64 {
+        match code {
+            P1 => f64::from(self.item.param[0]),
+            P2 => f64::from(self.item.param[1]),
+            P3 => f64::from(self.item.param[2]),
+            P4 => f64::from(self.item.param[3]),
+            P5 => self.item.x,
+            P6 => self.item.y,
+            _ => f64::from(self.item.z),
+        }
+    }
+
     /// The field a code names, with its value: "param2 1", "lat 95", "alt 32".
     fn field(&self, code: MavMissionResult) -> String {
         let global = frame_class(self.item.frame) == FrameClass::Global;
-        let (name, v) = match code {
-            P1 => ("param1", f64::from(self.item.param[0])),
-            P2 => ("param2", f64::from(self.item.param[1])),
-            P3 => ("param3", f64::from(self.item.param[2])),
-            P4 => ("param4", f64::from(self.item.param[3])),
-            P5 => (if global { "lat" } else { "x" }, self.item.x),
-            P6 => (if global { "lon" } else { "y" }, self.item.y),
-            _ => (if global { "alt" } else { "z" }, f64::from(self.item.z)),
+        let name = match code {
+            P1 => "param1",
+            P2 => "param2",
+            P3 => "param3",
+            P4 => "param4",
+            P5 => {
+                if global {
+                    "lat"
+                } else {
+                    "x"
+                }
+            }
+            P6 => {
+                if global {
+                    "lon"
+                } else {
+                    "y"
+                }
+            }
+            _ => {
+                if global {
+                    "alt"
+                } else {
+                    "z"
+                }
+            }
         };
-        format!("{name} {}", num(v))
+        format!("{name} {}", num(self.value(code)))
     }
 
     /// Refuse with `code` unless `ok`; the text names the field, its value and `accepted`.
@@ -149,16 +180,7 @@ impl Check<'_> {
 
     /// An ignored (reserved or unused) parameter: anything but infinity.
     fn ignored(&self, code: MavMissionResult) -> Result<(), Refused> {
-        let v = match code {
-            P1 => f64::from(self.item.param[0]),
-            P2 => f64::from(self.item.param[1]),
-            P3 => f64::from(self.item.param[2]),
-            P4 => f64::from(self.item.param[3]),
-            P5 => self.item.x,
-            P6 => self.item.y,
-            _ => f64::from(self.item.z),
-        };
-        self.need(!v.is_infinite(), code, "must be finite")
+        self.need(!self.value(code).is_infinite(), code, "must be finite")
     }
 
     fn ignored_all(&self, codes: &[MavMissionResult]) -> Result<(), Refused> {

@@ -22,7 +22,8 @@ pub const MAX_EXTRAPOLATION_S: f64 = 1.5;
 /// Below this speed the target's course is not updated, m/s.
 pub const MOVING_M_S: f64 = 0.3;
 
-/// The follow settings (the FLW_TGT_* parameters, in SI units).
+/// Where to follow from (FLW_TGT_HT, _DST, _FA, _ALT_M in SI units; FLW_TGT_RS weighs the
+/// samples, [`Target::sample`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FollowSettings {
     /// Height, m (above home, or above the target when `track_target_altitude`).
@@ -31,8 +32,6 @@ pub struct FollowSettings {
     pub distance_m: f64,
     /// Angle from the target's course, rad (π = behind).
     pub angle_rad: f64,
-    /// Weight of the last estimate against a new sample, 0..1.
-    pub responsiveness: f64,
     /// The height is above the target's altitude (FLW_TGT_ALT_M 2), not above home.
     pub track_target_altitude: bool,
 }
@@ -159,7 +158,6 @@ mod tests {
         height_m: 8.0,
         distance_m: 3.0,
         angle_rad: PI,
-        responsiveness: 0.0,
         track_target_altitude: false,
     };
 

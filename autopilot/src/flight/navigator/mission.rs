@@ -17,6 +17,7 @@
 use super::{AfterLeg, Cx, MissionState, Mode, NavEvent, NavItem, Navigator, Purpose, Severity};
 use super::{Stage, StageEnd, YawGoal};
 use crate::flight::commander::{Command, Phase};
+use crate::flight::control::wrap_pi;
 use crate::flight::types::VehicleState;
 
 /// Items that complete as they start, run one after another in one step at most.
@@ -166,7 +167,7 @@ impl Navigator {
                 } else {
                     heading_rad
                 };
-                let heading = super::wrap_pi(heading);
+                let heading = wrap_pi(heading);
                 let rate = rate_rad_s.unwrap_or(self.config.auto_yaw_rate_rad_s);
                 self.yaw_goal = Some(YawGoal::Heading {
                     rad: heading,

@@ -33,6 +33,7 @@ mod mission;
 mod tests;
 
 use super::commander::{Command, CommanderView, Phase, Refusal};
+use super::control::wrap_pi;
 use super::guidance::follow::{FollowSettings, Target, follow_point};
 use super::guidance::{
     GuidanceConfig, OrbitFollower, OrbitTrim, ProfileLimits, SpeedProfile, TurnDirection,
@@ -203,13 +204,6 @@ impl YawGoal {
             direction: 0,
         }
     }
-}
-
-/// An angle in (−π, π].
-fn wrap_pi(a: f64) -> f64 {
-    let t = std::f64::consts::TAU;
-    let w = a - t * (a / t).round();
-    if w <= -std::f64::consts::PI { w + t } else { w }
 }
 
 /// A heading within this of its goal is reached, rad (and the item of a CONDITION_YAW is
@@ -491,8 +485,8 @@ pub struct Navigator {
     yaw_goal: Option<YawGoal>,
     /// The rate the heading is being turned at, rad/s.
     yaw_rate_rad_s: f64,
-    /// The rally points, NED, m.
-    rally_points: Vec<[f64; 3]>,
+    /// The rally points, north/east, m.
+    rally_points: Vec<[f64; 2]>,
     /// Where a return goes after its climb, north/east, m.
     return_ne_m: [f64; 2],
     /// The return flies the mission's landing from its DO_LAND_START.
@@ -590,13 +584,12 @@ impl Navigator {
             height_m: c.follow_height_m,
             distance_m: c.follow_distance_m,
             angle_rad: c.follow_angle_rad,
-            responsiveness: c.follow_responsiveness,
             track_target_altitude: c.follow_altitude_mode == 2,
         }
     }
 
-    /// The rally points Return may go to (RTL_TYPE 1 and 3), NED, m.
-    pub fn set_rally_points(&mut self, points: Vec<[f64; 3]>) {
+    /// The rally points Return may go to (RTL_TYPE 1 and 3), north/east, m.
+    pub fn set_rally_points(&mut self, points: Vec<[f64; 2]>) {
         self.rally_points = points;
     }
 
@@ -1108,7 +1101,7 @@ impl Navigator {
         let rally = self
             .rally_points
             .iter()
-            .map(|p| ([p[0], p[1]], false))
+            .map(|&p| (p, false))
             .min_by(|a, b| dist(a.0).total_cmp(&dist(b.0)));
         let closest = |options: &[Option<([f64; 2], bool)>]| {
             options
@@ -1356,7 +1349,7 @@ impl Navigator {
                 then,
             } => {
                 if self.cruise_m_s > self.config.follower_max_speed_m_s {
-                    self.step_profile(cx, target, dt);
+                    self.step_profile(cx, target, self.cruise_m_s, dt);
                 } else {
                     let course = state.vel_ned_m_s[1].atan2(state.vel_ned_m_s[0]);
                     let out = self.waypoint.update(
@@ -1481,13 +1474,11 @@ impl Navigator {
         // Never above the envelope's height.
         let ceiling = self.home_ned_m[2] - super::envelope::MAX_HEIGHT_M;
         goal[2] = goal[2].max(ceiling);
-        let cruise = self.cruise_m_s;
-        self.cruise_m_s = self
+        let speed_m_s = self
             .config
             .follow_max_speed_m_s
             .min(self.config.max_speed_m_s);
-        self.step_profile(cx, goal, dt);
-        self.cruise_m_s = cruise;
+        self.step_profile(cx, goal, speed_m_s, dt);
         self.yaw_goal = Some(YawGoal::Roi(target.position_at(self.now_s)));
     }
 
@@ -1589,12 +1580,12 @@ impl Navigator {
         self.carrot_vel_ned_m_s = [0.0; 3];
     }
 
-    /// Fly the carrot to `goal` on the speed profile of fast legs ([`SpeedProfile`]) and
-    /// track it with its velocity and acceleration.
-    fn step_profile(&mut self, cx: &mut Cx, goal: [f64; 3], dt: f64) {
+    /// Fly the carrot to `goal` on the speed profile of fast legs ([`SpeedProfile`]) at up to
+    /// `speed_h_m_s` horizontally, and track it with its velocity and acceleration.
+    fn step_profile(&mut self, cx: &mut Cx, goal: [f64; 3], speed_h_m_s: f64, dt: f64) {
         let c = &self.config;
         let limits = ProfileLimits {
-            speed_h_m_s: self.cruise_m_s,
+            speed_h_m_s,
             speed_v_m_s: c.vertical_speed_m_s,
             accel_h_m_s2: c.accel_m_s2,
             accel_v_m_s2: c.vertical_accel_m_s2,

@@ -390,7 +390,7 @@ fn a_payload_item_says_the_mambo_has_no_such_device_and_goes_on() {
 /// Up 1 m, fly to (4, 0), then Return with `rtl_type`; where it lands.
 fn return_from_away(
     rtl_type: u8,
-    rally: Vec<[f64; 3]>,
+    rally: Vec<[f64; 2]>,
     mission: Vec<MissionItem>,
 ) -> (Rig, [f64; 3]) {
     let mut r = Rig::new();
@@ -416,7 +416,7 @@ fn return_from_away(
 
 #[test]
 fn return_lands_at_the_closest_rally_point_with_rtl_type_1_or_3_and_home_with_0() {
-    let rally = vec![[5.0, 2.0, -1.0], [-3.0, 0.0, -1.0]];
+    let rally = vec![[5.0, 2.0], [-3.0, 0.0]];
     for rtl_type in [1, 3] {
         let (r, p) = return_from_away(rtl_type, rally.clone(), Vec::new());
         assert!(
