@@ -108,6 +108,22 @@ struct RunArgs {
     /// CSV flight log (estimate, reference, inputs, motors, truth), one row per step.
     #[arg(long)]
     log: Option<PathBuf>,
+    /// Flight logs (ULog, one per flight from arming to disarming, PX4's
+    /// `YYYY-MM-DD/HH_MM_SS.ulg` names), served by the log download protocol and MAVLink FTP
+    /// (default out/log, out/log-<i> for instance i > 0).
+    #[arg(long, value_name = "DIR")]
+    log_dir: Option<PathBuf>,
+    /// Write no ULog flight logs (the log download protocol still serves --log-dir).
+    #[arg(long)]
+    no_ulog: bool,
+    /// The date and time of simulated time 0, as Unix seconds (default: the wall clock when
+    /// the autopilot starts): it names the ULog files and stamps their UTC time.
+    #[arg(long, value_name = "UNIX_S")]
+    log_epoch: Option<u64>,
+    /// A folder ground stations may read and write over MAVLink FTP, as /data (default
+    /// out/data, out/data-<i> for instance i > 0).
+    #[arg(long, value_name = "DIR")]
+    data_dir: Option<PathBuf>,
     /// Stop after this many simulated seconds.
     #[arg(long)]
     duration: Option<f64>,
@@ -250,6 +266,20 @@ fn run(args: &RunArgs) -> Result<()> {
         Some(a) => a,
         None => SocketAddr::from(([127, 0, 0, 1], offset(14540)?)),
     };
+    let per_instance = |base: &str| {
+        PathBuf::from(match args.instance {
+            0 => base.to_string(),
+            i => format!("{base}-{i}"),
+        })
+    };
+    let log_dir = args
+        .log_dir
+        .clone()
+        .unwrap_or_else(|| per_instance("out/log"));
+    let data_dir = args
+        .data_dir
+        .clone()
+        .unwrap_or_else(|| per_instance("out/data"));
     let gcs = ServiceConfig {
         system_id,
         links: vec![
@@ -267,6 +297,8 @@ fn run(args: &RunArgs) -> Result<()> {
             },
         ],
         params_file: args.params.clone(),
+        log_dir: Some(log_dir.clone()),
+        data_dir: Some(data_dir),
     };
     let lockstep = LockstepOptions {
         sim: sim.clone(),

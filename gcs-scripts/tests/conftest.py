@@ -138,9 +138,14 @@ class Sitl:
         self.api_url = f"udpin://127.0.0.1:{self.api_port}"
         self.system_id = 1 + self.instance
         self.log_path = os.path.join(str(tmp_path), f"sitl-{self.instance}.log")
+        # The autopilot's ULog folder and its MAVLink FTP data folder (one subfolder per
+        # instance with vehicles > 1), the test's own.
+        self.log_dir = os.path.join(str(tmp_path), "log")
+        self.data_dir = os.path.join(str(tmp_path), "data")
         self.cmd = [self.bin, "up", "--instance", str(self.instance), "--speed", speed,
                     "--seed", "1", "--gcs-remote", f"127.0.0.1:{self.gcs_port}",
-                    "--params", os.path.join(str(tmp_path), "params.toml"), *extra_args]
+                    "--params", os.path.join(str(tmp_path), "params.toml"),
+                    "--log-dir", self.log_dir, "--data-dir", self.data_dir, *extra_args]
         self._log = open(self.log_path, "w")
         self.proc = subprocess.Popen(self.cmd, cwd=ROOT, stdout=self._log, env=env,
                                      stderr=subprocess.STDOUT, start_new_session=True)

@@ -237,6 +237,11 @@ pub struct SitlOptions {
     pub sim_log: Option<PathBuf>,
     /// Autopilot flight log (CSV).
     pub autopilot_log: Option<PathBuf>,
+    /// The autopilot's ULog folder (`--log-dir`; None: its default, out/log under the
+    /// working folder).
+    pub log_dir: Option<PathBuf>,
+    /// The autopilot's MAVLink FTP data folder (`--data-dir`).
+    pub data_dir: Option<PathBuf>,
     /// Extra flags for the autopilot (`autopilot run ...`).
     pub autopilot_args: Vec<String>,
     /// Extra flags for the simulator (`simulator serve ...`).
@@ -265,6 +270,8 @@ impl SitlOptions {
             gcs_remote: None,
             sim_log: None,
             autopilot_log: None,
+            log_dir: None,
+            data_dir: None,
             autopilot_args: Vec::new(),
             simulator_args: Vec::new(),
             show_output: false,
@@ -371,6 +378,12 @@ impl Sitl {
         }
         if let Some(l) = &o.autopilot_log {
             ap_args.extend(["--log".into(), l.display().to_string()]);
+        }
+        if let Some(d) = &o.log_dir {
+            ap_args.extend(["--log-dir".into(), d.display().to_string()]);
+        }
+        if let Some(d) = &o.data_dir {
+            ap_args.extend(["--data-dir".into(), d.display().to_string()]);
         }
         ap_args.extend(o.autopilot_args.iter().cloned());
         let mut simulator = spawn(

@@ -163,11 +163,18 @@ pub fn describe(v: &Vehicle, gcs_remote: &str) -> String {
     s
 }
 
-/// The options of vehicle `v`: `common` with its instance, seed and parameter file.
-pub fn vehicle_options(common: &SitlOptions, v: &Vehicle) -> SitlOptions {
+/// The options of vehicle `v`: `common` with its instance, seed and parameter file; in a
+/// fleet the log and data folders get a subfolder per instance (`DIR/<instance>`), so that
+/// no two autopilots share one.
+pub fn vehicle_options(common: &SitlOptions, v: &Vehicle, count: usize) -> SitlOptions {
     let mut o = common.clone();
     o.instance = v.instance;
     o.seed = v.seed;
+    if count > 1 {
+        let sub = |d: &Option<PathBuf>| d.as_ref().map(|d| d.join(v.instance.to_string()));
+        o.log_dir = sub(&common.log_dir);
+        o.data_dir = sub(&common.data_dir);
+    }
     if let Some(p) = &v.params {
         o.autopilot_args.push("--params".into());
         o.autopilot_args.push(p.display().to_string());
@@ -206,7 +213,7 @@ impl Fleet {
     pub fn start(common: &SitlOptions, vehicles: &[Vehicle]) -> Result<Self, LaunchError> {
         let mut pairs = Vec::with_capacity(vehicles.len());
         for v in vehicles {
-            match Sitl::start(vehicle_options(common, v)) {
+            match Sitl::start(vehicle_options(common, v, vehicles.len())) {
                 Ok(s) => pairs.push((v.clone(), s)),
                 Err(e) => {
                     let _ = Self { pairs }.stop();

@@ -35,6 +35,14 @@ pub struct UpArgs {
     /// step) to this CSV file; one vehicle only.
     #[arg(long, value_name = "FILE")]
     sim_log: Option<PathBuf>,
+    /// The autopilot's flight-log folder (ULog; default out/log, out/log-<i> for instance
+    /// i > 0); with --vehicles N, one subfolder per instance.
+    #[arg(long, value_name = "DIR")]
+    log_dir: Option<PathBuf>,
+    /// The folder ground stations read and write over MAVLink FTP as /data (default
+    /// out/data); with --vehicles N, one subfolder per instance.
+    #[arg(long, value_name = "DIR")]
+    data_dir: Option<PathBuf>,
 }
 
 /// Start the pairs and wait for Ctrl-C or for one to stop.
@@ -69,6 +77,12 @@ pub fn run(cfg: &Path, args: &UpArgs) -> Result<()> {
         }
         o.sim_log = Some(std::path::absolute(l).unwrap_or(l.clone()));
     }
+    let absolute = |d: &Option<PathBuf>| {
+        d.as_ref()
+            .map(|d| std::path::absolute(d).unwrap_or(d.clone()))
+    };
+    o.log_dir = absolute(&args.log_dir);
+    o.data_dir = absolute(&args.data_dir);
     if let Some(d) = args.duration {
         o.autopilot_args.push("--duration".into());
         o.autopilot_args.push(d.to_string());

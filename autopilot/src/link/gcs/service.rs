@@ -87,6 +87,11 @@ pub struct ServiceConfig {
     pub links: Vec<LinkSpec>,
     /// Save parameters here after every accepted change (see [`Service::take_save`]).
     pub params_file: Option<PathBuf>,
+    /// The flight logs' folder (`YYYY-MM-DD/HH_MM_SS.ulg` inside, PX4's layout): served by
+    /// the log download protocol and under `/log` by MAVLink FTP. None serves no logs.
+    pub log_dir: Option<PathBuf>,
+    /// A folder the ground stations may read and write over MAVLink FTP (`/data`).
+    pub data_dir: Option<PathBuf>,
 }
 
 /// The services.
@@ -893,6 +898,8 @@ mod tests {
                     profile: LinkProfile::Normal,
                 }],
                 params_file: None,
+                log_dir: None,
+                data_dir: None,
             },
             stack,
         )
