@@ -20,12 +20,14 @@
 //! - [`mission`]: the MAVLink mission protocol (upload/download/clear of mission, fence and
 //!   rally plans, item validation, QGC WPL files); pure, driven with wall-clock ms.
 //! - [`refusal`]: the operator's STATUSTEXT for every refusal, built in one place.
+//! - [`ulog`]: PX4's ULog format and the topics of our flight logs (pure bytes).
 
 pub mod flight;
 pub mod link;
 pub mod mission;
 pub mod params;
 pub mod refusal;
+pub mod ulog;
 
 pub use flight::control::{Controller, ControllerConfig, ControllerKind};
 pub use flight::nominal::NominalModel;

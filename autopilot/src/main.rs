@@ -28,6 +28,7 @@ use autopilot::flight::stack::{FlightStack, StackConfig};
 use autopilot::link::gcs::telemetry::LinkProfile;
 use autopilot::link::gcs::{self, LinkSpec, ServiceConfig};
 use autopilot::link::lockstep::{self, LinkEnd, LockstepOptions};
+use autopilot::link::ulog_recorder::RecorderConfig;
 use autopilot::params::file as param_file;
 use clap::{Parser, Subcommand};
 use sim_link_io::Endpoint;
@@ -308,6 +309,15 @@ fn run(args: &RunArgs) -> Result<()> {
         duration_s: args.duration,
         exit_when_script_done: args.exit_after_landing,
         spin_wait: Duration::from_micros(args.spin_us),
+        ulog: (!args.no_ulog).then(|| RecorderConfig {
+            dir: log_dir,
+            epoch_unix_s: args.log_epoch.unwrap_or_else(|| {
+                std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0, |d| d.as_secs())
+            }),
+            system_id,
+        }),
     };
     tracing::info!(controller = %config.controller, %sim, "autopilot starting");
     let stack = Arc::new(Mutex::new(FlightStack::new(config)));

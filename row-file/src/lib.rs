@@ -77,8 +77,30 @@ impl RowFile {
 
     /// As [`RowFile::create`], with `clock` deciding when rows are written.
     pub fn with_clock(path: &Path, header: &str, clock: FlushClock) -> std::io::Result<Self> {
-        let mut file = File::create(path)?;
-        file.write_all(format!("{header}\n").as_bytes())?;
+        Self::with_prefix(path, format!("{header}\n").as_bytes(), clock)
+    }
+
+    /// A file of binary records ("rows" are whole records, e.g. ULog messages): create
+    /// `path` (failing if it exists: a log is never overwritten), write `prefix` at once, and
+    /// write records as [`RowFile::create`] does.
+    pub fn create_new(path: &Path, prefix: &[u8]) -> std::io::Result<Self> {
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(path)?;
+        Self::start(
+            file,
+            prefix,
+            FlushClock::new(1_000_000, Duration::from_secs(1)),
+        )
+    }
+
+    fn with_prefix(path: &Path, prefix: &[u8], clock: FlushClock) -> std::io::Result<Self> {
+        Self::start(File::create(path)?, prefix, clock)
+    }
+
+    fn start(mut file: File, prefix: &[u8], clock: FlushClock) -> std::io::Result<Self> {
+        file.write_all(prefix)?;
         Ok(Self {
             file,
             buf: Vec::with_capacity(BUFFER_LIMIT + 4096),

@@ -11,6 +11,7 @@ pub mod failsafe;
 pub mod geofence;
 pub mod guidance;
 pub mod injection;
+pub mod journal;
 pub mod manual;
 pub mod navigator;
 pub mod nominal;

@@ -23,6 +23,7 @@ use super::failsafe::{self, Action, FailsafeConfig, Monitor, Observation};
 use super::geofence::Geofence;
 use super::guidance::{GuidanceConfig, HomeConfig};
 use super::injection::{Injection, Mode as FailureMode, Sensor};
+use super::journal::{Journal, Record};
 use super::manual::Sticks;
 use super::navigator::{
     MissionItem, MissionState, Mode, NavCommand, NavEvent, NavOutput, Navigator, Severity,
@@ -190,6 +191,8 @@ pub struct FlightStack {
     offboard_said: Vec<(String, f64)>,
     /// The manual-control stream's proof of life.
     manual_life: ProofOfLife,
+    /// What the links did, for the flight log.
+    journal: Journal,
     /// The fence plan's zones (checked with the simple fence).
     geofence: Geofence,
     /// The raw samples and motor commands of the last steps (for telemetry).
@@ -231,6 +234,7 @@ impl FlightStack {
             offboard_life: ProofOfLife::default(),
             offboard_said: Vec::new(),
             manual_life: ProofOfLife::default(),
+            journal: Journal::default(),
             geofence: Geofence::default(),
             readings: Readings::default(),
             manual_home: None,
@@ -244,6 +248,22 @@ impl FlightStack {
         self.navigator
             .set_thrust_model(n.full_thrust_n(), n.hover_thrust());
         self
+    }
+
+    /// Note `record` in the journal of the flight log, at the time of the last step.
+    pub fn journal(&mut self, record: Record) {
+        let t = self.last_time_us.unwrap_or(0);
+        self.journal.push(t, record);
+    }
+
+    /// Take the journal's records and the count of those lost ([`Journal::take`]).
+    pub fn take_journal(&mut self) -> (Vec<(u64, Record)>, u64) {
+        self.journal.take()
+    }
+
+    /// Items in the mission flown.
+    pub fn mission_len(&self) -> usize {
+        self.navigator.mission_len()
     }
 
     /// The configuration.
@@ -610,6 +630,11 @@ impl FlightStack {
     /// Fail (or restore, with `FailureMode::Ok`) a sensor from the next step on.
     pub fn inject_failure(&mut self, sensor: Sensor, mode: FailureMode) {
         self.injection.set(sensor, mode);
+    }
+
+    /// Tell the operator `text` (a STATUSTEXT on the links' next tick).
+    pub fn tell(&mut self, severity: Severity, text: String) {
+        self.events.push(NavEvent::Text(severity, text));
     }
 
     /// The sensor frames stopped coming (the simulator closed or stalled): no step will

@@ -57,3 +57,17 @@ pub struct ControlOutput {
     /// True when U1 was clipped by the thrust limits.
     pub u1_limited: bool,
 }
+
+/// ZYX Euler angles [roll, pitch, yaw] (rad) as the body-to-NED quaternion [w, x, y, z].
+pub fn quaternion(euler_rad: [f64; 3]) -> [f64; 4] {
+    let [r, p, y] = euler_rad.map(|v| v * 0.5);
+    let (sr, cr) = r.sin_cos();
+    let (sp, cp) = p.sin_cos();
+    let (sy, cy) = y.sin_cos();
+    [
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    ]
+}

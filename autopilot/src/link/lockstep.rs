@@ -20,7 +20,9 @@ use tokio_util::sync::CancellationToken;
 use super::flight_log::FlightLog;
 use super::gcs::{COMPONENT_ID, Encoder, SYSTEM_ID, lock};
 use super::sim::{Assembled, FrameAssembler, actuator_message};
+use super::ulog_recorder::{RecorderConfig, UlogRecorder};
 use crate::flight::commander::{AutoPilotScript, Command, Refusal};
+use crate::flight::navigator::Severity;
 use crate::flight::sensors::SensorFrame;
 use crate::flight::stack::{FlightStack, StackOutput};
 
@@ -42,6 +44,8 @@ pub struct LockstepOptions {
     pub exit_when_script_done: bool,
     /// After each answer, poll for the next frame without sleeping for this long (0: off).
     pub spin_wait: Duration,
+    /// ULog flight logs, one per flight ([`super::ulog_recorder`]); None writes none.
+    pub ulog: Option<RecorderConfig>,
 }
 
 /// Why the loop ended.
@@ -232,6 +236,7 @@ pub fn run(
         Some(p) => Some(FlightLog::create(p)?),
         None => None,
     };
+    let mut ulog = options.ulog.clone().map(UlogRecorder::new);
     let mut encoder = Encoder::new(SYSTEM_ID, COMPONENT_ID);
     let mut out = Vec::with_capacity(256);
     // PX4 speaks first: a HEARTBEAT starts the simulator's sensor stream.
@@ -271,6 +276,9 @@ pub fn run(
                 if let Some(l) = log.as_mut() {
                     l.flush()?;
                 }
+                if let Some(r) = ulog.as_mut() {
+                    let _ = r.flush();
+                }
                 continue;
             }
             SimRead::Closed => break LinkEnd::SimulatorClosed,
@@ -299,6 +307,15 @@ pub fn run(
         if let (Some(l), Some(laws)) = (log.as_mut(), laws) {
             l.row(&output, assembler.truth(), &laws)?;
         }
+        // After the answer went out: the simulator steps on while the log is written.
+        if let Some(r) = ulog.as_mut()
+            && let Err(e) = r.record(&mut lock(&stack), &output, assembler.truth())
+        {
+            // A full disk must not end the flight: the flight log stops, the flight goes on.
+            tracing::error!("flight log: {e}; no more ULog is written");
+            lock(&stack).tell(Severity::Critical, "Flight log write failed".into());
+            ulog = None;
+        }
         steps += 1;
         sim_time_s = now_us as f64 * 1e-6;
         if options.duration_s.is_some_and(|d| sim_time_s >= d) {
@@ -320,6 +337,9 @@ pub fn run(
     };
     if let Some(l) = log.as_mut() {
         l.flush()?;
+    }
+    if let Some(r) = ulog.as_mut() {
+        let _ = r.flush();
     }
     Ok(LinkReport {
         end,

@@ -27,11 +27,13 @@ use super::setpoints;
 use super::telemetry::{self, LinkProfile, Schedule, Snapshot, Stream};
 use crate::flight::commander::{Command, Phase};
 use crate::flight::guidance::geo::{GeoPoint, LocalFrame};
+use crate::flight::journal::Record;
 use crate::flight::navigator::{MissionState, Mode, NavCommand, NavEvent, Severity};
 use crate::flight::stack::{FlightStack, StackConfig};
 use crate::mission::fence::{geofence, rally_points};
 use crate::mission::{Event as MissionEvent, Limits, MissionServer, Peer, PlanKind, ServerConfig};
 use crate::params::ParamService;
+use crate::params::table::{ParamTable, ParamType};
 
 /// How long an accepted command's answer is replayed for a duplicate instead of acting again, ms.
 const DUPLICATE_WINDOW_MS: f64 = 3000.0;
@@ -111,6 +113,8 @@ pub struct Service {
     pending_save: Option<StackConfig>,
     /// The simulated calibration running (MAV_CMD_PREFLIGHT_CALIBRATION).
     calibration: Option<Calibration>,
+    /// STATUSTEXTs sent since the journal last got them: (MAV_SEVERITY, text).
+    said: Vec<(u8, String)>,
 }
 
 fn limits(stack: &FlightStack) -> Limits {
@@ -162,6 +166,7 @@ impl Service {
             last_mission: None,
             pending_save: None,
             calibration: None,
+            said: Vec::new(),
             config,
         }
     }
@@ -195,6 +200,7 @@ impl Service {
     }
 
     fn reply(&mut self, link: usize, peer: SocketAddr, msg: &MavMessage) -> Outgoing {
+        self.note_text(msg);
         Outgoing {
             link,
             dest: Dest::To(peer),
@@ -202,7 +208,24 @@ impl Service {
         }
     }
 
+    /// Keep a STATUSTEXT for the flight log's journal ([`Service::journal_texts`]).
+    fn note_text(&mut self, msg: &MavMessage) {
+        if let MavMessage::STATUSTEXT(t) = msg {
+            let end = t.text.iter().position(|&b| b == 0).unwrap_or(t.text.len());
+            let text = String::from_utf8_lossy(&t.text[..end]).into_owned();
+            self.said.push((t.severity as u8, text));
+        }
+    }
+
+    /// Hand the STATUSTEXTs sent to the stack's journal (the flight log writes them).
+    fn journal_texts(&mut self, stack: &mut FlightStack) {
+        for (level, text) in self.said.drain(..) {
+            stack.journal(Record::Text { level, text });
+        }
+    }
+
     fn broadcast(&mut self, msg: &MavMessage, out: &mut Vec<Outgoing>) {
+        self.note_text(msg);
         let bytes = self.frame_bytes(msg);
         for link in 0..self.links.len() {
             out.push(Outgoing {
@@ -293,6 +316,7 @@ impl Service {
             }
         }
         self.after_mission_events(stack, &mut out);
+        self.journal_texts(stack);
         out
     }
 
@@ -379,6 +403,12 @@ impl Service {
                 if (m.target == 0 || m.target == self.config.system_id)
                     && let Some(sticks) = setpoints::sticks(m)
                 {
+                    stack.journal(Record::Sticks {
+                        roll: sticks.roll,
+                        pitch: sticks.pitch,
+                        yaw: sticks.yaw,
+                        throttle: sticks.throttle,
+                    });
                     stack.manual_control(sticks);
                 }
             }
@@ -402,6 +432,13 @@ impl Service {
                 let reply = self.params.handle(&mut config, armed, msg);
                 if let Some(name) = reply.changed {
                     tracing::info!(param = name, "parameter changed");
+                    if let Some(v) = ParamTable::get_by_name(&config, name) {
+                        stack.journal(Record::Param {
+                            name,
+                            value: v.as_f64(),
+                            integer: v.kind() == ParamType::Int32,
+                        });
+                    }
                     stack.set_config(config);
                     self.missions.set_limits(limits(stack));
                     // Saved by the caller, outside the stack's lock: a slow disk must not
@@ -480,6 +517,20 @@ impl Service {
         out: &mut Vec<Outgoing>,
     ) {
         let key = cmd.key(sender);
+        stack.journal(Record::Command {
+            command: cmd.command as u16,
+            params: [
+                f64::from(cmd.p[0]),
+                f64::from(cmd.p[1]),
+                f64::from(cmd.p[2]),
+                f64::from(cmd.p[3]),
+                cmd.x,
+                cmd.y,
+                f64::from(cmd.z),
+            ],
+            target: (self.config.system_id, COMPONENT_ID),
+            source: sender,
+        });
         self.recent
             .retain(|(_, _, t)| now_ms - *t <= DUPLICATE_WINDOW_MS);
         let replayed = self
@@ -515,6 +566,11 @@ impl Service {
                 r
             }
         };
+        stack.journal(Record::Ack {
+            command: cmd.command as u16,
+            result: result as u8,
+            target: sender,
+        });
         let ack = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
             command: cmd.command,
             result,
@@ -800,6 +856,7 @@ impl Service {
         for e in events {
             match e {
                 NavEvent::ItemReached(seq) => {
+                    stack.journal(Record::Reached(seq));
                     self.broadcast(&telemetry::item_reached(seq), &mut out);
                 }
                 NavEvent::CurrentChanged(_) => self.last_mission = None,
@@ -853,6 +910,7 @@ impl Service {
                 });
             }
         }
+        self.journal_texts(stack);
         out
     }
 }

@@ -290,17 +290,7 @@ pub fn attitude(s: &Snapshot) -> Option<MavMessage> {
 /// ATTITUDE_QUATERNION (q1 = w), ZYX Euler angles to a body-to-NED quaternion.
 pub fn attitude_quaternion(s: &Snapshot) -> Option<MavMessage> {
     let st = s.status?.estimate.state;
-    let [r, p, y] = st.euler_rad.map(|v| v * 0.5);
-    let (sr, cr) = r.sin_cos();
-    let (sp, cp) = p.sin_cos();
-    let (sy, cy) = y.sin_cos();
-    let q = [
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    ]
-    .map(|v| v as f32);
+    let q = crate::flight::types::quaternion(st.euler_rad).map(|v| v as f32);
     let [rs, ps, ys] = st.euler_rate_rad_s.map(|v| v as f32);
     Some(MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
         time_boot_ms: s.time_boot_ms(),
