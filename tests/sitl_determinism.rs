@@ -28,6 +28,8 @@ fn scripted_run_over(test: &str, seed: u64, unix: bool) -> PathBuf {
         "--auto-hold",
         "3",
         "--exit-after-landing",
+        "--log-epoch",
+        "1798137203",
     ]
     .map(String::from)
     .to_vec();
@@ -43,15 +45,67 @@ fn scripted_run_over(test: &str, seed: u64, unix: bool) -> PathBuf {
     dir.join("simulator.csv")
 }
 
+/// The one ULog file a scripted run wrote (its simulator log is `sim_log`), by name and
+/// bytes.
+fn ulog_of(sim_log: &Path) -> (PathBuf, Vec<u8>) {
+    let dir = sim_log.parent().unwrap().join("log");
+    let files = sitl::fly::ulog_files(&dir);
+    assert_eq!(files.len(), 1, "{files:?}");
+    let rel = files[0].strip_prefix(&dir).unwrap().to_path_buf();
+    (rel, std::fs::read(&files[0]).unwrap())
+}
+
+/// The messages of a ULog file with the vehicle's identity blanked: the system id (1 +
+/// instance; each run gets a free instance) in `sys_uuid` and in `vehicle_status`.
+fn without_identity(bytes: &[u8]) -> Vec<Vec<u8>> {
+    use autopilot::ulog::topics::{self, VEHICLE_STATUS};
+    let status_id = topics::id_of(&VEHICLE_STATUS).to_le_bytes();
+    let system_id_at = VEHICLE_STATUS
+        .fields
+        .iter()
+        .take_while(|f| f.name != "system_id")
+        .map(|f| f.ty.size() * f.len)
+        .sum::<usize>();
+    let mut out = Vec::new();
+    let mut i = 16;
+    while i + 3 <= bytes.len() {
+        let size = usize::from(u16::from_le_bytes([bytes[i], bytes[i + 1]]));
+        let mut m = bytes[i..i + 3 + size].to_vec();
+        i += 3 + size;
+        match m[2] {
+            b'I' if m.windows(8).any(|w| w == b"sys_uuid") => continue,
+            b'D' if m[3..5] == status_id => m[5 + system_id_at] = 0,
+            _ => {}
+        }
+        out.push(m);
+    }
+    out
+}
+
 fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
 #[test]
 fn two_sitl_runs_with_the_same_seed_give_bit_identical_truth_and_another_seed_does_not() {
-    let a = read(&scripted_run("det-a", 11));
-    let b = read(&scripted_run("det-b", 11));
-    let c = read(&scripted_run("det-c", 12));
+    let (pa, pb, pc) = (
+        scripted_run("det-a", 11),
+        scripted_run("det-b", 11),
+        scripted_run("det-c", 12),
+    );
+    let (a, b, c) = (read(&pa), read(&pb), read(&pc));
+    // The flight logs too, to the byte, under the same name (a fixed --log-epoch).
+    let (ua, ub, uc) = (ulog_of(&pa), ulog_of(&pb), ulog_of(&pc));
+    assert_eq!(ua.0, ub.0);
+    assert!(ua.1.len() > 100_000, "{} bytes", ua.1.len());
+    let (ma, mb, mc) = (
+        without_identity(&ua.1),
+        without_identity(&ub.1),
+        without_identity(&uc.1),
+    );
+    assert!(ma.len() > 5_000, "{} messages", ma.len());
+    assert!(ma == mb, "same seed, different ULog");
+    assert!(ma != mc, "a different seed must change the ULog");
     let rows = a.lines().count();
     println!("{rows} rows per run");
     // Arm at 1 s, ~2 s climb, 3 s hold, ~5 s descent, 2 s to disarm: well over 10 s.

@@ -72,6 +72,26 @@ pub fn log_paths(dir: &Path) -> (PathBuf, PathBuf) {
     (dir.join("autopilot.csv"), dir.join("simulator.csv"))
 }
 
+/// The autopilot's ULog folder of a flight logged into `dir`.
+pub fn ulog_dir(dir: &Path) -> PathBuf {
+    std::path::absolute(dir.join("log")).unwrap_or(dir.join("log"))
+}
+
+/// The ULog files in a log folder (PX4's `YYYY-MM-DD/HH_MM_SS.ulg`), sorted by name, which
+/// is by the time of arming.
+pub fn ulog_files(dir: &Path) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|day| std::fs::read_dir(day.path()).ok())
+        .flat_map(|files| files.flatten().map(|f| f.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "ulg"))
+        .collect();
+    files.sort();
+    files
+}
+
 /// Start the pair of `options` for a flight logged into `out_dir`, with a ground station
 /// bound to a port the OS chose that the autopilot sends to. Returns the pair, the ground
 /// station and the autopilot's and the simulator's log paths.
@@ -88,6 +108,7 @@ pub(crate) fn launch_logged(
     options.gcs_remote = Some(gcs.local_addr()?);
     options.autopilot_log = Some(ap_log.clone());
     options.sim_log = Some(sim_log.clone());
+    options.log_dir.get_or_insert_with(|| ulog_dir(out_dir));
     let sitl = Sitl::start(options)?;
     Ok((sitl, gcs, ap_log, sim_log))
 }
@@ -165,6 +186,9 @@ pub fn hover(mut options: SitlOptions, plan: &HoverPlan) -> Result<HoverReport, 
     options.gcs_remote = Some(gcs.local_addr()?);
     options.autopilot_log = Some(ap_log.clone());
     options.sim_log = Some(sim_log.clone());
+    options
+        .log_dir
+        .get_or_insert_with(|| ulog_dir(&plan.out_dir));
     let mut sitl = Sitl::start(options)?;
     let flown = fly_hover(&mut sitl, &mut gcs, plan);
     // Stop both whatever happened, so the logs are flushed before they are read.

@@ -68,6 +68,7 @@ pub fn options(seed: u64, dir: &std::path::Path) -> SitlOptions {
     o.seed = seed;
     o.sim_log = Some(dir.join("simulator.csv"));
     o.autopilot_log = Some(dir.join("autopilot.csv"));
+    o.log_dir = Some(dir.join("log"));
     o
 }
 

@@ -484,7 +484,7 @@ mod tests {
             text: "Takeoff refused: test".into(),
         });
         stack.journal(Record::Param {
-            name: "MPC_XY_VEL_MAX",
+            name: "MPC_XY_CRUISE",
             value: 1.5,
             integer: false,
         });

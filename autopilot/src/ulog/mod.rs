@@ -418,7 +418,7 @@ mod tests {
         assert_eq!(&out[4 + key.len()..], b"Mambo");
 
         let mut p = Vec::new();
-        parameter(&mut p, "MPC_XY_VEL_MAX", ParamValue::Float(2.5)).unwrap();
+        parameter(&mut p, "MPC_XY_CRUISE", ParamValue::Float(2.5)).unwrap();
         assert_eq!(p[2], b'P');
         assert_eq!(&p[p.len() - 4..], &2.5f32.to_le_bytes());
 

@@ -28,7 +28,7 @@ pub struct FlyArgs {
     /// Folder for the autopilot and simulator logs (and the figures).
     #[arg(long, default_value = "out/fly")]
     out: PathBuf,
-    /// Print the report of an orbit, square or offboard flight as one JSON object.
+    /// Print the flight's report as one JSON object (with the ULog file it wrote).
     #[arg(long)]
     json: bool,
     /// Autopilot parameter file to fly with (e.g. the one `sitl tune` writes); a copy is
@@ -79,7 +79,9 @@ fn mission_flight(cfg: &Path, args: &FlyArgs, s: Mission) -> Result<()> {
     let o = args.options(cfg, "max")?;
     let stack = autopilot::flight::stack::StackConfig::load(&cfg.join("autopilot/mambo.toml"))?;
     let out = args.out.join(s.name());
+    let before = fly::ulog_files(&fly::ulog_dir(&out));
     let r = sitl::fly_mission::fly_mission(s, o, &stack.home, &out, 300.0)?;
+    let ulogs = new_ulogs(&out, &before);
     if args.json {
         let v = serde_json::json!({
             "scenario": r.scenario,
@@ -87,6 +89,7 @@ fn mission_flight(cfg: &Path, args: &FlyArgs, s: Mission) -> Result<()> {
             "paper_table5": r.paper_table5,
             "mission_finished": r.mission_finished,
             "landed": r.landed,
+            "ulog": ulogs,
         });
         println!("{v}");
         return Ok(());
@@ -118,10 +121,18 @@ fn mission_flight(cfg: &Path, args: &FlyArgs, s: Mission) -> Result<()> {
     };
     row("ours", &r.iae);
     row("Table 5", &r.paper_table5);
-    for f in &r.figures {
+    for f in r.figures.iter().chain(&ulogs) {
         println!("  wrote {}", f.display());
     }
     Ok(())
+}
+
+/// The ULog files of the flight just flown into `out` (those not in `before`).
+fn new_ulogs(out: &Path, before: &[PathBuf]) -> Vec<PathBuf> {
+    fly::ulog_files(&fly::ulog_dir(out))
+        .into_iter()
+        .filter(|f| !before.contains(f))
+        .collect()
 }
 
 /// Fly the Offboard session and print its report.
@@ -131,6 +142,7 @@ fn offboard_flight(cfg: &Path, args: &FlyArgs) -> Result<()> {
     let o = args.options(cfg, "5")?;
     let stack = autopilot::flight::stack::StackConfig::load(&cfg.join("autopilot/mambo.toml"))?;
     let out = args.out.join("offboard");
+    let before = fly::ulog_files(&fly::ulog_dir(&out));
     let r = sitl::fly_offboard::fly_offboard(
         o,
         stack.controller.name().to_string(),
@@ -138,8 +150,13 @@ fn offboard_flight(cfg: &Path, args: &FlyArgs) -> Result<()> {
         &out,
         300.0,
     )?;
+    let ulogs = new_ulogs(&out, &before);
     if args.json {
-        println!("{}", serde_json::to_value(&r)?);
+        let mut v = serde_json::to_value(&r)?;
+        if let Some(m) = v.as_object_mut() {
+            m.insert("ulog".into(), serde_json::json!(ulogs));
+        }
+        println!("{v}");
         return Ok(());
     }
     println!(
@@ -180,7 +197,7 @@ fn offboard_flight(cfg: &Path, args: &FlyArgs) -> Result<()> {
             s.start_s, s.segment.name
         );
     }
-    for f in &r.figures {
+    for f in r.figures.iter().chain(&ulogs) {
         println!("  wrote {}", f.display());
     }
     Ok(())
@@ -215,8 +232,25 @@ pub fn run(cfg: &Path, args: &FlyArgs) -> Result<()> {
         out_dir: args.out.clone(),
         wall_cap_s: 120.0,
     };
+    let before = fly::ulog_files(&fly::ulog_dir(&args.out));
     let r = fly::hover(o, &plan)?;
+    let ulogs = new_ulogs(&args.out, &before);
     let f = r.figures;
+    if args.json {
+        let v = serde_json::json!({
+            "scenario": "hover",
+            "altitude_m": args.altitude,
+            "hold_s": args.hold,
+            "hold_max_alt_error_m": f.hold_max_alt_error_m,
+            "hold_rms_alt_error_m": f.hold_rms_alt_error_m,
+            "estimator_rms_m": f.estimator_rms_m,
+            "estimator_max_m": f.estimator_max_m,
+            "landing_s": f.landing_s,
+            "ulog": ulogs,
+        });
+        println!("{v}");
+        return Ok(());
+    }
     println!(
         "hover at {:.2} m, hold {:.1} s (simulated)",
         args.altitude, args.hold
@@ -240,5 +274,8 @@ pub fn run(cfg: &Path, args: &FlyArgs) -> Result<()> {
     );
     println!("  real-time factor: {:.0}x", r.times.real_time_factor);
     println!("  logs: {}", args.out.display());
+    for u in &ulogs {
+        println!("  flight log (ULog): {}", u.display());
+    }
     Ok(())
 }
