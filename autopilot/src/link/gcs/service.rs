@@ -15,13 +15,15 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 
 use mavlink::dialects::common::{
-    AUTOPILOT_VERSION_DATA, COMMAND_ACK_DATA, MavCmd, MavMessage, MavResult, MavType, PING_DATA,
+    AUTOPILOT_VERSION_DATA, COMMAND_ACK_DATA, FILE_TRANSFER_PROTOCOL_DATA, MavCmd, MavMessage,
+    MavResult, MavType, PING_DATA,
 };
 use mavlink::{MavHeader, MessageData as _};
 
 use super::calibration::{self, Calibration};
 use super::codec::{COMPONENT_ID, Encoder, Inbound, decode_datagram, unsupported_ack_frame};
 use super::commands::{self, Action, Cmd, CommandKey, Refused};
+use super::ftp;
 use super::mission_glue::{Anchor, nav_mission};
 use super::setpoints;
 use super::telemetry::{self, LinkProfile, Schedule, Snapshot, Stream};
@@ -111,6 +113,8 @@ pub struct Service {
     pending_save: Option<StackConfig>,
     /// The simulated calibration running (MAV_CMD_PREFLIGHT_CALIBRATION).
     calibration: Option<Calibration>,
+    /// MAVLink FTP (`/log`, `/data`, `/@PARAM`).
+    ftp: ftp::Server,
 }
 
 fn limits(stack: &FlightStack) -> Limits {
@@ -162,6 +166,10 @@ impl Service {
             last_mission: None,
             pending_save: None,
             calibration: None,
+            ftp: ftp::Server::new(ftp::FtpConfig {
+                log_dir: config.log_dir.clone(),
+                data_dir: config.data_dir.clone(),
+            }),
             config,
         }
     }
@@ -394,6 +402,20 @@ impl Service {
                     out.push(o);
                 }
             }
+            MavMessage::FILE_TRANSFER_PROTOCOL(m) => {
+                if self.addressed_to_us(m.target_system, m.target_component) {
+                    let from = ftp::Requester {
+                        link,
+                        peer,
+                        system_id: sender.0,
+                        component_id: sender.1,
+                    };
+                    let replies = self
+                        .ftp
+                        .handle(from, &m.payload, now_ms as u64, stack.config());
+                    self.ftp_replies(replies, out);
+                }
+            }
             MavMessage::PARAM_REQUEST_LIST(_)
             | MavMessage::PARAM_REQUEST_READ(_)
             | MavMessage::PARAM_SET(_) => {
@@ -427,6 +449,20 @@ impl Service {
                     out.push(o);
                 }
             }
+        }
+    }
+
+    /// FILE_TRANSFER_PROTOCOL messages for `replies`, each to its requester (network 0).
+    fn ftp_replies(&mut self, replies: Vec<ftp::Reply>, out: &mut Vec<Outgoing>) {
+        for r in replies {
+            let m = MavMessage::FILE_TRANSFER_PROTOCOL(FILE_TRANSFER_PROTOCOL_DATA {
+                target_network: 0,
+                target_system: r.to.system_id,
+                target_component: r.to.component_id,
+                payload: r.payload.encode(),
+            });
+            let o = self.reply(r.to.link, r.to.peer, &m);
+            out.push(o);
         }
     }
 
@@ -780,6 +816,8 @@ impl Service {
     pub fn on_tick(&mut self, now_ms: f64, stack: &mut FlightStack) -> Vec<Outgoing> {
         let mut out = Vec::new();
         self.poll_calibration(now_ms, &mut out);
+        let ftp_replies = self.ftp.poll(now_ms as u64);
+        self.ftp_replies(ftp_replies, &mut out);
         // Mission upload re-requests.
         for r in self.missions.poll(now_ms as u64) {
             if let Some(peer) = self.last_peer(r.link) {

@@ -620,7 +620,8 @@ pub fn autopilot_version(system_id: u8) -> MavMessage {
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
-        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_RALLY;
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_FTP;
     let version = env!("CARGO_PKG_VERSION")
         .split('.')
         .map(|p| p.parse::<u32>().unwrap_or(0))
