@@ -22,10 +22,10 @@ MAVPROXY = os.path.join(os.path.dirname(sys.executable), "mavproxy.py")
 
 
 class Proxy:
-    def __init__(self, url, cwd):
+    def __init__(self, url, cwd, modules="wp,arm,cmdlong,mode"):
         self.proc = subprocess.Popen(
             [sys.executable, MAVPROXY, f"--master={url}", "--no-state",
-             "--default-modules=wp,arm,cmdlong,mode"],
+             f"--default-modules={modules}"],
             cwd=cwd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
             text=True, bufsize=1, start_new_session=True)
         self.lines: queue.Queue[str] = queue.Queue()

@@ -296,8 +296,13 @@ fn removable(node: Node) -> Result<PathBuf, Nak> {
 }
 
 impl Server {
-    /// A server over `config`'s folders.
+    /// A server over `config`'s folders; `data_dir` is created if missing (uploads need it).
     pub fn new(config: FtpConfig) -> Self {
+        if let Some(d) = &config.data_dir
+            && let Err(e) = fs::create_dir_all(d)
+        {
+            tracing::warn!(dir = %d.display(), "ftp: cannot create the data folder: {e}");
+        }
         Self {
             sandbox: Sandbox {
                 log_dir: config.log_dir,
@@ -429,7 +434,8 @@ impl Server {
                 result?;
                 ack(Vec::new())
             }
-            Opcode::ListDirectory => ack(self.list(data(req), req.offset, config)?),
+            Opcode::ListDirectory => ack(self.list(data(req), req.offset, false, config)?),
+            Opcode::ListDirectoryWithTime => ack(self.list(data(req), req.offset, true, config)?),
             Opcode::OpenFileRO => {
                 self.check_new_session(key)?;
                 let source = match self.sandbox.resolve(data(req))? {
@@ -672,25 +678,34 @@ impl Server {
         Err(Nak::Fail)
     }
 
-    /// The listing entries of `raw` from index `offset`, as many as fit.
-    fn list(&self, raw: &[u8], offset: u32, config: &StackConfig) -> Result<Vec<u8>, Nak> {
+    /// The listing entries of `raw` from index `offset`, as many as fit; `with_time` adds
+    /// `\t<size>\t<mtime s>` to every entry (ListDirectoryWithTime; 0 where unknown).
+    fn list(
+        &self,
+        raw: &[u8],
+        offset: u32,
+        with_time: bool,
+        config: &StackConfig,
+    ) -> Result<Vec<u8>, Nak> {
+        let time = |s: String| if with_time { format!("{s}\t0\t0") } else { s };
         let entries: Vec<Vec<u8>> = match self.sandbox.resolve(raw)? {
             Node::Root => self
                 .sandbox
                 .areas()
                 .iter()
-                .map(|a| format!("D{}", a.name()).into_bytes())
+                .map(|a| time(format!("D{}", a.name())).into_bytes())
                 .collect(),
             Node::AreaRoot(Area::Param) => {
                 let len = param_pck::build(config).len();
-                vec![format!("F{}\t{len}", vfs::PARAM_PCK).into_bytes()]
+                let e = format!("F{}\t{len}", vfs::PARAM_PCK);
+                vec![if with_time { format!("{e}\t0") } else { e }.into_bytes()]
             }
             Node::ParamPck => return Err(Nak::FailErrno(errno::ENOTDIR)),
             Node::AreaRoot(area) => {
                 let dir = self.sandbox.dir(area).ok_or(Nak::FileNotFound)?;
-                host_entries(dir)?
+                host_entries(dir, with_time)?
             }
-            Node::Host { path, .. } => host_entries(&path)?,
+            Node::Host { path, .. } => host_entries(&path, with_time)?,
         };
         let start = offset as usize;
         if start >= entries.len() {
@@ -838,12 +853,14 @@ fn close(s: Session, commit: bool) -> Result<(), Nak> {
 /// The listing entries of a host folder, sorted by name (so that indices are stable between
 /// requests): `F<name>\t<size>`, `D<name>`, or `S` for what is neither (symlinks, sockets)
 /// or cannot be sent (a name that is not UTF-8 or too long). Hidden names are left out.
-fn host_entries(dir: &std::path::Path) -> Result<Vec<Vec<u8>>, Nak> {
+/// `with_time` appends `\t<mtime>` (s since 1970) to files and `\t0\t<mtime>` to folders
+/// (the form MAVProxy 1.8.75's `handle_list_reply` reads).
+fn host_entries(dir: &std::path::Path, with_time: bool) -> Result<Vec<Vec<u8>>, Nak> {
     let m = fs::symlink_metadata(dir)?;
     if !m.is_dir() {
         return Err(Nak::FailErrno(errno::ENOTDIR));
     }
-    let mut names: Vec<(std::ffi::OsString, fs::FileType, u64)> = Vec::new();
+    let mut names: Vec<(std::ffi::OsString, fs::FileType, u64, u64)> = Vec::new();
     for e in fs::read_dir(dir)? {
         let e = e?;
         let name = e.file_name();
@@ -851,20 +868,26 @@ fn host_entries(dir: &std::path::Path) -> Result<Vec<Vec<u8>>, Nak> {
             continue;
         }
         let Ok(ft) = e.file_type() else { continue };
-        let len = if ft.is_file() {
-            e.metadata().map(|m| m.len()).unwrap_or(0)
-        } else {
-            0
-        };
-        names.push((name, ft, len));
+        let meta = e.metadata().ok();
+        let len = meta
+            .as_ref()
+            .filter(|_| ft.is_file())
+            .map_or(0, |m| m.len());
+        let mtime = meta
+            .and_then(|m| m.modified().ok())
+            .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+            .map_or(0, |d| d.as_secs());
+        names.push((name, ft, len, mtime));
     }
     names.sort_by(|a, b| a.0.cmp(&b.0));
     Ok(names
         .into_iter()
-        .map(|(name, ft, len)| {
+        .map(|(name, ft, len, mtime)| {
             let entry = match name.to_str() {
                 Some(n) if n.contains(['\t', '\0']) => None,
+                Some(n) if ft.is_file() && with_time => Some(format!("F{n}\t{len}\t{mtime}")),
                 Some(n) if ft.is_file() => Some(format!("F{n}\t{len}")),
+                Some(n) if ft.is_dir() && with_time => Some(format!("D{n}\t0\t{mtime}")),
                 Some(n) if ft.is_dir() => Some(format!("D{n}")),
                 _ => None,
             };

@@ -202,6 +202,31 @@ fn data_lists_files_with_sizes_dirs_and_skips_symlinks_and_hides_dot_files() {
 }
 
 #[test]
+fn list_with_time_appends_size_and_modification_time() {
+    let mut fx = Fx::new("listtime");
+    fs::write(fx.data().join("f"), b"12345").unwrap();
+    fs::create_dir(fx.data().join("d")).unwrap();
+    let now_s = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs();
+    let r = fx.op(Opcode::ListDirectoryWithTime, 0, b"/data");
+    assert_eq!(r.req_opcode, 16);
+    let e = entries(&r);
+    assert_eq!(e.len(), 2);
+    let d: Vec<&str> = e[0].split('\t').collect();
+    let f: Vec<&str> = e[1].split('\t').collect();
+    assert_eq!((d[0], d[1]), ("Dd", "0"));
+    assert_eq!((f[0], f[1]), ("Ff", "5"));
+    for t in [d[2], f[2]] {
+        let t: u64 = t.parse().unwrap();
+        assert!(t + 60 >= now_s && t <= now_s + 60, "{t} vs {now_s}");
+    }
+    let r = fx.op(Opcode::ListDirectoryWithTime, 0, b"/");
+    assert_eq!(entries(&r), ["D@PARAM\t0\t0", "Ddata\t0\t0", "Dlog\t0\t0"]);
+}
+
+#[test]
 fn an_empty_folder_lists_as_eof_at_index_zero() {
     let mut fx = Fx::new("empty");
     assert_nak(&fx.op(Opcode::ListDirectory, 0, b"/data"), Nak::Eof);
@@ -748,7 +773,7 @@ fn dot_dot_that_stays_inside_is_followed() {
 #[test]
 fn unknown_opcodes_and_oversized_requests_are_refused() {
     let mut fx = Fx::new("unknown");
-    assert_nak(&fx.one(&raw(1, 0, 16, 0, b"/"), T0), Nak::UnknownCommand);
+    assert_nak(&fx.one(&raw(1, 0, 17, 0, b"/"), T0), Nak::UnknownCommand);
     assert_nak(&fx.one(&raw(2, 0, 200, 0, b""), T0), Nak::UnknownCommand);
     let mut r = raw(3, 0, Opcode::ListDirectory.to_u8(), 0, b"/");
     r[4] = 240;

@@ -43,6 +43,9 @@ pub enum Opcode {
     CalcFileCRC32,
     /// 15: stream a session's file from an offset.
     BurstReadFile,
+    /// 16: ListDirectory with each entry's modification time appended (an ArduPilot
+    /// extension that MAVProxy 1.8.75 and MAVSDK 4.1 try first and fall back from).
+    ListDirectoryWithTime,
 }
 
 impl Opcode {
@@ -65,6 +68,7 @@ impl Opcode {
             13 => Self::Rename,
             14 => Self::CalcFileCRC32,
             15 => Self::BurstReadFile,
+            16 => Self::ListDirectoryWithTime,
             _ => return None,
         })
     }
