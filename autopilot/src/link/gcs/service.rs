@@ -1827,4 +1827,76 @@ mod tests {
         assert!(cal_texts(&mut s, &mut st, 2210.0, 5000.0).is_empty());
         arm(&mut s, &mut st, 5100.0);
     }
+
+    fn ftp_request(target_system: u8, opcode: u8, data: &[u8]) -> MavMessage {
+        let request = ftp::Payload {
+            seq: 10,
+            session: 3,
+            opcode,
+            size: 0,
+            req_opcode: 0,
+            burst_complete: 0,
+            offset: 0,
+            data: data.to_vec(),
+        };
+        MavMessage::FILE_TRANSFER_PROTOCOL(FILE_TRANSFER_PROTOCOL_DATA {
+            target_network: 0,
+            target_system,
+            target_component: 1,
+            payload: request.encode(),
+        })
+    }
+
+    fn ftp_replies(out: &[Outgoing]) -> Vec<(u8, u8, u8, ftp::Payload)> {
+        replies(out)
+            .into_iter()
+            .filter_map(|m| match m {
+                MavMessage::FILE_TRANSFER_PROTOCOL(f) => Some((
+                    f.target_network,
+                    f.target_system,
+                    f.target_component,
+                    ftp::Payload::decode(&f.payload),
+                )),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn ftp_requests_for_us_are_answered_to_the_sender_and_bursts_come_on_ticks() {
+        let mut st = stack();
+        let mut s = service(&st);
+        // Another vehicle's request is not ours.
+        let out = send(&mut s, &mut st, &ftp_request(7, 3, b"/"), 0.0);
+        assert!(ftp_replies(&out).is_empty());
+        let out = send(&mut s, &mut st, &ftp_request(1, 3, b"/"), 0.0);
+        let r = ftp_replies(&out);
+        assert_eq!(r.len(), 1);
+        let (network, system, component, p) = &r[0];
+        assert_eq!((*network, *system, *component), (0, GCS.0, GCS.1));
+        assert_eq!((p.opcode, p.seq, p.session, p.req_opcode), (128, 11, 3, 3));
+        assert_eq!(p.data, b"D@PARAM\0");
+        // param.pck by burst: the packets come from on_tick, not from the request.
+        let out = send(
+            &mut s,
+            &mut st,
+            &ftp_request(0, 4, b"@PARAM/param.pck"),
+            1.0,
+        );
+        let size = ftp_replies(&out)[0].3.data.clone();
+        let size = u32::from_le_bytes([size[0], size[1], size[2], size[3]]);
+        let mut burst = ftp_request(1, 15, b"");
+        if let MavMessage::FILE_TRANSFER_PROTOCOL(f) = &mut burst {
+            f.payload[0] = 20;
+        }
+        assert!(ftp_replies(&send(&mut s, &mut st, &burst, 2.0)).is_empty());
+        let mut got = 0;
+        for i in 0..20 {
+            for (_, _, _, p) in ftp_replies(&s.on_tick(4.0 + 2.0 * f64::from(i), &mut st)) {
+                assert_eq!((p.opcode, p.req_opcode), (128, 15));
+                got += p.data.len();
+            }
+        }
+        assert_eq!(got as u32, size);
+    }
 }

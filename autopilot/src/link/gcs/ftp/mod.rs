@@ -66,8 +66,9 @@ pub const BURST_PACKETS_PER_POLL: usize = 8;
 pub const BURST_MAX_BYTES: u32 = 32 * 1024;
 /// CRC32 of files up to this size is computed at once; larger ones over several polls, B.
 pub const CRC_INLINE_BYTES: u64 = 64 * 1024;
-/// Bytes a long CRC32 reads per poll.
-pub const CRC_BYTES_PER_POLL: usize = 256 * 1024;
+/// Bytes a long CRC32 reads per poll (~0.15 ms of table CRC: the poll runs under the
+/// flight stack's lock).
+pub const CRC_BYTES_PER_POLL: usize = 64 * 1024;
 /// Replies kept for repeated requests.
 const REPLY_CACHE: usize = 16;
 

@@ -700,9 +700,9 @@ fn calc_file_crc32_matches_small_files_at_once_and_large_ones_over_polls() {
             .handle(client(245, 190), &req, T0, &fx.cfg)
             .is_empty()
     );
-    // 600 kB at 256 KiB a poll: three reads, the answer on the fourth poll (EOF).
-    let per_poll: Vec<usize> = (0..6).map(|i| fx.server.poll(T0 + 2 * i).len()).collect();
-    assert_eq!(per_poll, [0, 0, 0, 1, 0, 0]);
+    // 600 000 B at 64 KiB a poll: ten reads, the answer on the eleventh poll (EOF).
+    let per_poll: Vec<usize> = (0..13).map(|i| fx.server.poll(T0 + 2 * i).len()).collect();
+    assert_eq!(per_poll, [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0]);
     let r = fx.one(&req, T0 + 10);
     // The repeat now gets the cached answer.
     assert_eq!(u32_of(&r), crc::crc32(&big));
@@ -982,4 +982,43 @@ fn virtual_paths_normalise_and_refuse_escapes() {
     assert!(matches!(p(b"a/../../b"), Err(VfsError::Protected)));
     assert!(matches!(p(b"a\0b"), Err(VfsError::Protected)));
     assert!(matches!(p(b"a/.git"), Err(VfsError::Protected)));
+}
+
+#[test]
+fn an_upload_with_a_failed_write_is_not_committed_and_its_staging_file_is_removed() {
+    let fx = Fx::new("failedwrite");
+    let temp = fx.data().join(".ftp-upload-test.part");
+    let target = fx.data().join("target.bin");
+    let file = File::create(&temp).unwrap();
+    let session = Session {
+        owner: client(245, 190),
+        source: Source::Write {
+            file,
+            staged: Some(Staged {
+                temp: temp.clone(),
+                target: target.clone(),
+            }),
+            failed: true,
+        },
+        last_ms: T0,
+        burst: None,
+    };
+    assert_eq!(close(session, true), Err(Nak::Fail));
+    assert!(!temp.exists() && !target.exists());
+}
+
+#[test]
+fn a_write_after_a_failed_write_is_refused() {
+    let mut fx = Fx::new("afterfail");
+    assert_ack(&fx.op(Opcode::CreateFile, 0, b"/data/f"));
+    if let Some(Session {
+        source: Source::Write { failed, .. },
+        ..
+    }) = fx.server.sessions.get_mut(&(245, 190, 0))
+    {
+        *failed = true;
+    }
+    assert_nak(&fx.op(Opcode::WriteFile, 0, b"x"), Nak::Fail);
+    assert_nak(&fx.op(Opcode::TerminateSession, 0, &[]), Nak::Fail);
+    assert_eq!(fs::read_dir(fx.data()).unwrap().count(), 0);
 }
