@@ -74,6 +74,27 @@ def test_mavsdk_lists_downloads_uploads_and_is_refused_outside(vehicle, tmp_path
     with open(got, "rb") as fh:
         assert fh.read() == blob
 
+    # 1 MiB: 32 bursts of 32 KiB (MAVSDK asks for the next at each burst_complete).
+    big = os.urandom(1 << 20)
+    with open(os.path.join(sitl.data_dir, "big.bin"), "wb") as fh:
+        fh.write(big)
+    t0 = time.monotonic()
+    got = ftp_script.download(ftp, "/data/big.bin", str(tmp_path / "dl"), timeout=60)
+    dt = time.monotonic() - t0
+    with open(got, "rb") as fh:
+        assert fh.read() == big
+    print(f"burst download of 1 MiB: {dt:.2f} s, {len(big) / dt / 1e3:.0f} kB/s")
+    up_big = tmp_path / "up_big.bin"
+    up_big.write_bytes(big[:100_000])
+    t0 = time.monotonic()
+    ftp_script.upload(ftp, str(up_big), "/data", timeout=60)
+    dt = time.monotonic() - t0
+    with open(os.path.join(sitl.data_dir, "up_big.bin"), "rb") as fh:
+        assert fh.read() == big[:100_000]
+    print(f"upload of 100 kB: {dt:.2f} s, {100_000 / dt / 1e3:.0f} kB/s")
+    # No flight yet, so no log: the log folder lists empty.
+    assert ftp_script.list_dir(ftp, "/log") == []
+
     up = tmp_path / "up.txt"
     payload = b"uploaded over MAVLink FTP\n" * 40
     up.write_bytes(payload)

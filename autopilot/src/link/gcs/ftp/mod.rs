@@ -704,6 +704,10 @@ impl Server {
             Node::ParamPck => return Err(Nak::FailErrno(errno::ENOTDIR)),
             Node::AreaRoot(area) => {
                 let dir = self.sandbox.dir(area).ok_or(Nak::FileNotFound)?;
+                // `/` lists the area: a folder not made yet (no log written) is empty.
+                if !dir.exists() {
+                    return Err(Nak::Eof);
+                }
                 host_entries(dir, with_time)?
             }
             Node::Host { path, .. } => host_entries(&path, with_time)?,

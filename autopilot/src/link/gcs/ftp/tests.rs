@@ -230,6 +230,10 @@ fn list_with_time_appends_size_and_modification_time() {
 fn an_empty_folder_lists_as_eof_at_index_zero() {
     let mut fx = Fx::new("empty");
     assert_nak(&fx.op(Opcode::ListDirectory, 0, b"/data"), Nak::Eof);
+    // The log folder before the first log: listed in `/`, empty.
+    fs::remove_dir(fx.log()).unwrap();
+    assert_nak(&fx.op(Opcode::ListDirectory, 0, b"/log"), Nak::Eof);
+    assert_nak(&fx.op(Opcode::OpenFileRO, 0, b"/log/x.ulg"), Nak::FileNotFound);
 }
 
 #[test]
