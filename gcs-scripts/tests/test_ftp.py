@@ -301,3 +301,38 @@ def test_mavproxy_fetches_every_parameter_over_ftp(tmp_path):
         assert name in after, name
         assert after[name] == pytest.approx(v, rel=1e-6, abs=1e-9), name
     assert after_s < before_s
+
+
+def test_mavproxy_ftp_commands_list_get_put_and_refuse(tmp_path):
+    s = Sitl(tmp_path)
+    try:
+        s.connect()
+        s.disconnect()
+        os.makedirs(s.data_dir, exist_ok=True)
+        blob = os.urandom(3000)
+        with open(os.path.join(s.data_dir, "blob.bin"), "wb") as fh:
+            fh.write(blob)
+        local = tmp_path / "put.txt"
+        local.write_bytes(b"put by MAVProxy\n" * 30)
+        proxy = Proxy(s.gcs_url, str(tmp_path), modules="ftp")
+        try:
+            proxy.wait_for(rf"online system {s.system_id}", 20)
+            proxy.send("ftp list /data")
+            proxy.wait_for(r"^\s+blob.bin\t3000", 10)
+            proxy.send(f"ftp get /data/blob.bin {tmp_path / 'got.bin'}")
+            proxy.wait_for(r"Wrote 3000 bytes to", 10)
+            proxy.send(f"ftp put {local} /data/put.txt")
+            proxy.wait_for(r"Sent file of length 480", 10)
+            proxy.send("ftp get /log/../../etc/passwd")
+            proxy.wait_for(r"ftp open failed", 10)
+        finally:
+            proxy.close()
+    finally:
+        rc = s.stop()
+    assert rc == 0, s.log()
+    assert (tmp_path / "got.bin").read_bytes() == blob
+    # MAVProxy sends TerminateSession after it prints its success: the file is in place once
+    # that has arrived, which the sitl's stop (after MAVProxy's exit) guarantees.
+    with open(os.path.join(s.data_dir, "put.txt"), "rb") as fh:
+        assert fh.read() == local.read_bytes()
+    assert not os.path.exists(tmp_path / "passwd") or os.path.getsize(tmp_path / "passwd") == 0
