@@ -51,7 +51,7 @@ use std::path::PathBuf;
 
 use crate::flight::stack::StackConfig;
 pub use vfs::{Area, Node, Sandbox, VfsError};
-use wire::{ACK, HEADER_LEN, MAX_DATA, NAK};
+use wire::{HEADER_LEN, MAX_DATA, NAK};
 pub use wire::{Nak, Opcode, PAYLOAD_LEN, Payload};
 
 /// Sessions open at once, over all clients.
@@ -208,7 +208,6 @@ impl From<VfsError> for Nak {
         match e {
             VfsError::Protected => Nak::FileProtected,
             VfsError::NotFound => Nak::FileNotFound,
-            VfsError::Exists => Nak::FileExists,
             VfsError::Io(e) => io_nak(&e),
         }
     }
@@ -807,7 +806,6 @@ fn burst_packet(s: &mut Session) -> Option<Payload> {
     if p.burst_complete == 1 || p.opcode == NAK {
         s.burst = None;
     }
-    debug_assert!(p.opcode == ACK || p.opcode == NAK);
     Some(p)
 }
 

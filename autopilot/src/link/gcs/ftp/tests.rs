@@ -233,7 +233,10 @@ fn an_empty_folder_lists_as_eof_at_index_zero() {
     // The log folder before the first log: listed in `/`, empty.
     fs::remove_dir(fx.log()).unwrap();
     assert_nak(&fx.op(Opcode::ListDirectory, 0, b"/log"), Nak::Eof);
-    assert_nak(&fx.op(Opcode::OpenFileRO, 0, b"/log/x.ulg"), Nak::FileNotFound);
+    assert_nak(
+        &fx.op(Opcode::OpenFileRO, 0, b"/log/x.ulg"),
+        Nak::FileNotFound,
+    );
 }
 
 #[test]

@@ -38,9 +38,6 @@ pub enum VfsError {
     /// Nothing there.
     #[error("not found")]
     NotFound,
-    /// Something is there already.
-    #[error("exists")]
-    Exists,
     /// The host file system said no.
     #[error("{0}")]
     Io(#[from] io::Error),

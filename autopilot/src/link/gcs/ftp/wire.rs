@@ -10,42 +10,43 @@ pub const MAX_DATA: usize = PAYLOAD_LEN - HEADER_LEN;
 
 /// The request opcodes a client sends (devguide "OpCodes/Command").
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
 pub enum Opcode {
     /// 0: ignored, always ACKed.
-    None,
+    None = 0,
     /// 1: close one session.
-    TerminateSession,
+    TerminateSession = 1,
     /// 2: close all sessions (of the requester, here).
-    ResetSessions,
+    ResetSessions = 2,
     /// 3: list a directory from an entry index.
-    ListDirectory,
+    ListDirectory = 3,
     /// 4: open a file for reading.
-    OpenFileRO,
+    OpenFileRO = 4,
     /// 5: read one chunk.
-    ReadFile,
+    ReadFile = 5,
     /// 6: create a new file for writing.
-    CreateFile,
+    CreateFile = 6,
     /// 7: write one chunk.
-    WriteFile,
+    WriteFile = 7,
     /// 8: remove a file.
-    RemoveFile,
+    RemoveFile = 8,
     /// 9: create a directory.
-    CreateDirectory,
+    CreateDirectory = 9,
     /// 10: remove an empty directory.
-    RemoveDirectory,
+    RemoveDirectory = 10,
     /// 11: open (or create) a file for writing.
-    OpenFileWO,
+    OpenFileWO = 11,
     /// 12: set a file's length.
-    TruncateFile,
+    TruncateFile = 12,
     /// 13: rename a path.
-    Rename,
+    Rename = 13,
     /// 14: CRC32 of a file.
-    CalcFileCRC32,
+    CalcFileCRC32 = 14,
     /// 15: stream a session's file from an offset.
-    BurstReadFile,
+    BurstReadFile = 15,
     /// 16: ListDirectory with each entry's modification time appended (an ArduPilot
     /// extension that MAVProxy 1.8.75 and MAVSDK 4.1 try first and fall back from).
-    ListDirectoryWithTime,
+    ListDirectoryWithTime = 16,
 }
 
 impl Opcode {
