@@ -13,6 +13,7 @@
 pub mod calibration;
 pub mod codec;
 pub mod commands;
+pub mod log_handler;
 pub mod mission_glue;
 pub mod service;
 pub mod setpoints;

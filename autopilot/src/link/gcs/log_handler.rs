@@ -1,0 +1,604 @@
+//! The MAVLink log download protocol (LOG_REQUEST_LIST → LOG_ENTRY, LOG_REQUEST_DATA →
+//! LOG_DATA, LOG_REQUEST_END, LOG_ERASE) over the flight-log folder, served the way PX4's
+//! `mavlink_log_handler` serves it. The protocol logic ([`LogHandler`]) reads no clock and
+//! touches no file: it asks a [`LogStore`] for the folder's entries and for bytes, so it is
+//! tested on an in-memory store; [`FsLogStore`] is the std-fs store the autopilot uses.
+//!
+//! # The folder
+//! PX4's layout: `<log_dir>/YYYY-MM-DD/HH_MM_SS.ulg`, one ULog per flight (arming to
+//! disarming), the name being the flight's start in UTC. Only regular files with such a name
+//! in such a folder are logs. Anything else (other extensions, names that are not a valid
+//! time, files outside a date folder, symlinks, symlinked date folders) is neither listed nor
+//! erased. PX4 (`mavlink_log_handler.cpp`, 2024 rewrite) lists every regular file found in
+//! any sub-folder and takes its time from the file's mtime; here the time comes from the
+//! name, as the ULog writer names the file when the flight starts.
+//!
+//! # Ids
+//! A listing is a snapshot taken when LOG_REQUEST_LIST arrives (PX4 rescans the folder on
+//! every LOG_REQUEST_LIST too). Logs are sorted oldest first, id 0 the oldest: PX4 numbers
+//! them in `readdir` order, which is no order at all; chronological ids do not change when
+//! a later flight adds a file, so they stay stable across listings until an erase. At most
+//! 65535 logs are listed (ids are u16), the newest ones. A log's size is its size at the
+//! listing, and data are served up to that size only: the file of a flight in progress
+//! grows, and a client (MAVSDK) must not see more bytes than LOG_ENTRY announced. List
+//! again to see the new size.
+//!
+//! # Answers, and where they differ from PX4
+//! * LOG_REQUEST_LIST(start, end): one LOG_ENTRY per id in `start..=min(end, n - 1)`
+//!   (`end` 0xFFFF = all), `num_logs` = n, `last_log_num` = the last id of that range (PX4
+//!   sends n there for end 0xFFFF, one past the last id). With no logs (or no folder yet), a
+//!   single LOG_ENTRY with id 0 and num_logs 0, which the MAVLink spec asks for and MAVSDK
+//!   reads as "no log files" (`log_files_impl.cpp process_log_entry`); PX4's 2024 handler
+//!   sends nothing and MAVSDK times out. A start beyond the list gets nothing (as PX4).
+//! * LOG_REQUEST_DATA(id, ofs, count): LOG_DATA of 90 bytes from `ofs` until
+//!   `min(ofs + count, size)` (the last one shorter), paced on [`LogHandler::poll`]. A new
+//!   request replaces the one in progress (MAVSDK re-requests missing parts this way). An id
+//!   beyond the listing, or any data request before a listing, is ignored and stops the
+//!   transfer in progress (PX4). An offset at or beyond the end, or a count of 0, is
+//!   answered by one LOG_DATA with count 0 at that offset (PX4 before 2024 and ArduPilot do
+//!   this; the 2024 PX4 handler sends nothing).
+//! * LOG_REQUEST_END: stops the listing or transfer in progress (PX4); the listing is kept.
+//! * LOG_ERASE: deletes every listed log and the date folders it leaves empty, then forgets
+//!   the listing (PX4 deletes everything under its log folder; files that are not logs are
+//!   left alone here). PX4 does not refuse it while armed, and neither does this handler,
+//!   but the file of the flight in progress is never deleted: while armed, the newest log is
+//!   spared (the ULog writer appends to it; without a writer the newest old log is kept,
+//!   which is harmless).
+//! * Armed: PX4's handler serves lists and data while armed (PX4-Autopilot issue 27025 is a
+//!   download running into a new flight), so this one does too. ArduPilot refuses.
+//!
+//! # Pacing
+//! PX4 sends up to 256 KiB per iteration of its mavlink thread, bounded by the free space of
+//! the link's transmit buffer. Here [`LogHandler::poll`], called on every 2 ms link tick,
+//! sends at most `per_tick` messages (LOG_ENTRY or LOG_DATA); the default
+//! [`DEFAULT_PER_TICK`] = 16 is 8000 messages/s, 720 kB/s of log data. MAVSDK asks for
+//! chunks of 512 × 90 = 46080 bytes (`log_files_impl.h` CHUNK_SIZE), 32 ticks each.
+
+use std::fs::File;
+use std::io::{self, Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+
+use mavlink::dialects::common::{
+    LOG_DATA_DATA, LOG_ENTRY_DATA, LOG_REQUEST_DATA_DATA, LOG_REQUEST_LIST_DATA, MavMessage,
+};
+
+/// Bytes of log data in one LOG_DATA.
+pub const LOG_DATA_LEN: usize = 90;
+
+/// Messages sent per link tick by default (see the module doc, Pacing).
+pub const DEFAULT_PER_TICK: usize = 16;
+
+/// The most logs one listing holds: ids are u16, and 0xFFFF means "to the end" in a request.
+pub const MAX_LOGS: usize = u16::MAX as usize;
+
+/// A log store failed.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// An I/O operation on `path` failed.
+    #[error("{op} {}: {source}", path.display())]
+    Io {
+        /// What was being done ("list", "read", "remove").
+        op: &'static str,
+        /// The path it was done on.
+        path: PathBuf,
+        /// The error.
+        source: io::Error,
+    },
+}
+
+/// What an entry inside a date folder is (symlinks are not followed).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EntryKind {
+    /// A regular file.
+    File,
+    /// Anything else: a directory, a symlink, a device.
+    Other,
+}
+
+/// One entry found inside a folder of the log folder.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ScanEntry {
+    /// The folder's name (e.g. "2026-12-24").
+    pub dir: String,
+    /// The entry's name (e.g. "18_44_05.ulg").
+    pub name: String,
+    /// What it is.
+    pub kind: EntryKind,
+    /// Its size, bytes (0 unless a file).
+    pub size_bytes: u64,
+}
+
+/// Where the logs are: the protocol's only access to files.
+pub trait LogStore {
+    /// Every entry of every real (not symlinked) folder directly inside the log folder. A
+    /// missing log folder has no entries.
+    fn scan(&mut self) -> Result<Vec<ScanEntry>, StoreError>;
+    /// Read from `dir/name` at `offset` (bytes) into `buf` until it is full or the file
+    /// ends; the bytes read.
+    fn read_at(
+        &mut self,
+        dir: &str,
+        name: &str,
+        offset: u64,
+        buf: &mut [u8],
+    ) -> Result<usize, StoreError>;
+    /// Delete the file `dir/name`.
+    fn remove(&mut self, dir: &str, name: &str) -> Result<(), StoreError>;
+    /// Delete the folder `dir` if it is empty; whether it was deleted.
+    fn remove_dir_if_empty(&mut self, dir: &str) -> Result<bool, StoreError>;
+}
+
+/// A store with no logs (the autopilot runs without a log folder).
+#[derive(Debug, Default, Clone, Copy)]
+pub struct NoLogs;
+
+impl LogStore for NoLogs {
+    fn scan(&mut self) -> Result<Vec<ScanEntry>, StoreError> {
+        Ok(Vec::new())
+    }
+    fn read_at(&mut self, _: &str, _: &str, _: u64, _: &mut [u8]) -> Result<usize, StoreError> {
+        Ok(0)
+    }
+    fn remove(&mut self, _: &str, _: &str) -> Result<(), StoreError> {
+        Ok(())
+    }
+    fn remove_dir_if_empty(&mut self, _: &str) -> Result<bool, StoreError> {
+        Ok(false)
+    }
+}
+
+/// One listed log.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LogFile {
+    /// Its date folder ("YYYY-MM-DD").
+    pub dir: String,
+    /// Its file name ("HH_MM_SS.ulg").
+    pub name: String,
+    /// Its size at the listing, bytes (saturated at u32::MAX, LOG_ENTRY's field).
+    pub size_bytes: u32,
+    /// The flight's start from the name, UTC seconds since 1970 (0 if beyond u32).
+    pub time_utc_s: u32,
+}
+
+/// Days since 1970-01-01 of a proleptic Gregorian date (`month` 1..=12).
+fn days_since_epoch(year: i64, month: u32, day: u32) -> i64 {
+    // Count years from March, so that the leap day ends the year.
+    let (y, m) = if month <= 2 {
+        (year - 1, i64::from(month) + 9)
+    } else {
+        (year, i64::from(month) - 3)
+    };
+    let era = y.div_euclid(400);
+    let year_of_era = y.rem_euclid(400);
+    let day_of_year = (153 * m + 2) / 5 + i64::from(day) - 1;
+    let day_of_era = year_of_era * 365 + year_of_era / 4 - year_of_era / 100 + day_of_year;
+    // 719468 days from 0000-03-01 to 1970-01-01.
+    era * 146_097 + day_of_era - 719_468
+}
+
+fn days_in_month(year: i64, month: u32) -> u32 {
+    match month {
+        4 | 6 | 9 | 11 => 30,
+        2 if (year % 4 == 0 && year % 100 != 0) || year % 400 == 0 => 29,
+        2 => 28,
+        _ => 31,
+    }
+}
+
+/// `n` ASCII digits at `s[at..]` as a number.
+fn digits(s: &[u8], at: usize, n: usize) -> Option<u32> {
+    let part = s.get(at..at + n)?;
+    part.iter().try_fold(0u32, |acc, &b| {
+        b.is_ascii_digit().then(|| acc * 10 + u32::from(b - b'0'))
+    })
+}
+
+/// The UTC time (seconds since 1970) a log's folder and file name give, if they are a
+/// valid `YYYY-MM-DD` and `HH_MM_SS.ulg`. Times before 1970 or beyond u32 give 0.
+pub fn log_time_utc(dir: &str, name: &str) -> Option<u32> {
+    let d = dir.as_bytes();
+    let n = name.as_bytes();
+    if d.len() != 10 || d[4] != b'-' || d[7] != b'-' {
+        return None;
+    }
+    if n.len() != 12 || n[2] != b'_' || n[5] != b'_' || !name.ends_with(".ulg") {
+        return None;
+    }
+    let year = i64::from(digits(d, 0, 4)?);
+    let month = digits(d, 5, 2)?;
+    let day = digits(d, 8, 2)?;
+    let (h, m, s) = (digits(n, 0, 2)?, digits(n, 3, 2)?, digits(n, 6, 2)?);
+    if !(1..=12).contains(&month) || day == 0 || day > days_in_month(year, month) {
+        return None;
+    }
+    if h > 23 || m > 59 || s > 59 {
+        return None;
+    }
+    let t = days_since_epoch(year, month, day) * 86_400 + i64::from(h * 3600 + m * 60 + s);
+    Some(u32::try_from(t).unwrap_or(0))
+}
+
+/// The logs among a scan's entries, oldest first, at most [`MAX_LOGS`] (the newest).
+pub fn listing(entries: Vec<ScanEntry>) -> Vec<LogFile> {
+    let mut logs: Vec<LogFile> = entries
+        .into_iter()
+        .filter(|e| e.kind == EntryKind::File)
+        .filter_map(|e| {
+            let time_utc_s = log_time_utc(&e.dir, &e.name)?;
+            Some(LogFile {
+                size_bytes: u32::try_from(e.size_bytes).unwrap_or(u32::MAX),
+                time_utc_s,
+                dir: e.dir,
+                name: e.name,
+            })
+        })
+        .collect();
+    // The names are fixed-width, so their order is the flights' order.
+    logs.sort_by(|a, b| (&a.dir, &a.name).cmp(&(&b.dir, &b.name)));
+    if logs.len() > MAX_LOGS {
+        logs.drain(..logs.len() - MAX_LOGS);
+    }
+    logs
+}
+
+/// What is being sent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Pending {
+    Nothing,
+    /// LOG_ENTRY for ids `next..=last`.
+    Entries {
+        next: u16,
+        last: u16,
+    },
+    /// The single "no logs" LOG_ENTRY.
+    NoLogs,
+    /// LOG_DATA of log `id` from `ofs` to `end` (bytes).
+    Data {
+        id: u16,
+        ofs: u32,
+        end: u32,
+    },
+    /// One LOG_DATA with count 0 at `ofs`: nothing there to send.
+    EmptyData {
+        id: u16,
+        ofs: u32,
+    },
+}
+
+/// What an erase did.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Erased {
+    /// Logs deleted.
+    pub files: usize,
+    /// Date folders deleted (left empty).
+    pub folders: usize,
+    /// The log spared as the flight in progress, if any ("dir/name").
+    pub kept: Option<String>,
+}
+
+/// The log download protocol of one link (PX4 has one handler per MAVLink instance).
+#[derive(Debug, Clone)]
+pub struct LogHandler {
+    listing: Option<Vec<LogFile>>,
+    pending: Pending,
+    per_tick: usize,
+}
+
+impl Default for LogHandler {
+    fn default() -> Self {
+        Self::new(DEFAULT_PER_TICK)
+    }
+}
+
+impl LogHandler {
+    /// A handler sending at most `per_tick` messages per [`Self::poll`] (at least 1).
+    pub fn new(per_tick: usize) -> Self {
+        Self {
+            listing: None,
+            pending: Pending::Nothing,
+            per_tick: per_tick.max(1),
+        }
+    }
+
+    /// The current listing (None before the first LOG_REQUEST_LIST and after an erase).
+    pub fn listing(&self) -> Option<&[LogFile]> {
+        self.listing.as_deref()
+    }
+
+    /// Whether a listing or transfer is in progress.
+    pub fn is_busy(&self) -> bool {
+        self.pending != Pending::Nothing
+    }
+
+    /// LOG_REQUEST_LIST: list the folder again and start sending LOG_ENTRY. On a store
+    /// error nothing is sent and the previous listing is kept.
+    pub fn request_list(
+        &mut self,
+        req: &LOG_REQUEST_LIST_DATA,
+        store: &mut impl LogStore,
+    ) -> Result<(), StoreError> {
+        let logs = listing(store.scan()?);
+        self.pending = match logs.len() {
+            0 => Pending::NoLogs,
+            n => {
+                let last_id = (n - 1) as u16;
+                let last = req.end.min(last_id);
+                if req.start > last {
+                    Pending::Nothing
+                } else {
+                    Pending::Entries {
+                        next: req.start,
+                        last,
+                    }
+                }
+            }
+        };
+        self.listing = Some(logs);
+        Ok(())
+    }
+
+    /// LOG_REQUEST_DATA: start (or restart) sending a log's bytes.
+    pub fn request_data(&mut self, req: &LOG_REQUEST_DATA_DATA) {
+        let Some(log) = self
+            .listing
+            .as_ref()
+            .and_then(|l| l.get(usize::from(req.id)))
+        else {
+            self.pending = Pending::Nothing;
+            return;
+        };
+        let end = u64::from(req.ofs) + u64::from(req.count);
+        let end = end.min(u64::from(log.size_bytes)) as u32;
+        self.pending = if req.ofs >= end {
+            Pending::EmptyData {
+                id: req.id,
+                ofs: req.ofs,
+            }
+        } else {
+            Pending::Data {
+                id: req.id,
+                ofs: req.ofs,
+                end,
+            }
+        };
+    }
+
+    /// LOG_REQUEST_END: stop sending.
+    pub fn request_end(&mut self) {
+        self.pending = Pending::Nothing;
+    }
+
+    /// LOG_ERASE: delete every log (of a fresh scan) but the flight in progress, which is
+    /// the newest log while `armed`; the listing is forgotten. Stops at the first store
+    /// error, with what was deleted before it gone.
+    pub fn erase(&mut self, store: &mut impl LogStore, armed: bool) -> Result<Erased, StoreError> {
+        self.pending = Pending::Nothing;
+        self.listing = None;
+        let mut logs = listing(store.scan()?);
+        let mut erased = Erased::default();
+        if armed && let Some(newest) = logs.pop() {
+            erased.kept = Some(format!("{}/{}", newest.dir, newest.name));
+        }
+        let mut dirs: Vec<String> = Vec::new();
+        for log in &logs {
+            store.remove(&log.dir, &log.name)?;
+            erased.files += 1;
+            if dirs.last() != Some(&log.dir) {
+                dirs.push(log.dir.clone());
+            }
+        }
+        for dir in &dirs {
+            if store.remove_dir_if_empty(dir)? {
+                erased.folders += 1;
+            }
+        }
+        Ok(erased)
+    }
+
+    /// The messages due now, at most `per_tick`. A read error stops the transfer.
+    pub fn poll(&mut self, store: &mut impl LogStore) -> Result<Vec<MavMessage>, StoreError> {
+        let mut out = Vec::new();
+        match self.pending {
+            Pending::Nothing => {}
+            Pending::NoLogs => {
+                out.push(MavMessage::LOG_ENTRY(LOG_ENTRY_DATA {
+                    time_utc: 0,
+                    size: 0,
+                    id: 0,
+                    num_logs: 0,
+                    last_log_num: 0,
+                }));
+                self.pending = Pending::Nothing;
+            }
+            Pending::Entries { next, last } => {
+                let logs = self.listing.as_deref().unwrap_or_default();
+                let num_logs = logs.len() as u16;
+                let mut id = next;
+                self.pending = loop {
+                    if out.len() >= self.per_tick {
+                        break Pending::Entries { next: id, last };
+                    }
+                    let Some(log) = logs.get(usize::from(id)) else {
+                        break Pending::Nothing;
+                    };
+                    out.push(MavMessage::LOG_ENTRY(LOG_ENTRY_DATA {
+                        time_utc: log.time_utc_s,
+                        size: log.size_bytes,
+                        id,
+                        num_logs,
+                        last_log_num: last,
+                    }));
+                    if id >= last {
+                        break Pending::Nothing;
+                    }
+                    id += 1;
+                };
+            }
+            Pending::EmptyData { id, ofs } => {
+                out.push(log_data(id, ofs, &[]));
+                self.pending = Pending::Nothing;
+            }
+            Pending::Data { id, ofs, end } => {
+                self.pending = Pending::Nothing;
+                let Some(log) = self.listing.as_ref().and_then(|l| l.get(usize::from(id))) else {
+                    return Ok(out);
+                };
+                let want = ((end - ofs) as usize).min(self.per_tick * LOG_DATA_LEN);
+                let mut buf = vec![0u8; want];
+                let got = store.read_at(&log.dir, &log.name, u64::from(ofs), &mut buf)?;
+                let mut at = ofs;
+                for chunk in buf[..got].chunks(LOG_DATA_LEN) {
+                    out.push(log_data(id, at, chunk));
+                    at += chunk.len() as u32;
+                }
+                // A file shorter than listed (truncated or replaced): stop at its end.
+                if got == want && at < end {
+                    self.pending = Pending::Data { id, ofs: at, end };
+                }
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// A LOG_DATA carrying `bytes` (at most 90) at `ofs`.
+fn log_data(id: u16, ofs: u32, bytes: &[u8]) -> MavMessage {
+    let mut data = [0u8; LOG_DATA_LEN];
+    let n = bytes.len().min(LOG_DATA_LEN);
+    data[..n].copy_from_slice(&bytes[..n]);
+    MavMessage::LOG_DATA(LOG_DATA_DATA {
+        ofs,
+        id,
+        count: n as u8,
+        data,
+    })
+}
+
+/// The log folder on disk.
+#[derive(Debug)]
+pub struct FsLogStore {
+    root: PathBuf,
+    /// The file read last, kept open between ticks.
+    open: Option<(PathBuf, File)>,
+}
+
+impl FsLogStore {
+    /// The store of the folder `root` (which need not exist yet).
+    pub fn new(root: impl Into<PathBuf>) -> Self {
+        Self {
+            root: root.into(),
+            open: None,
+        }
+    }
+
+    /// The log folder.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    fn io<'a>(op: &'static str, path: &'a Path) -> impl FnOnce(io::Error) -> StoreError + 'a {
+        move |source| StoreError::Io {
+            op,
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+}
+
+impl LogStore for FsLogStore {
+    fn scan(&mut self) -> Result<Vec<ScanEntry>, StoreError> {
+        let top = match std::fs::read_dir(&self.root) {
+            Ok(t) => t,
+            Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(Vec::new()),
+            Err(e) => return Err(Self::io("list", &self.root)(e)),
+        };
+        let mut out = Vec::new();
+        for dir in top {
+            let dir = dir.map_err(Self::io("list", &self.root))?;
+            // DirEntry::file_type does not follow symlinks.
+            let is_dir = dir.file_type().is_ok_and(|t| t.is_dir());
+            let Some(dir_name) = dir.file_name().to_str().map(str::to_owned) else {
+                continue;
+            };
+            if !is_dir {
+                continue;
+            }
+            let path = dir.path();
+            let inner = std::fs::read_dir(&path).map_err(Self::io("list", &path))?;
+            for entry in inner {
+                let entry = entry.map_err(Self::io("list", &path))?;
+                let Some(name) = entry.file_name().to_str().map(str::to_owned) else {
+                    continue;
+                };
+                let is_file = entry.file_type().is_ok_and(|t| t.is_file());
+                let size_bytes = if is_file {
+                    entry.metadata().map(|m| m.len()).unwrap_or(0)
+                } else {
+                    0
+                };
+                out.push(ScanEntry {
+                    dir: dir_name.clone(),
+                    name,
+                    kind: if is_file {
+                        EntryKind::File
+                    } else {
+                        EntryKind::Other
+                    },
+                    size_bytes,
+                });
+            }
+        }
+        Ok(out)
+    }
+
+    fn read_at(
+        &mut self,
+        dir: &str,
+        name: &str,
+        offset: u64,
+        buf: &mut [u8],
+    ) -> Result<usize, StoreError> {
+        let path = self.root.join(dir).join(name);
+        let file = match &mut self.open {
+            Some((p, f)) if *p == path => f,
+            slot => {
+                let f = File::open(&path).map_err(Self::io("read", &path))?;
+                &mut slot.insert((path.clone(), f)).1
+            }
+        };
+        file.seek(SeekFrom::Start(offset))
+            .map_err(Self::io("read", &path))?;
+        let mut got = 0;
+        while got < buf.len() {
+            match file.read(&mut buf[got..]) {
+                Ok(0) => break,
+                Ok(n) => got += n,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(Self::io("read", &path)(e)),
+            }
+        }
+        Ok(got)
+    }
+
+    fn remove(&mut self, dir: &str, name: &str) -> Result<(), StoreError> {
+        let path = self.root.join(dir).join(name);
+        if self.open.as_ref().is_some_and(|(p, _)| *p == path) {
+            self.open = None;
+        }
+        std::fs::remove_file(&path).map_err(Self::io("remove", &path))
+    }
+
+    fn remove_dir_if_empty(&mut self, dir: &str) -> Result<bool, StoreError> {
+        let path = self.root.join(dir);
+        let mut entries = std::fs::read_dir(&path).map_err(Self::io("list", &path))?;
+        if entries.next().is_some() {
+            return Ok(false);
+        }
+        std::fs::remove_dir(&path).map_err(Self::io("remove", &path))?;
+        Ok(true)
+    }
+}
+
+#[cfg(test)]
+#[path = "log_handler_tests.rs"]
+mod tests;
