@@ -56,6 +56,7 @@
 
 use std::fs::File;
 use std::io::{self, Read, Seek, SeekFrom};
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 
 use mavlink::dialects::common::{
@@ -315,7 +316,7 @@ impl LogHandler {
     pub fn request_list(
         &mut self,
         req: &LOG_REQUEST_LIST_DATA,
-        store: &mut impl LogStore,
+        store: &mut (impl LogStore + ?Sized),
     ) -> Result<(), StoreError> {
         let logs = listing(store.scan()?);
         self.pending = match logs.len() {
@@ -371,7 +372,11 @@ impl LogHandler {
     /// LOG_ERASE: delete every log (of a fresh scan) but the flight in progress, which is
     /// the newest log while `armed`; the listing is forgotten. Stops at the first store
     /// error, with what was deleted before it gone.
-    pub fn erase(&mut self, store: &mut impl LogStore, armed: bool) -> Result<Erased, StoreError> {
+    pub fn erase(
+        &mut self,
+        store: &mut (impl LogStore + ?Sized),
+        armed: bool,
+    ) -> Result<Erased, StoreError> {
         self.pending = Pending::Nothing;
         self.listing = None;
         let mut logs = listing(store.scan()?);
@@ -396,7 +401,10 @@ impl LogHandler {
     }
 
     /// The messages due now, at most `per_tick`. A read error stops the transfer.
-    pub fn poll(&mut self, store: &mut impl LogStore) -> Result<Vec<MavMessage>, StoreError> {
+    pub fn poll(
+        &mut self,
+        store: &mut (impl LogStore + ?Sized),
+    ) -> Result<Vec<MavMessage>, StoreError> {
         let mut out = Vec::new();
         match self.pending {
             Pending::Nothing => {}
@@ -472,6 +480,115 @@ fn log_data(id: u16, ofs: u32, bytes: &[u8]) -> MavMessage {
         count: n as u8,
         data,
     })
+}
+
+/// LOG_DATA and LOG_ENTRY frames packed into one datagram by the service (8 LOG_DATA
+/// frames are at most 8 × 122 = 976 bytes, signed).
+pub const FRAMES_PER_DATAGRAM: usize = 8;
+
+/// Messages for one link's requester.
+#[derive(Debug, Clone)]
+pub struct LogReplies {
+    /// The link.
+    pub link: usize,
+    /// The requester's address on it.
+    pub peer: SocketAddr,
+    /// The messages, in order.
+    pub messages: Vec<MavMessage>,
+}
+
+/// The log download service of the vehicle: a [`LogHandler`] per link, each answering the
+/// last address that asked on its link, over one store. Store errors are logged here.
+pub struct LogService {
+    store: Box<dyn LogStore + Send>,
+    links: Vec<(LogHandler, Option<SocketAddr>)>,
+}
+
+impl std::fmt::Debug for LogService {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LogService")
+            .field("links", &self.links)
+            .finish_non_exhaustive()
+    }
+}
+
+impl LogService {
+    /// The service of `links` links over the folder `log_dir` (None: no logs, every
+    /// listing is empty).
+    pub fn new(log_dir: Option<&Path>, links: usize) -> Self {
+        let store: Box<dyn LogStore + Send> = match log_dir {
+            Some(dir) => Box::new(FsLogStore::new(dir)),
+            None => Box::new(NoLogs),
+        };
+        Self::with_store(store, links)
+    }
+
+    /// The service over any store (tests).
+    pub fn with_store(store: Box<dyn LogStore + Send>, links: usize) -> Self {
+        Self {
+            store,
+            links: (0..links).map(|_| (LogHandler::default(), None)).collect(),
+        }
+    }
+
+    /// The target (system, component) of a log protocol request; None for other messages.
+    pub fn target(msg: &MavMessage) -> Option<(u8, u8)> {
+        match msg {
+            MavMessage::LOG_REQUEST_LIST(m) => Some((m.target_system, m.target_component)),
+            MavMessage::LOG_REQUEST_DATA(m) => Some((m.target_system, m.target_component)),
+            MavMessage::LOG_REQUEST_END(m) => Some((m.target_system, m.target_component)),
+            MavMessage::LOG_ERASE(m) => Some((m.target_system, m.target_component)),
+            _ => None,
+        }
+    }
+
+    /// A log protocol request from `peer` on `link` (already known to be addressed to us);
+    /// `armed` protects the flight in progress from LOG_ERASE.
+    pub fn on_message(&mut self, link: usize, peer: SocketAddr, msg: &MavMessage, armed: bool) {
+        let Some((handler, requester)) = self.links.get_mut(link) else {
+            return;
+        };
+        *requester = Some(peer);
+        match msg {
+            MavMessage::LOG_REQUEST_LIST(m) => {
+                if let Err(e) = handler.request_list(m, self.store.as_mut()) {
+                    tracing::warn!("log list: {e}");
+                }
+            }
+            MavMessage::LOG_REQUEST_DATA(m) => handler.request_data(m),
+            MavMessage::LOG_REQUEST_END(_) => handler.request_end(),
+            MavMessage::LOG_ERASE(_) => match handler.erase(self.store.as_mut(), armed) {
+                Ok(e) => tracing::info!(
+                    files = e.files,
+                    folders = e.folders,
+                    kept = e.kept.as_deref().unwrap_or("-"),
+                    "logs erased"
+                ),
+                Err(e) => tracing::warn!("log erase: {e}"),
+            },
+            _ => {}
+        }
+    }
+
+    /// Every link's messages due now (at most the handler's per-tick bound each).
+    pub fn poll(&mut self) -> Vec<LogReplies> {
+        let mut out = Vec::new();
+        for (link, (handler, requester)) in self.links.iter_mut().enumerate() {
+            let (Some(peer), true) = (*requester, handler.is_busy()) else {
+                continue;
+            };
+            match handler.poll(self.store.as_mut()) {
+                Ok(messages) if !messages.is_empty() => out.push(LogReplies {
+                    link,
+                    peer,
+                    messages,
+                }),
+                Ok(_) => {}
+                Err(e) => tracing::warn!("log download: {e}"),
+            }
+        }
+        out
+    }
 }
 
 /// The log folder on disk.

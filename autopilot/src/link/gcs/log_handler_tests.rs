@@ -607,3 +607,153 @@ fn a_missing_log_folder_has_no_logs() {
     let e = entries(&h.poll(&mut store).unwrap());
     assert_eq!((e.len(), e[0].num_logs), (1, 0));
 }
+
+mod through_the_service {
+    use std::net::SocketAddr;
+
+    use mavlink::MavHeader;
+    use mavlink::dialects::common::{LOG_REQUEST_DATA_DATA, LOG_REQUEST_LIST_DATA, MavMessage};
+
+    use super::{LOG_DATA_LEN, noise, temp_dir};
+    use crate::flight::stack::{FlightStack, StackConfig};
+    use crate::link::gcs::codec::{Inbound, decode_datagram};
+    use crate::link::gcs::service::{Dest, LinkSpec, Outgoing, Service, ServiceConfig};
+    use crate::link::gcs::telemetry::LinkProfile;
+
+    fn stack() -> FlightStack {
+        let path = std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/autopilot/mambo.toml"
+        ));
+        FlightStack::new(StackConfig::load(path).unwrap())
+    }
+
+    fn service(stack: &FlightStack, log_dir: &std::path::Path) -> Service {
+        let a: SocketAddr = "127.0.0.1:1".parse().unwrap();
+        let link = |name| LinkSpec {
+            name,
+            bind: a,
+            remote: a,
+            profile: LinkProfile::Normal,
+        };
+        Service::new(
+            ServiceConfig {
+                system_id: 1,
+                links: vec![link("gcs"), link("api")],
+                params_file: None,
+                log_dir: Some(log_dir.to_path_buf()),
+                data_dir: None,
+            },
+            stack,
+        )
+    }
+
+    fn frame(msg: &MavMessage) -> Vec<u8> {
+        let mut buf = Vec::new();
+        let header = MavHeader {
+            system_id: 245,
+            component_id: 190,
+            sequence: 0,
+        };
+        mavlink::write_v2_msg(&mut buf, header, msg).unwrap();
+        buf
+    }
+
+    /// The LOG_* messages of `out`, with the link and destination of their datagram and
+    /// the number of frames in it.
+    fn log_replies(out: &[Outgoing]) -> Vec<(usize, Dest, usize, MavMessage)> {
+        let mut v = Vec::new();
+        for o in out {
+            let frames = decode_datagram(&o.bytes);
+            let n = frames.len();
+            for f in frames {
+                if let Inbound::Message(_, m) = f
+                    && matches!(m, MavMessage::LOG_ENTRY(_) | MavMessage::LOG_DATA(_))
+                {
+                    v.push((o.link, o.dest, n, m));
+                }
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn the_service_lists_and_serves_a_log_to_the_requester_paced_per_tick() {
+        let root = temp_dir("service");
+        std::fs::create_dir_all(root.join("2026-12-24")).unwrap();
+        let bytes = noise(7, 20_000);
+        std::fs::write(root.join("2026-12-24/18_44_05.ulg"), &bytes).unwrap();
+        std::fs::write(root.join("2026-12-24/07_00_00.ulg"), noise(8, 10)).unwrap();
+        let mut st = stack();
+        let mut s = service(&st, &root);
+        let peer: SocketAddr = "127.0.0.1:2345".parse().unwrap();
+        let list = |target_system| {
+            MavMessage::LOG_REQUEST_LIST(LOG_REQUEST_LIST_DATA {
+                start: 0,
+                end: 0xFFFF,
+                target_system,
+                target_component: 0,
+            })
+        };
+        // For another system: ignored.
+        s.on_datagram(1, peer, &frame(&list(7)), 0.0, &mut st);
+        let mut t = 0.0;
+        for _ in 0..3 {
+            t += 2.0;
+            assert!(log_replies(&s.on_tick(t, &mut st)).is_empty());
+        }
+        // For system 0 on the API link: two entries to the requester on that link.
+        s.on_datagram(1, peer, &frame(&list(0)), t, &mut st);
+        t += 2.0;
+        let r = log_replies(&s.on_tick(t, &mut st));
+        let got: Vec<(usize, Dest, u16, u16, u32)> = r
+            .iter()
+            .filter_map(|(link, dest, _, m)| match m {
+                MavMessage::LOG_ENTRY(e) => Some((*link, *dest, e.id, e.num_logs, e.size)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(
+            got,
+            vec![
+                (1, Dest::To(peer), 0, 2, 10),
+                (1, Dest::To(peer), 1, 2, 20_000)
+            ]
+        );
+        // The whole of log 1: LOG_DATA on the ticks, at most 16 a tick and 8 a datagram.
+        let req = MavMessage::LOG_REQUEST_DATA(LOG_REQUEST_DATA_DATA {
+            ofs: 0,
+            count: 46_080,
+            id: 1,
+            target_system: 1,
+            target_component: 1,
+        });
+        assert!(log_replies(&s.on_datagram(1, peer, &frame(&req), t, &mut st)).is_empty());
+        let mut file = vec![0u8; bytes.len()];
+        let mut per_tick = Vec::new();
+        for _ in 0..100 {
+            t += 2.0;
+            let r = log_replies(&s.on_tick(t, &mut st));
+            if r.is_empty() {
+                break;
+            }
+            per_tick.push(r.len());
+            for (link, dest, frames, m) in r {
+                assert_eq!((link, dest), (1, Dest::To(peer)));
+                assert!(frames <= 8, "{frames} frames in a datagram");
+                if let MavMessage::LOG_DATA(d) = m {
+                    let at = d.ofs as usize;
+                    let n = usize::from(d.count);
+                    file[at..at + n].copy_from_slice(&d.data[..n]);
+                }
+            }
+        }
+        assert_eq!(file, bytes);
+        // 20000 bytes = 223 LOG_DATA (222 × 90 + 20): 13 ticks of 16 and one of 15.
+        assert_eq!(per_tick.len(), 14);
+        assert!(per_tick[..13].iter().all(|n| *n == 16), "{per_tick:?}");
+        assert_eq!(per_tick[13], 15);
+        assert_eq!(20_000_usize.div_ceil(LOG_DATA_LEN), 223);
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+}

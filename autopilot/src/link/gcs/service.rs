@@ -22,6 +22,7 @@ use mavlink::{MavHeader, MessageData as _};
 use super::calibration::{self, Calibration};
 use super::codec::{COMPONENT_ID, Encoder, Inbound, decode_datagram, unsupported_ack_frame};
 use super::commands::{self, Action, Cmd, CommandKey, Refused};
+use super::log_handler::{FRAMES_PER_DATAGRAM, LogService};
 use super::mission_glue::{Anchor, nav_mission};
 use super::setpoints;
 use super::telemetry::{self, LinkProfile, Schedule, Snapshot, Stream};
@@ -111,6 +112,8 @@ pub struct Service {
     pending_save: Option<StackConfig>,
     /// The simulated calibration running (MAV_CMD_PREFLIGHT_CALIBRATION).
     calibration: Option<Calibration>,
+    /// The log download protocol (LOG_*), per link.
+    logs: LogService,
 }
 
 fn limits(stack: &FlightStack) -> Limits {
@@ -162,6 +165,7 @@ impl Service {
             last_mission: None,
             pending_save: None,
             calibration: None,
+            logs: LogService::new(config.log_dir.as_deref(), config.links.len()),
             config,
         }
     }
@@ -392,6 +396,18 @@ impl Service {
                     });
                     let o = self.reply(link, peer, &m);
                     out.push(o);
+                }
+            }
+            // Log download: answered on the tick, to this requester (log_handler.rs).
+            MavMessage::LOG_REQUEST_LIST(_)
+            | MavMessage::LOG_REQUEST_DATA(_)
+            | MavMessage::LOG_REQUEST_END(_)
+            | MavMessage::LOG_ERASE(_) => {
+                if let Some((system, component)) = LogService::target(msg)
+                    && self.addressed_to_us(system, component)
+                {
+                    let armed = stack.phase().is_armed();
+                    self.logs.on_message(link, peer, msg, armed);
                 }
             }
             MavMessage::PARAM_REQUEST_LIST(_)
@@ -788,6 +804,21 @@ impl Service {
             }
         }
         self.after_mission_events(stack, &mut out);
+        // Log download: LOG_ENTRY / LOG_DATA, a bounded number per link and tick.
+        for r in self.logs.poll() {
+            for batch in r.messages.chunks(FRAMES_PER_DATAGRAM) {
+                let mut bytes = Vec::new();
+                for m in batch {
+                    self.encoder.encode_into(m, &mut bytes);
+                }
+                let dest = Dest::To(r.peer);
+                out.push(Outgoing {
+                    link: r.link,
+                    dest,
+                    bytes,
+                });
+            }
+        }
 
         let events = stack.take_events();
         let snap = Snapshot::take(stack);
