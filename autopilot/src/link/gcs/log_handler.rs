@@ -51,8 +51,16 @@
 //! PX4 sends up to 256 KiB per iteration of its mavlink thread, bounded by the free space of
 //! the link's transmit buffer. Here [`LogHandler::poll`], called on every 2 ms link tick,
 //! sends at most `per_tick` messages (LOG_ENTRY or LOG_DATA); the default
-//! [`DEFAULT_PER_TICK`] = 16 is 8000 messages/s, 720 kB/s of log data. MAVSDK asks for
-//! chunks of 512 × 90 = 46080 bytes (`log_files_impl.h` CHUNK_SIZE), 32 ticks each.
+//! [`DEFAULT_PER_TICK`] = 16 is 8000 messages/s, 720 kB/s of log data, which the service
+//! packs [`FRAMES_PER_DATAGRAM`] = 8 to a datagram. MAVSDK asks for chunks of 128 or 512
+//! LOG_DATA (4.1 and `log_files_impl.h` CHUNK_SIZE on main).
+//!
+//! Not PX4: the last [`DEFAULT_TAIL_REPEAT`] = 8 messages (one datagram) of every answer
+//! that ran to its end are sent once more on the next poll. MAVSDK asks again for the
+//! missing parts of a chunk only once it holds the chunk's last LOG_DATA, otherwise after
+//! 0.5 s without data, one range per timeout (`check_and_request_missing_bins`); at 20 %
+//! datagram loss a lost end of chunk cost a 0.5 s stall per hole. Duplicates are ignored by
+//! the clients (MAVSDK marks the bin again), so the price is one datagram per answer.
 
 use std::fs::File;
 use std::io::{self, Read, Seek, SeekFrom};
@@ -68,6 +76,10 @@ pub const LOG_DATA_LEN: usize = 90;
 
 /// Messages sent per link tick by default (see the module doc, Pacing).
 pub const DEFAULT_PER_TICK: usize = 16;
+
+/// The last messages of each answer sent again by default (see the module doc, Pacing):
+/// one datagram's worth.
+pub const DEFAULT_TAIL_REPEAT: usize = FRAMES_PER_DATAGRAM;
 
 /// The most logs one listing holds: ids are u16, and 0xFFFF means "to the end" in a request.
 pub const MAX_LOGS: usize = u16::MAX as usize;
@@ -246,18 +258,24 @@ pub fn listing(entries: Vec<ScanEntry>) -> Vec<LogFile> {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Pending {
     Nothing,
-    /// LOG_ENTRY for ids `next..=last`.
+    /// LOG_ENTRY for ids `next..=last` of the request for `first..=last`; `tail` once the
+    /// end is being sent again.
     Entries {
+        first: u16,
         next: u16,
         last: u16,
+        tail: bool,
     },
     /// The single "no logs" LOG_ENTRY.
     NoLogs,
-    /// LOG_DATA of log `id` from `ofs` to `end` (bytes).
+    /// LOG_DATA of log `id` from `ofs` to `end` (bytes) of the request from `from`; `tail`
+    /// once the end is being sent again.
     Data {
         id: u16,
+        from: u32,
         ofs: u32,
         end: u32,
+        tail: bool,
     },
     /// One LOG_DATA with count 0 at `ofs`: nothing there to send.
     EmptyData {
@@ -283,21 +301,26 @@ pub struct LogHandler {
     listing: Option<Vec<LogFile>>,
     pending: Pending,
     per_tick: usize,
+    tail_repeat: usize,
 }
 
 impl Default for LogHandler {
     fn default() -> Self {
-        Self::new(DEFAULT_PER_TICK)
+        Self::new(DEFAULT_PER_TICK, DEFAULT_TAIL_REPEAT)
     }
 }
 
 impl LogHandler {
-    /// A handler sending at most `per_tick` messages per [`Self::poll`] (at least 1).
-    pub fn new(per_tick: usize) -> Self {
+    /// A handler sending at most `per_tick` messages per [`Self::poll`] (at least 1), and
+    /// the last `tail_repeat` messages of each answer again on the next poll (module doc,
+    /// Pacing; at most `per_tick`, 0 = never).
+    pub fn new(per_tick: usize, tail_repeat: usize) -> Self {
+        let per_tick = per_tick.max(1);
         Self {
             listing: None,
             pending: Pending::Nothing,
-            per_tick: per_tick.max(1),
+            per_tick,
+            tail_repeat: tail_repeat.min(per_tick),
         }
     }
 
@@ -328,8 +351,10 @@ impl LogHandler {
                     Pending::Nothing
                 } else {
                     Pending::Entries {
+                        first: req.start,
                         next: req.start,
                         last,
+                        tail: false,
                     }
                 }
             }
@@ -358,8 +383,10 @@ impl LogHandler {
         } else {
             Pending::Data {
                 id: req.id,
+                from: req.ofs,
                 ofs: req.ofs,
                 end,
+                tail: false,
             }
         };
     }
@@ -418,13 +445,26 @@ impl LogHandler {
                 }));
                 self.pending = Pending::Nothing;
             }
-            Pending::Entries { next, last } => {
+            Pending::Entries {
+                first,
+                next,
+                last,
+                tail,
+            } => {
                 let logs = self.listing.as_deref().unwrap_or_default();
                 let num_logs = logs.len() as u16;
                 let mut id = next;
+                // The ids of the answer's last `tail_repeat` entries.
+                let repeat = self.tail_repeat.min(usize::from(last - first) + 1);
+                let tail_from = last + 1 - repeat as u16;
                 self.pending = loop {
                     if out.len() >= self.per_tick {
-                        break Pending::Entries { next: id, last };
+                        break Pending::Entries {
+                            first,
+                            next: id,
+                            last,
+                            tail,
+                        };
                     }
                     let Some(log) = logs.get(usize::from(id)) else {
                         break Pending::Nothing;
@@ -437,7 +477,15 @@ impl LogHandler {
                         last_log_num: last,
                     }));
                     if id >= last {
-                        break Pending::Nothing;
+                        break match (tail, repeat) {
+                            (false, 1..) => Pending::Entries {
+                                first,
+                                next: tail_from,
+                                last,
+                                tail: true,
+                            },
+                            _ => Pending::Nothing,
+                        };
                     }
                     id += 1;
                 };
@@ -446,7 +494,13 @@ impl LogHandler {
                 out.push(log_data(id, ofs, &[]));
                 self.pending = Pending::Nothing;
             }
-            Pending::Data { id, ofs, end } => {
+            Pending::Data {
+                id,
+                from,
+                ofs,
+                end,
+                tail,
+            } => {
                 self.pending = Pending::Nothing;
                 let Some(log) = self.listing.as_ref().and_then(|l| l.get(usize::from(id))) else {
                     return Ok(out);
@@ -461,7 +515,24 @@ impl LogHandler {
                 }
                 // A file shorter than listed (truncated or replaced): stop at its end.
                 if got == want && at < end {
-                    self.pending = Pending::Data { id, ofs: at, end };
+                    self.pending = Pending::Data {
+                        id,
+                        from,
+                        ofs: at,
+                        end,
+                        tail,
+                    };
+                } else if got == want && !tail && self.tail_repeat > 0 {
+                    // The answer's last `tail_repeat` messages once more, on the next poll.
+                    let messages = (end - from).div_ceil(LOG_DATA_LEN as u32);
+                    let repeat = (self.tail_repeat as u32).min(messages);
+                    self.pending = Pending::Data {
+                        id,
+                        from,
+                        ofs: from + (messages - repeat) * LOG_DATA_LEN as u32,
+                        end,
+                        tail: true,
+                    };
                 }
             }
         }

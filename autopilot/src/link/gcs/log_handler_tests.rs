@@ -213,7 +213,7 @@ fn the_listing_is_oldest_first_with_sizes_and_times_and_nothing_else() {
 #[test]
 fn log_request_list_answers_one_entry_per_log_with_ids_count_and_last() {
     let mut s = folder();
-    let mut h = LogHandler::default();
+    let mut h = LogHandler::new(16, 0);
     h.request_list(&list_req(0, 0xFFFF), &mut s).unwrap();
     let (out, _) = drain(&mut h, &mut s, 10);
     let e = entries(&out);
@@ -252,7 +252,7 @@ fn log_request_list_answers_one_entry_per_log_with_ids_count_and_last() {
 fn no_logs_is_one_entry_with_num_logs_zero() {
     let mut s = MemStore::default();
     s.put("2026-12-24", "notes.txt", noise(1, 5));
-    let mut h = LogHandler::default();
+    let mut h = LogHandler::new(16, 0);
     h.request_list(&list_req(0, 0xFFFF), &mut s).unwrap();
     let e = entries(&drain(&mut h, &mut s, 10).0);
     assert_eq!(e.len(), 1);
@@ -261,7 +261,7 @@ fn no_logs_is_one_entry_with_num_logs_zero() {
         (0, 0, 0, 0)
     );
     // No folder at all: the same.
-    let mut h = LogHandler::default();
+    let mut h = LogHandler::new(16, 0);
     h.request_list(&list_req(0, 0xFFFF), &mut NoLogs).unwrap();
     let out = h.poll(&mut NoLogs).unwrap();
     assert_eq!(entries(&out)[0].num_logs, 0);
@@ -277,7 +277,7 @@ fn entries_are_paced_at_most_per_tick_messages_a_poll() {
             noise(u64::from(i), 3),
         );
     }
-    let mut h = LogHandler::new(16);
+    let mut h = LogHandler::new(16, 0);
     h.request_list(&list_req(0, 0xFFFF), &mut s).unwrap();
     let sizes: Vec<usize> = (0..4).map(|_| h.poll(&mut s).unwrap().len()).collect();
     assert_eq!(sizes, vec![16, 16, 8, 0]);
@@ -335,7 +335,7 @@ fn download(
 #[test]
 fn a_whole_file_reassembles_byte_identical_in_90_byte_log_data() {
     let mut s = folder();
-    let mut h = LogHandler::new(16);
+    let mut h = LogHandler::new(16, 0);
     h.request_list(&list_req(0, 0xFFFF), &mut s).unwrap();
     drain(&mut h, &mut s, 10);
     let (file, requests, most) = download(&mut h, &mut s, 2, 100_003, |_| false);
@@ -353,7 +353,7 @@ fn a_whole_file_reassembles_byte_identical_in_90_byte_log_data() {
 #[test]
 fn lost_log_data_are_recovered_by_re_requests_at_20_percent_loss() {
     let mut s = folder();
-    let mut h = LogHandler::new(16);
+    let mut h = LogHandler::default();
     h.request_list(&list_req(0, 0xFFFF), &mut s).unwrap();
     drain(&mut h, &mut s, 10);
     let size = 2_500_000;
@@ -375,7 +375,7 @@ fn lost_log_data_are_recovered_by_re_requests_at_20_percent_loss() {
 #[test]
 fn a_new_request_replaces_the_one_in_progress_and_end_stops_it() {
     let mut s = folder();
-    let mut h = LogHandler::new(4);
+    let mut h = LogHandler::new(4, 0);
     h.request_list(&list_req(0, 0xFFFF), &mut s).unwrap();
     drain(&mut h, &mut s, 10);
     h.request_data(&data_req(3, 0, 46_080));
@@ -409,7 +409,7 @@ fn a_new_request_replaces_the_one_in_progress_and_end_stops_it() {
 #[test]
 fn bad_ids_offsets_and_requests_before_a_listing_are_answered_as_px4_does() {
     let mut s = folder();
-    let mut h = LogHandler::new(16);
+    let mut h = LogHandler::new(16, 0);
     // Before any listing: ignored.
     h.request_data(&data_req(0, 0, 90));
     assert!(h.poll(&mut s).unwrap().is_empty());
@@ -448,7 +448,7 @@ fn bad_ids_offsets_and_requests_before_a_listing_are_answered_as_px4_does() {
 #[test]
 fn a_growing_file_is_served_up_to_its_listed_size() {
     let mut s = folder();
-    let mut h = LogHandler::new(16);
+    let mut h = LogHandler::new(16, 0);
     h.request_list(&list_req(0, 0xFFFF), &mut s).unwrap();
     drain(&mut h, &mut s, 10);
     // The flight goes on: 1000 bytes more after the listing.
@@ -466,7 +466,7 @@ fn a_growing_file_is_served_up_to_its_listed_size() {
 #[test]
 fn a_file_shorter_than_listed_ends_the_transfer_at_its_end() {
     let mut s = folder();
-    let mut h = LogHandler::new(16);
+    let mut h = LogHandler::new(16, 0);
     h.request_list(&list_req(0, 0xFFFF), &mut s).unwrap();
     drain(&mut h, &mut s, 10);
     s.put("2026-12-24", "07_15_30.ulg", noise(3, 1_000));
@@ -480,7 +480,7 @@ fn a_file_shorter_than_listed_ends_the_transfer_at_its_end() {
 #[test]
 fn erase_deletes_every_log_and_empty_date_folders_but_nothing_else() {
     let mut s = folder();
-    let mut h = LogHandler::default();
+    let mut h = LogHandler::new(16, 0);
     h.request_list(&list_req(0, 0xFFFF), &mut s).unwrap();
     drain(&mut h, &mut s, 10);
     h.request_data(&data_req(3, 0, 46_080));
@@ -511,7 +511,7 @@ fn erase_deletes_every_log_and_empty_date_folders_but_nothing_else() {
 #[test]
 fn erase_while_armed_spares_the_flight_in_progress() {
     let mut s = folder();
-    let mut h = LogHandler::default();
+    let mut h = LogHandler::new(16, 0);
     let erased = h.erase(&mut s, true).unwrap();
     assert_eq!(erased.files, 3);
     assert_eq!(erased.kept.as_deref(), Some("2027-01-02/00_00_59.ulg"));
@@ -526,9 +526,47 @@ fn erase_while_armed_spares_the_flight_in_progress() {
 }
 
 #[test]
+fn the_end_of_each_answer_is_sent_once_more_on_the_next_poll() {
+    let mut s = folder();
+    let mut h = LogHandler::new(16, 8);
+    h.request_list(&list_req(0, 0xFFFF), &mut s).unwrap();
+    let polls: Vec<Vec<u16>> = (0..3)
+        .map(|_| {
+            entries(&h.poll(&mut s).unwrap())
+                .iter()
+                .map(|e| e.id)
+                .collect()
+        })
+        .collect();
+    // 4 entries, then the same 4 (fewer than 8), then nothing.
+    assert_eq!(polls, vec![vec![0, 1, 2, 3], vec![0, 1, 2, 3], vec![]]);
+    // 1000 bytes from 100: 12 LOG_DATA (11 × 90 + 10), then the last 8 again.
+    h.request_data(&data_req(2, 100, 1_000));
+    let polls: Vec<Vec<(u32, u8)>> = (0..3)
+        .map(|_| {
+            datas(&h.poll(&mut s).unwrap())
+                .iter()
+                .map(|d| (d.ofs, d.count))
+                .collect()
+        })
+        .collect();
+    assert_eq!(polls[0].len(), 12);
+    assert_eq!(polls[1], polls[0][4..].to_vec());
+    assert_eq!(polls[1].last(), Some(&(1_090, 10)));
+    assert!(polls[2].is_empty());
+    // A request replaced before its end is not repeated.
+    h.request_data(&data_req(3, 0, 46_080));
+    h.poll(&mut s).unwrap();
+    h.request_data(&data_req(1, 0, 90));
+    assert_eq!(datas(&h.poll(&mut s).unwrap()).len(), 1);
+    assert_eq!(datas(&h.poll(&mut s).unwrap()).len(), 1);
+    assert!(h.poll(&mut s).unwrap().is_empty());
+}
+
+#[test]
 fn data_are_read_once_per_poll() {
     let mut s = folder();
-    let mut h = LogHandler::new(16);
+    let mut h = LogHandler::new(16, 0);
     h.request_list(&list_req(0, 0xFFFF), &mut s).unwrap();
     drain(&mut h, &mut s, 10);
     h.request_data(&data_req(3, 0, 46_080));
@@ -586,7 +624,7 @@ fn the_fs_store_lists_only_regular_ulog_files_in_real_date_folders() {
     );
     assert_eq!(&buf[..], &a[100..1_100]);
     // Erase: the two logs and the folder left empty; the rest stays, the symlink target too.
-    let erased = LogHandler::default().erase(&mut store, false).unwrap();
+    let erased = LogHandler::new(16, 0).erase(&mut store, false).unwrap();
     assert_eq!((erased.files, erased.folders), (2, 1));
     assert!(!day.join("18_44_05.ulg").exists());
     assert!(!root.join("2026-12-25").exists());
@@ -602,7 +640,7 @@ fn a_missing_log_folder_has_no_logs() {
     let root = temp_dir("fs-missing").join("not-yet");
     let mut store = FsLogStore::new(&root);
     assert!(store.scan().unwrap().is_empty());
-    let mut h = LogHandler::default();
+    let mut h = LogHandler::new(16, 0);
     h.request_list(&list_req(0, 0xFFFF), &mut store).unwrap();
     let e = entries(&h.poll(&mut store).unwrap());
     assert_eq!((e.len(), e[0].num_logs), (1, 0));
@@ -749,10 +787,11 @@ mod through_the_service {
             }
         }
         assert_eq!(file, bytes);
-        // 20000 bytes = 223 LOG_DATA (222 × 90 + 20): 13 ticks of 16 and one of 15.
-        assert_eq!(per_tick.len(), 14);
+        // 20000 bytes = 223 LOG_DATA (222 × 90 + 20): 13 ticks of 16 and one of 15, then
+        // the last 8 once more.
+        assert_eq!(per_tick.len(), 15);
         assert!(per_tick[..13].iter().all(|n| *n == 16), "{per_tick:?}");
-        assert_eq!(per_tick[13], 15);
+        assert_eq!(per_tick[13..], [15, 8]);
         assert_eq!(20_000_usize.div_ceil(LOG_DATA_LEN), 223);
         std::fs::remove_dir_all(&root).unwrap();
     }
