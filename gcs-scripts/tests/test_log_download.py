@@ -209,3 +209,26 @@ def test_the_lossy_proxy_drops_the_seeded_fraction_each_way():
         assert stats[way]["kept"] + stats[way]["dropped"] == n
         assert stats[way]["kept"] == got[way]
         assert 0.17 < stats[way]["loss"] < 0.23, stats
+
+
+def test_erase_all_log_files_deletes_the_logs_and_keeps_other_files(vehicle, tmp_path):
+    s, _ = vehicle
+    log_dir = str(tmp_path / "log")
+    with mavsdk_link.connect(s.api_url, 15) as system:
+        log_files = log_download.LogFiles(system)
+        assert len(log_download.list_logs(log_files)[0]) == len(LOGS)
+        log_files.erase_all_log_files()
+        # MAVSDK sends LOG_ERASE and returns at once; the vehicle answers nothing.
+        entries = []
+        for _ in range(50):
+            entries, _, _ = log_download.list_logs(log_files)
+            if not entries:
+                break
+        assert entries == []
+    left = sorted(os.path.relpath(os.path.join(d, f), log_dir)
+                  for d, _, files in os.walk(log_dir) for f in files)
+    assert left == ["2026-12-24/18_44_05.ulg.tmp", "2026-12-24/20_00_00.ulg",
+                    "2026-12-24/25_00_00.ulg", "2026-12-24/notes.txt",
+                    "not-a-date/10_00_00.ulg"]
+    assert not os.path.exists(os.path.join(log_dir, "2026-12-23"))
+    assert not os.path.exists(os.path.join(log_dir, "2027-01-02"))

@@ -650,9 +650,14 @@ mod through_the_service {
     use std::net::SocketAddr;
 
     use mavlink::MavHeader;
-    use mavlink::dialects::common::{LOG_REQUEST_DATA_DATA, LOG_REQUEST_LIST_DATA, MavMessage};
+    use mavlink::dialects::common::{
+        LOG_ERASE_DATA, LOG_REQUEST_DATA_DATA, LOG_REQUEST_LIST_DATA, MavMessage,
+    };
 
     use super::{LOG_DATA_LEN, noise, temp_dir};
+    use crate::flight::commander::Command;
+    use crate::flight::navigator::NavCommand;
+    use crate::flight::sensors::{BaroSample, GpsSample, ImuSample, RangeSample, SensorFrame};
     use crate::flight::stack::{FlightStack, StackConfig};
     use crate::link::gcs::codec::{Inbound, decode_datagram};
     use crate::link::gcs::service::{Dest, LinkSpec, Outgoing, Service, ServiceConfig};
@@ -793,6 +798,79 @@ mod through_the_service {
         assert!(per_tick[..13].iter().all(|n| *n == 16), "{per_tick:?}");
         assert_eq!(per_tick[13..], [15, 8]);
         assert_eq!(20_000_usize.div_ceil(LOG_DATA_LEN), 223);
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    /// The sensors of a vehicle at rest at home (enough for a valid estimate).
+    fn at_rest(k: u64, home: crate::flight::guidance::HomeConfig) -> SensorFrame {
+        SensorFrame {
+            time_us: k * 5000,
+            imu: ImuSample {
+                accel_frd_m_s2: [0.0, 0.0, -9.81],
+                gyro_frd_rad_s: [0.0; 3],
+            },
+            mag_frd_gauss: (k % 2 == 0).then_some([0.21, 0.0, 0.43]),
+            baro: (k % 4 == 0).then_some(BaroSample {
+                pressure_pa: 101_325.0 - 11.6 * home.alt_amsl_m,
+                pressure_alt_m: home.alt_amsl_m,
+                temperature_c: 20.0,
+            }),
+            range: (k % 10 == 0).then_some(RangeSample {
+                distance_m: 0.02,
+                min_distance_m: 0.02,
+                max_distance_m: 4.0,
+            }),
+            flow: None,
+            gps: (k % 20 == 0).then_some(GpsSample {
+                fix_type: 3,
+                lat_deg: home.lat_deg,
+                lon_deg: home.lon_deg,
+                alt_amsl_m: home.alt_amsl_m,
+                vel_ned_m_s: [0.0; 3],
+                eph_m: 0.5,
+                epv_m: 0.8,
+                satellites: 10,
+            }),
+        }
+    }
+
+    #[test]
+    fn log_erase_while_armed_keeps_the_flight_in_progress_and_disarmed_erases_all() {
+        let root = temp_dir("service-erase");
+        for (day, name) in [
+            ("2026-12-23", "09_00_00.ulg"),
+            ("2026-12-24", "07_15_30.ulg"),
+            ("2026-12-24", "18_44_05.ulg"),
+        ] {
+            std::fs::create_dir_all(root.join(day)).unwrap();
+            std::fs::write(root.join(day).join(name), noise(1, 1_000)).unwrap();
+        }
+        let mut st = stack();
+        let home = st.config().home;
+        for k in 1..=4000 {
+            st.step(&at_rest(k, home), k * 5000);
+            if k > 200 && st.estimate().is_valid() {
+                break;
+            }
+        }
+        st.navigate(NavCommand::Basic(Command::Arm)).unwrap();
+        assert!(st.phase().is_armed());
+        let mut s = service(&st, &root);
+        let peer: SocketAddr = "127.0.0.1:2345".parse().unwrap();
+        let erase = MavMessage::LOG_ERASE(LOG_ERASE_DATA {
+            target_system: 1,
+            target_component: 1,
+        });
+        s.on_datagram(0, peer, &frame(&erase), 0.0, &mut st);
+        assert!(!root.join("2026-12-23").exists());
+        assert!(!root.join("2026-12-24/07_15_30.ulg").exists());
+        assert!(root.join("2026-12-24/18_44_05.ulg").exists());
+        st.navigate(NavCommand::Basic(Command::Disarm { force: false }))
+            .unwrap();
+        assert!(!st.phase().is_armed());
+        s.on_datagram(0, peer, &frame(&erase), 10.0, &mut st);
+        assert!(!root.join("2026-12-24").exists());
+        assert!(root.exists());
         std::fs::remove_dir_all(&root).unwrap();
     }
 }
