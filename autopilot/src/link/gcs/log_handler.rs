@@ -51,9 +51,11 @@
 //! PX4 sends up to 256 KiB per iteration of its mavlink thread, bounded by the free space of
 //! the link's transmit buffer. Here [`LogHandler::poll`], called on every 2 ms link tick,
 //! sends at most `per_tick` messages (LOG_ENTRY or LOG_DATA); the default
-//! [`DEFAULT_PER_TICK`] = 16 is 8000 messages/s, 720 kB/s of log data, which the service
-//! packs [`FRAMES_PER_DATAGRAM`] = 8 to a datagram. MAVSDK asks for chunks of 128 or 512
-//! LOG_DATA (4.1 and `log_files_impl.h` CHUNK_SIZE on main).
+//! [`DEFAULT_PER_TICK`] = 32 is 16000 messages/s, 1.44 MB/s of log data at most, which
+//! the service packs [`FRAMES_PER_DATAGRAM`] = 8 to a datagram (MAVSDK 4.1 on loopback
+//! measured 1.1 MB/s; 16 a tick gave 0.70 MB/s). MAVSDK asks for a chunk at a time:
+//! 512 LOG_DATA in `log_files_impl.h` (CHUNK_SIZE) on main; the 4.1 library logged 27
+//! chunks for a 300 kB log, so 128 there.
 //!
 //! Not PX4: the last [`DEFAULT_TAIL_REPEAT`] = 8 messages (one datagram) of every answer
 //! that ran to its end are sent once more on the next poll. MAVSDK asks again for the
@@ -75,7 +77,7 @@ use mavlink::dialects::common::{
 pub const LOG_DATA_LEN: usize = 90;
 
 /// Messages sent per link tick by default (see the module doc, Pacing).
-pub const DEFAULT_PER_TICK: usize = 16;
+pub const DEFAULT_PER_TICK: usize = 32;
 
 /// The last messages of each answer sent again by default (see the module doc, Pacing):
 /// one datagram's worth.

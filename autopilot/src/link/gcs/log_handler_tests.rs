@@ -763,7 +763,7 @@ mod through_the_service {
                 (1, Dest::To(peer), 1, 2, 20_000)
             ]
         );
-        // The whole of log 1: LOG_DATA on the ticks, at most 16 a tick and 8 a datagram.
+        // The whole of log 1: LOG_DATA on the ticks, at most 32 a tick and 8 a datagram.
         let req = MavMessage::LOG_REQUEST_DATA(LOG_REQUEST_DATA_DATA {
             ofs: 0,
             count: 46_080,
@@ -792,11 +792,11 @@ mod through_the_service {
             }
         }
         assert_eq!(file, bytes);
-        // 20000 bytes = 223 LOG_DATA (222 × 90 + 20): 13 ticks of 16 and one of 15, then
+        // 20000 bytes = 223 LOG_DATA (222 × 90 + 20): 6 ticks of 32 and one of 31, then
         // the last 8 once more.
-        assert_eq!(per_tick.len(), 15);
-        assert!(per_tick[..13].iter().all(|n| *n == 16), "{per_tick:?}");
-        assert_eq!(per_tick[13..], [15, 8]);
+        assert_eq!(per_tick.len(), 8);
+        assert!(per_tick[..6].iter().all(|n| *n == 32), "{per_tick:?}");
+        assert_eq!(per_tick[6..], [31, 8]);
         assert_eq!(20_000_usize.div_ceil(LOG_DATA_LEN), 223);
         std::fs::remove_dir_all(&root).unwrap();
     }
