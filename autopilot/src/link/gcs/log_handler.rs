@@ -57,12 +57,16 @@
 //! 512 LOG_DATA in `log_files_impl.h` (CHUNK_SIZE) on main; the 4.1 library logged 27
 //! chunks for a 300 kB log, so 128 there.
 //!
-//! Not PX4: the last [`DEFAULT_TAIL_REPEAT`] = 8 messages (one datagram) of every answer
-//! that ran to its end are sent once more on the next poll. MAVSDK asks again for the
-//! missing parts of a chunk only once it holds the chunk's last LOG_DATA, otherwise after
-//! 0.5 s without data, one range per timeout (`check_and_request_missing_bins`); at 20 %
-//! datagram loss a lost end of chunk cost a 0.5 s stall per hole. Duplicates are ignored by
-//! the clients (MAVSDK marks the bin again), so the price is one datagram per answer.
+//! Not PX4: the last [`DEFAULT_TAIL_REPEAT`] = 8 LOG_DATA (one datagram) of every data
+//! answer that ran to its end before the end of the log are sent once more on the next
+//! poll. MAVSDK asks again for the missing parts of a chunk only once it holds the chunk's
+//! last LOG_DATA, otherwise after 0.5 s without data, one range per timeout
+//! (`check_and_request_missing_bins`); at 20 % datagram loss a lost end of chunk cost a
+//! 0.5 s stall per hole (a 300 kB log took 23-29 s, 6-14 s with the repeat). A duplicate
+//! rewrites the same bytes at the same offset. Answers that reach the end of the log are
+//! not repeated: MAVProxy's `log download` ends on the short last LOG_DATA, starts the next
+//! log and does not check LOG_DATA's id, so a late copy would land in the next file.
+//! LOG_ENTRY is not repeated either (MAVProxy prints every LOG_ENTRY it gets).
 
 use std::fs::File;
 use std::io::{self, Read, Seek, SeekFrom};
@@ -260,13 +264,10 @@ pub fn listing(entries: Vec<ScanEntry>) -> Vec<LogFile> {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Pending {
     Nothing,
-    /// LOG_ENTRY for ids `next..=last` of the request for `first..=last`; `tail` once the
-    /// end is being sent again.
+    /// LOG_ENTRY for ids `next..=last`.
     Entries {
-        first: u16,
         next: u16,
         last: u16,
-        tail: bool,
     },
     /// The single "no logs" LOG_ENTRY.
     NoLogs,
@@ -353,10 +354,8 @@ impl LogHandler {
                     Pending::Nothing
                 } else {
                     Pending::Entries {
-                        first: req.start,
                         next: req.start,
                         last,
-                        tail: false,
                     }
                 }
             }
@@ -447,26 +446,13 @@ impl LogHandler {
                 }));
                 self.pending = Pending::Nothing;
             }
-            Pending::Entries {
-                first,
-                next,
-                last,
-                tail,
-            } => {
+            Pending::Entries { next, last } => {
                 let logs = self.listing.as_deref().unwrap_or_default();
                 let num_logs = logs.len() as u16;
                 let mut id = next;
-                // The ids of the answer's last `tail_repeat` entries.
-                let repeat = self.tail_repeat.min(usize::from(last - first) + 1);
-                let tail_from = last + 1 - repeat as u16;
                 self.pending = loop {
                     if out.len() >= self.per_tick {
-                        break Pending::Entries {
-                            first,
-                            next: id,
-                            last,
-                            tail,
-                        };
+                        break Pending::Entries { next: id, last };
                     }
                     let Some(log) = logs.get(usize::from(id)) else {
                         break Pending::Nothing;
@@ -479,15 +465,7 @@ impl LogHandler {
                         last_log_num: last,
                     }));
                     if id >= last {
-                        break match (tail, repeat) {
-                            (false, 1..) => Pending::Entries {
-                                first,
-                                next: tail_from,
-                                last,
-                                tail: true,
-                            },
-                            _ => Pending::Nothing,
-                        };
+                        break Pending::Nothing;
                     }
                     id += 1;
                 };
@@ -524,8 +502,9 @@ impl LogHandler {
                         end,
                         tail,
                     };
-                } else if got == want && !tail && self.tail_repeat > 0 {
-                    // The answer's last `tail_repeat` messages once more, on the next poll.
+                } else if got == want && !tail && self.tail_repeat > 0 && end < log.size_bytes {
+                    // The answer's last `tail_repeat` messages once more, on the next poll
+                    // (not at the end of the log: module doc, Pacing).
                     let messages = (end - from).div_ceil(LOG_DATA_LEN as u32);
                     let repeat = (self.tail_repeat as u32).min(messages);
                     self.pending = Pending::Data {

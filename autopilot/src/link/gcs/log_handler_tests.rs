@@ -526,21 +526,15 @@ fn erase_while_armed_spares_the_flight_in_progress() {
 }
 
 #[test]
-fn the_end_of_each_answer_is_sent_once_more_on_the_next_poll() {
+fn the_end_of_a_data_answer_is_sent_once_more_unless_it_is_the_end_of_the_log() {
     let mut s = folder();
     let mut h = LogHandler::new(16, 8);
     h.request_list(&list_req(0, 0xFFFF), &mut s).unwrap();
-    let polls: Vec<Vec<u16>> = (0..3)
-        .map(|_| {
-            entries(&h.poll(&mut s).unwrap())
-                .iter()
-                .map(|e| e.id)
-                .collect()
-        })
-        .collect();
-    // 4 entries, then the same 4 (fewer than 8), then nothing.
-    assert_eq!(polls, vec![vec![0, 1, 2, 3], vec![0, 1, 2, 3], vec![]]);
-    // 1000 bytes from 100: 12 LOG_DATA (11 × 90 + 10), then the last 8 again.
+    let polls: Vec<usize> = (0..2).map(|_| h.poll(&mut s).unwrap().len()).collect();
+    // Entries are sent once.
+    assert_eq!(polls, vec![4, 0]);
+    // 1000 bytes from 100 of a 100003-byte log: 12 LOG_DATA (11 × 90 + 10), then the last
+    // 8 again.
     h.request_data(&data_req(2, 100, 1_000));
     let polls: Vec<Vec<(u32, u8)>> = (0..3)
         .map(|_| {
@@ -554,10 +548,14 @@ fn the_end_of_each_answer_is_sent_once_more_on_the_next_poll() {
     assert_eq!(polls[1], polls[0][4..].to_vec());
     assert_eq!(polls[1].last(), Some(&(1_090, 10)));
     assert!(polls[2].is_empty());
+    // Up to the end of the log (4321 bytes = 49 LOG_DATA): not repeated.
+    h.request_data(&data_req(1, 0, 0xFFFF_FFFF));
+    let (out, _) = drain(&mut h, &mut s, 10);
+    assert_eq!(datas(&out).len(), 49);
     // A request replaced before its end is not repeated.
     h.request_data(&data_req(3, 0, 46_080));
     h.poll(&mut s).unwrap();
-    h.request_data(&data_req(1, 0, 90));
+    h.request_data(&data_req(2, 0, 90));
     assert_eq!(datas(&h.poll(&mut s).unwrap()).len(), 1);
     assert_eq!(datas(&h.poll(&mut s).unwrap()).len(), 1);
     assert!(h.poll(&mut s).unwrap().is_empty());
@@ -792,11 +790,11 @@ mod through_the_service {
             }
         }
         assert_eq!(file, bytes);
-        // 20000 bytes = 223 LOG_DATA (222 × 90 + 20): 6 ticks of 32 and one of 31, then
-        // the last 8 once more.
-        assert_eq!(per_tick.len(), 8);
+        // 20000 bytes = 223 LOG_DATA (222 × 90 + 20): 6 ticks of 32 and one of 31 (the
+        // end of the log: not repeated).
+        assert_eq!(per_tick.len(), 7);
         assert!(per_tick[..6].iter().all(|n| *n == 32), "{per_tick:?}");
-        assert_eq!(per_tick[6..], [31, 8]);
+        assert_eq!(per_tick[6], 31);
         assert_eq!(20_000_usize.div_ceil(LOG_DATA_LEN), 223);
         std::fs::remove_dir_all(&root).unwrap();
     }
