@@ -14,10 +14,12 @@ import asyncio
 import hashlib
 import json
 import os
+import queue
 import random
 import socket
 import subprocess
 import sys
+import threading
 
 import pytest
 
@@ -26,6 +28,7 @@ import log_download_classic
 from conftest import Sitl
 from mambo_gcs import classic_link, mavsdk_link
 from mambo_gcs.lossy import LossyProxy
+from test_mavproxy import MAVPROXY, Proxy
 
 # (folder, name, size in bytes), listed oldest first: ids 0..3.
 LOGS = [("2026-12-23", "09_00_00.ulg", 0),
@@ -135,9 +138,9 @@ def test_logfiles_download_survives_20_percent_datagram_loss_both_ways(api, vehi
     s, contents = vehicle
     client_port = free_udp_port()
     # The proxy takes the API link's port: the autopilot's datagrams go through it.
-    s_proxy = LossyProxy(vehicle_port=s.api_port, client_port=client_port, loss=LOSS,
-                         seed=17, max_seconds=300)
-    with s_proxy as proxy:
+    proxy = LossyProxy(vehicle_port=s.api_port, client_port=client_port, loss=LOSS, seed=17,
+                       max_seconds=300)
+    with proxy:
         report = run_api(api, f"udpin://127.0.0.1:{client_port}",
                          str(tmp_path / f"lossy-{api}"), "id", 2, timeout=240)
     stats = proxy.stats()
@@ -232,3 +235,40 @@ def test_erase_all_log_files_deletes_the_logs_and_keeps_other_files(vehicle, tmp
                     "not-a-date/10_00_00.ulg"]
     assert not os.path.exists(os.path.join(log_dir, "2026-12-23"))
     assert not os.path.exists(os.path.join(log_dir, "2027-01-02"))
+
+
+class LogProxy(Proxy):
+    """MAVProxy with only its log module, on `url`."""
+
+    def __init__(self, url, cwd):
+        self.proc = subprocess.Popen(
+            [sys.executable, MAVPROXY, f"--master={url}", "--no-state",
+             "--default-modules=log"],
+            cwd=cwd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+            text=True, bufsize=1, start_new_session=True)
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.text = []
+        threading.Thread(target=self._read, daemon=True).start()
+
+
+def test_mavproxy_log_download_all_gets_every_log_byte_identical(vehicle, tmp_path):
+    """MAVProxy's `log download all` goes from one log to the next on the short last
+    LOG_DATA without checking LOG_DATA's id: nothing of one log may reach the next file."""
+    s, contents = vehicle
+    cwd = tmp_path / "mavproxy"
+    cwd.mkdir()
+    mp = LogProxy(s.gcs_url, cwd)
+    try:
+        mp.wait_for(r"Detected vehicle", 20)
+        mp.send("log list")
+        mp.wait_for(r"Log 3\s+numLogs 4 lastLog 3 size 2000000", 20)
+        mp.send("log download all")
+        # Newest first (MAVProxy pops its queue from the end).
+        for i in reversed(range(len(LOGS))):
+            line = mp.wait_for(rf"Finished downloading log{i}\.bin", 90)
+            print(f"\nMAVProxy: {line.strip()}")
+    finally:
+        mp.close()
+    for i, want in enumerate(contents):
+        with open(cwd / f"log{i}.bin", "rb") as fh:
+            assert fh.read() == want, f"log{i}.bin"

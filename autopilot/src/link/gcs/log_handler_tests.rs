@@ -249,6 +249,24 @@ fn log_request_list_answers_one_entry_per_log_with_ids_count_and_last() {
 }
 
 #[test]
+fn a_new_flight_gets_the_next_id_and_the_older_ids_stay() {
+    let mut s = folder();
+    let mut h = LogHandler::new(16, 0);
+    h.request_list(&list_req(0, 0xFFFF), &mut s).unwrap();
+    let before: Vec<(u16, u32)> = entries(&drain(&mut h, &mut s, 10).0)
+        .iter()
+        .map(|e| (e.id, e.time_utc))
+        .collect();
+    s.put("2027-01-02", "08_30_00.ulg", noise(11, 777));
+    h.request_list(&list_req(0, 0xFFFF), &mut s).unwrap();
+    let after = entries(&drain(&mut h, &mut s, 10).0);
+    assert_eq!(after.len(), 5);
+    let old: Vec<(u16, u32)> = after[..4].iter().map(|e| (e.id, e.time_utc)).collect();
+    assert_eq!(old, before);
+    assert_eq!((after[4].id, after[4].num_logs, after[4].size), (4, 5, 777));
+}
+
+#[test]
 fn no_logs_is_one_entry_with_num_logs_zero() {
     let mut s = MemStore::default();
     s.put("2026-12-24", "notes.txt", noise(1, 5));
