@@ -193,6 +193,8 @@ pub struct FlightStack {
     manual_life: ProofOfLife,
     /// What the links did, for the flight log.
     journal: Journal,
+    /// The flight log being written, relative to the log folder (`YYYY-MM-DD/HH_MM_SS.ulg`).
+    flight_log: Option<String>,
     /// The fence plan's zones (checked with the simple fence).
     geofence: Geofence,
     /// The raw samples and motor commands of the last steps (for telemetry).
@@ -235,6 +237,7 @@ impl FlightStack {
             offboard_said: Vec::new(),
             manual_life: ProofOfLife::default(),
             journal: Journal::default(),
+            flight_log: None,
             geofence: Geofence::default(),
             readings: Readings::default(),
             manual_home: None,
@@ -259,6 +262,17 @@ impl FlightStack {
     /// Take the journal's records and the count of those lost ([`Journal::take`]).
     pub fn take_journal(&mut self) -> (Vec<(u64, Record)>, u64) {
         self.journal.take()
+    }
+
+    /// The flight log being written now (`YYYY-MM-DD/HH_MM_SS.ulg` in the log folder), set by
+    /// the recorder at arming and cleared at disarming: log erasure spares it.
+    pub fn set_flight_log(&mut self, name: Option<String>) {
+        self.flight_log = name;
+    }
+
+    /// The flight log being written now ([`FlightStack::set_flight_log`]).
+    pub fn flight_log(&self) -> Option<&str> {
+        self.flight_log.as_deref()
     }
 
     /// Items in the mission flown.

@@ -178,7 +178,8 @@ impl UlogRecorder {
         let armed = output.status.phase.is_armed();
         let t = output.status.time_us;
         if armed && self.open.is_none() {
-            self.start(stack, t)?;
+            let name = self.start(stack, t)?;
+            stack.set_flight_log(Some(name));
         }
         let Some(log) = self.open.as_mut() else {
             return Ok(());
@@ -216,6 +217,7 @@ impl UlogRecorder {
         if !armed {
             // The flight is over: the last samples are in, write them out and close.
             if let Some(mut log) = self.open.take() {
+                stack.set_flight_log(None);
                 log.out.flush()?;
                 tracing::info!(file = %log.path.display(), "flight log closed");
             }
@@ -231,15 +233,17 @@ impl UlogRecorder {
         }
     }
 
-    /// Create the file of a flight armed at simulated time `t_us` and write its definitions.
-    fn start(&mut self, stack: &FlightStack, t_us: u64) -> std::io::Result<()> {
+    /// Create the file of a flight armed at simulated time `t_us` and write its definitions;
+    /// its name relative to the log folder.
+    fn start(&mut self, stack: &FlightStack, t_us: u64) -> std::io::Result<String> {
         let mut unix_s = self.config.epoch_unix_s + t_us / 1_000_000;
         // A name already taken (a second flight in the same simulated second, or an old
         // file) moves on by a second: a log is never overwritten.
-        let path = loop {
-            let p = self.config.dir.join(log_name(unix_s));
+        let (name, path) = loop {
+            let name = log_name(unix_s);
+            let p = self.config.dir.join(&name);
             if !p.exists() {
-                break p;
+                break (name, p);
             }
             unix_s += 1;
         };
@@ -261,7 +265,7 @@ impl UlogRecorder {
             last_step_us: t_us,
             last_sync_s: t_us / 1_000_000,
         });
-        Ok(())
+        Ok(name.to_string_lossy().into_owned())
     }
 }
 
@@ -494,6 +498,7 @@ mod tests {
             step(&mut stack, &mut rec, &mut k);
         }
         assert_eq!(rec.files().len(), 1);
+        assert_eq!(stack.flight_log(), None, "closed at disarming");
         let path = rec.files()[0].clone();
         // Armed after about 1 + k/200 s of simulated time.
         assert!(

@@ -24,6 +24,7 @@ use super::calibration::{self, Calibration};
 use super::codec::{COMPONENT_ID, Encoder, Inbound, decode_datagram, unsupported_ack_frame};
 use super::commands::{self, Action, Cmd, CommandKey, Refused};
 use super::ftp;
+use super::log_handler::{FRAMES_PER_DATAGRAM, LogService};
 use super::mission_glue::{Anchor, nav_mission};
 use super::setpoints;
 use super::telemetry::{self, LinkProfile, Schedule, Snapshot, Stream};
@@ -119,6 +120,8 @@ pub struct Service {
     said: Vec<(u8, String)>,
     /// MAVLink FTP (`/log`, `/data`, `/@PARAM`).
     ftp: ftp::Server,
+    /// The log download protocol (LOG_*), per link.
+    logs: LogService,
 }
 
 fn limits(stack: &FlightStack) -> Limits {
@@ -175,6 +178,7 @@ impl Service {
                 log_dir: config.log_dir.clone(),
                 data_dir: config.data_dir.clone(),
             }),
+            logs: LogService::new(config.log_dir.as_deref(), config.links.len()),
             config,
         }
     }
@@ -444,6 +448,17 @@ impl Service {
                         .ftp
                         .handle(from, &m.payload, now_ms as u64, stack.config());
                     self.ftp_replies(replies, out);
+                }
+            }
+            // Log download: answered on the tick, to this requester (log_handler.rs).
+            MavMessage::LOG_REQUEST_LIST(_)
+            | MavMessage::LOG_REQUEST_DATA(_)
+            | MavMessage::LOG_REQUEST_END(_)
+            | MavMessage::LOG_ERASE(_) => {
+                if let Some((system, component)) = LogService::target(msg)
+                    && self.addressed_to_us(system, component)
+                {
+                    self.logs.on_message(link, peer, msg, stack.flight_log());
                 }
             }
             MavMessage::PARAM_REQUEST_LIST(_)
@@ -882,6 +897,21 @@ impl Service {
             }
         }
         self.after_mission_events(stack, &mut out);
+        // Log download: LOG_ENTRY / LOG_DATA, a bounded number per link and tick.
+        for r in self.logs.poll() {
+            for batch in r.messages.chunks(FRAMES_PER_DATAGRAM) {
+                let mut bytes = Vec::new();
+                for m in batch {
+                    self.encoder.encode_into(m, &mut bytes);
+                }
+                let dest = Dest::To(r.peer);
+                out.push(Outgoing {
+                    link: r.link,
+                    dest,
+                    bytes,
+                });
+            }
+        }
 
         let events = stack.take_events();
         let snap = Snapshot::take(stack);
