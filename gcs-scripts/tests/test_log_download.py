@@ -20,6 +20,7 @@ import socket
 import subprocess
 import sys
 import threading
+import time
 
 import pytest
 
@@ -272,3 +273,75 @@ def test_mavproxy_log_download_all_gets_every_log_byte_identical(vehicle, tmp_pa
     for i, want in enumerate(contents):
         with open(cwd / f"log{i}.bin", "rb") as fh:
             assert fh.read() == want, f"log{i}.bin"
+
+
+def _fly_and_land(mav, hold_ms: int = 6000, timeout: float = 90.0) -> None:
+    """pymavlink: arm, take off to 1 m, after `hold_ms` of simulated time land, and wait for
+    the disarm (the flight's ULog is then closed)."""
+    from mambo_gcs.pymavlink_link import mavlink, recv_from_target
+
+    def command(cmd: int, *p: float):
+        p = list(p) + [0.0] * (7 - len(p))
+        mav.mav.command_long_send(mav.target_system, 1, cmd, 0, *p)
+
+    deadline = time.monotonic() + timeout
+    armed_at, landing, last_ms, next_try = None, False, 0, 0.0
+    while time.monotonic() < deadline:
+        m = recv_from_target(mav, ["HEARTBEAT", "ATTITUDE"], deadline, 0.5)
+        if m is None:
+            continue
+        if m.get_type() == "ATTITUDE":
+            last_ms = m.time_boot_ms
+            if armed_at is not None and not landing and last_ms >= armed_at + hold_ms:
+                command(mavlink.MAV_CMD_NAV_LAND)
+                landing = True
+            continue
+        armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        if armed and armed_at is None:
+            armed_at = last_ms
+            command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), float("nan"),
+                    float("nan"), 1.0)
+        elif not armed and landing:
+            return
+        elif not armed and armed_at is None and time.monotonic() >= next_try:
+            command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+            next_try = time.monotonic() + 1.0
+    raise AssertionError(f"no take-off and landing within {timeout} s")
+
+
+@pytest.mark.parametrize("api", ["v4", "classic"])
+def test_logfiles_downloads_the_ulog_of_the_flight_just_flown_byte_identical(api, tmp_path):
+    from pyulog import ULog
+    s = Sitl(tmp_path)
+    try:
+        _fly_and_land(s.connect())
+        s.disconnect()
+        (path,) = [os.path.join(d, f) for d, _, fs in os.walk(s.log_dir) for f in fs]
+        with open(path, "rb") as fh:
+            on_disk = fh.read()
+        report = run_api(api, s.api_url, str(tmp_path / "dl"), "id", 0)
+        [entry] = report["entries"]
+        assert entry["size_bytes"] == len(on_disk)
+        [d] = report["downloads"]
+        with open(d["path"], "rb") as fh:
+            got = fh.read()
+        assert hashlib.sha256(got).digest() == hashlib.sha256(on_disk).digest()
+        print(f"\n{api}: the flight's ULog, {len(got)} B in {d['seconds']} s")
+        if api == "v4":
+            # And through the lossy proxy, 20 % each way.
+            client_port = free_udp_port()
+            proxy = LossyProxy(vehicle_port=s.api_port, client_port=client_port, loss=LOSS,
+                               seed=5, max_seconds=300)
+            with proxy:
+                lossy = run_api(api, f"udpin://127.0.0.1:{client_port}",
+                                str(tmp_path / "lossy"), "id", 0, timeout=240)
+            [d] = lossy["downloads"]
+            with open(d["path"], "rb") as fh:
+                assert fh.read() == on_disk
+            print(f"  at {LOSS:.0%} loss: {d['seconds']} s, proxy {json.dumps(proxy.stats())}")
+    finally:
+        rc = s.stop()
+    assert rc == 0, s.log()
+    u = ULog(d["path"])
+    z = u.get_dataset("vehicle_local_position").data["z"]
+    assert float(z.min()) < -0.8, "the downloaded log has the climb to 1 m"
