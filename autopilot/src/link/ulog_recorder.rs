@@ -492,6 +492,23 @@ mod tests {
             value: 1.5,
             integer: false,
         });
+        stack.journal(Record::Command {
+            command: 22,
+            params: [0.0, 0.0, 0.0, f64::NAN, 47.0, 8.0, 1.5],
+            target: (1, 1),
+            source: (255, 190),
+        });
+        stack.journal(Record::Ack {
+            command: 22,
+            result: 0,
+            target: (255, 190),
+        });
+        stack.journal(Record::Sticks {
+            roll: 0.25,
+            pitch: -0.5,
+            yaw: 0.0,
+            throttle: 0.1,
+        });
         step(&mut stack, &mut rec, &mut k);
         stack.command(Command::Disarm { force: false }).unwrap();
         for _ in 0..10 {
@@ -543,6 +560,13 @@ mod tests {
             "{samples:?}"
         );
         assert_eq!(n(&topics::SIM_TRUTH), 0, "no truth was given");
+        for f in [
+            &topics::VEHICLE_COMMAND,
+            &topics::VEHICLE_COMMAND_ACK,
+            &topics::MANUAL_CONTROL_SETPOINT,
+        ] {
+            assert_eq!(n(f), 1, "{}: one journal record, one sample", f.name);
+        }
         let texts: Vec<&Vec<u8>> = msgs.iter().filter(|m| m.0 == b'L').map(|m| &m.1).collect();
         assert_eq!(texts.len(), 1);
         assert_eq!(texts[0][0], b'4');

@@ -673,7 +673,6 @@ mod through_the_service {
     use super::{LOG_DATA_LEN, noise, temp_dir};
     use crate::flight::commander::Command;
     use crate::flight::navigator::NavCommand;
-    use crate::flight::sensors::{BaroSample, GpsSample, ImuSample, RangeSample, SensorFrame};
     use crate::flight::stack::{FlightStack, StackConfig};
     use crate::link::gcs::codec::{Inbound, decode_datagram};
     use crate::link::gcs::service::{Dest, LinkSpec, Outgoing, Service, ServiceConfig};
@@ -817,39 +816,6 @@ mod through_the_service {
         std::fs::remove_dir_all(&root).unwrap();
     }
 
-    /// The sensors of a vehicle at rest at home (enough for a valid estimate).
-    fn at_rest(k: u64, home: crate::flight::guidance::HomeConfig) -> SensorFrame {
-        SensorFrame {
-            time_us: k * 5000,
-            imu: ImuSample {
-                accel_frd_m_s2: [0.0, 0.0, -9.81],
-                gyro_frd_rad_s: [0.0; 3],
-            },
-            mag_frd_gauss: (k % 2 == 0).then_some([0.21, 0.0, 0.43]),
-            baro: (k % 4 == 0).then_some(BaroSample {
-                pressure_pa: 101_325.0 - 11.6 * home.alt_amsl_m,
-                pressure_alt_m: home.alt_amsl_m,
-                temperature_c: 20.0,
-            }),
-            range: (k % 10 == 0).then_some(RangeSample {
-                distance_m: 0.02,
-                min_distance_m: 0.02,
-                max_distance_m: 4.0,
-            }),
-            flow: None,
-            gps: (k % 20 == 0).then_some(GpsSample {
-                fix_type: 3,
-                lat_deg: home.lat_deg,
-                lon_deg: home.lon_deg,
-                alt_amsl_m: home.alt_amsl_m,
-                vel_ned_m_s: [0.0; 3],
-                eph_m: 0.5,
-                epv_m: 0.8,
-                satellites: 10,
-            }),
-        }
-    }
-
     #[test]
     fn log_erase_while_armed_keeps_the_flight_in_progress_and_disarmed_erases_all() {
         let root = temp_dir("service-erase");
@@ -862,9 +828,8 @@ mod through_the_service {
             std::fs::write(root.join(day).join(name), noise(1, 1_000)).unwrap();
         }
         let mut st = stack();
-        let home = st.config().home;
         for k in 1..=4000 {
-            st.step(&at_rest(k, home), k * 5000);
+            st.step(&crate::flight::sensors::resting_frame(k, true), k * 5000);
             if k > 200 && st.estimate().is_valid() {
                 break;
             }

@@ -444,6 +444,7 @@ impl Service {
                         system_id: sender.0,
                         component_id: sender.1,
                     };
+                    self.ftp.set_log_in_progress(stack.flight_log());
                     let replies = self
                         .ftp
                         .handle(from, &m.payload, now_ms as u64, stack.config());

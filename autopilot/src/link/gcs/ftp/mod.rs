@@ -187,6 +187,8 @@ enum Outcome {
 #[derive(Debug)]
 pub struct Server {
     sandbox: Sandbox,
+    /// The flight log being written (host path): never removed.
+    in_progress: Option<PathBuf>,
     sessions: BTreeMap<Key, Session>,
     cache: VecDeque<Cached>,
     crc_jobs: VecDeque<CrcJob>,
@@ -308,6 +310,7 @@ impl Server {
                 log_dir: config.log_dir,
                 data_dir: config.data_dir,
             },
+            in_progress: None,
             sessions: BTreeMap::new(),
             cache: VecDeque::new(),
             crc_jobs: VecDeque::new(),
@@ -318,6 +321,15 @@ impl Server {
     /// Open sessions (for tests and status).
     pub fn open_sessions(&self) -> usize {
         self.sessions.len()
+    }
+
+    /// The flight log being written now (`YYYY-MM-DD/HH_MM_SS.ulg` in the log folder, from
+    /// `FlightStack::flight_log`): a RemoveFile of it is refused with FileProtected.
+    pub fn set_log_in_progress(&mut self, name: Option<&str>) {
+        self.in_progress = match (name, self.sandbox.dir(Area::Log)) {
+            (Some(n), Some(dir)) => Some(dir.join(n)),
+            _ => None,
+        };
     }
 
     /// Answer one FILE_TRANSFER_PROTOCOL payload from `from` at `now_ms`; `config` is the
@@ -555,6 +567,9 @@ impl Server {
             }
             Opcode::RemoveFile => {
                 let path = removable(self.sandbox.resolve(data(req))?)?;
+                if self.in_progress.as_ref() == Some(&path) {
+                    return Err(Nak::FileProtected);
+                }
                 let m = fs::symlink_metadata(&path)?;
                 if m.is_dir() {
                     return Err(Nak::FailErrno(errno::EISDIR));

@@ -558,6 +558,14 @@ fn log_is_read_and_remove_only() {
     );
     let r = fx.op(Opcode::ListDirectory, 0, b"/log/2026-12-24");
     assert_eq!(entries(&r), ["F10_00_00.ulg\t4"]);
+    // Not while it is the flight log being written.
+    fx.server
+        .set_log_in_progress(Some("2026-12-24/10_00_00.ulg"));
+    assert_nak(
+        &fx.op(Opcode::RemoveFile, 0, b"/log/2026-12-24/10_00_00.ulg"),
+        Nak::FileProtected,
+    );
+    fx.server.set_log_in_progress(None);
     assert_ack(&fx.op(Opcode::RemoveFile, 0, b"/log/2026-12-24/10_00_00.ulg"));
     assert_ack(&fx.op(Opcode::RemoveDirectory, 0, b"/log/2026-12-24"));
     assert_eq!(fs::read_dir(fx.log()).unwrap().count(), 0);
