@@ -216,10 +216,16 @@ def test_a_log_cut_by_kill_9_mid_flight_still_parses_up_to_its_last_second(tmp_p
             if armed_at is not None and last_ms >= armed_at + 8000:
                 break
         assert armed_at is not None and last_ms >= armed_at + 8000, (armed_at, last_ms)
-        pids = subprocess.run(["pgrep", "-P", str(s.proc.pid), "-x", "autopilot"],
-                              capture_output=True, text=True).stdout.split()
-        assert len(pids) == 1, pids
-        os.kill(int(pids[0]), signal.SIGKILL)
+        # sitl up's children: the simulator and the autopilot (Linux /proc).
+        with open(f"/proc/{s.proc.pid}/task/{s.proc.pid}/children") as fh:
+            children = fh.read().split()
+        pids = []
+        for pid in children:
+            with open(f"/proc/{pid}/comm") as fh:
+                if fh.read().strip() == "autopilot":
+                    pids.append(int(pid))
+        assert len(pids) == 1, children
+        os.kill(pids[0], signal.SIGKILL)
         seen_s = last_ms * 1e-3
     finally:
         s.stop()
