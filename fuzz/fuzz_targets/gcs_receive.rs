@@ -66,6 +66,10 @@ impl Rig {
                     profile: LinkProfile::Normal,
                 }],
                 params_file: None,
+                // No folders: the FTP and log requests a fuzzer sends touch no disk (the
+                // protocols themselves, @PARAM/param.pck included, are still exercised).
+                log_dir: None,
+                data_dir: None,
             },
             &lp.stack,
         );
