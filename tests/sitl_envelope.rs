@@ -1,5 +1,5 @@
-//! The flight envelope end to end, over MAVLink against the real binaries (lockstep, as fast
-//! as the machine goes), judged on the simulator's truth log: a flow failure at 8 m without
+//! The flight envelope end to end, over MAVLink against the real binaries (lockstep at 20x
+//! real time), judged on the simulator's truth log: a flow failure at 8 m without
 //! GNSS ends in a level, gentle landing (descent <= 0.7 m/s, tilt <= 15 deg). (The flights of the envelope
 //! itself are flown in process with each law in `sitl/tests/envelope.rs`, and from
 //! pymavlink and MAVSDK in `gcs-scripts/tests/test_envelope.py`.)
@@ -19,6 +19,10 @@ const DT_S: f64 = 0.005;
 fn an_optical_flow_failure_at_8_m_injected_over_mavlink_ends_in_a_level_gentle_landing() {
     let dir = out_dir("envelope-flow-kill");
     let mut o = options(3, &dir);
+    // 20x real time, not as fast as the machine goes: the ground station waits on wall time,
+    // and on a loaded machine the vehicle otherwise hovered on the ground for 100 s of
+    // simulated time first; the weaker battery then descended at 0.73 m/s (CI, seed 3).
+    o.speed = sitl::launcher::Speed::Factor(20.0);
     let mut gcs = gcs_for(&mut o);
     let sitl = start(o);
     let cap = Duration::from_secs(60);
