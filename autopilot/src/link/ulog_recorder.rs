@@ -68,6 +68,12 @@ pub const PERIODIC: [Periodic; 13] = [
     (&topics::SIM_TRUTH, 20_000, topics::sim_truth),
 ];
 
+/// Journal records of the last this long before arming go into the flight's log, µs.
+const PRE_ARM_US: u64 = 2_000_000;
+
+/// At most this many of them.
+const PRE_ARM_RECORDS: usize = 256;
+
 /// A gap between steps longer than this is marked as a dropout, µs.
 const GAP_US: u64 = 50_000;
 
@@ -134,6 +140,8 @@ pub struct UlogRecorder {
     /// The first truth sample: `sim_truth`'s NED origin, as the estimator's.
     origin: Option<Truth>,
     written: Vec<PathBuf>,
+    /// The journal of the last [`PRE_ARM_US`] on the ground.
+    before_arming: Vec<(u64, Record)>,
 }
 
 fn io_error(e: ulog::UlogError) -> std::io::Error {
@@ -155,6 +163,7 @@ impl UlogRecorder {
             open: None,
             origin: None,
             written: Vec::new(),
+            before_arming: Vec::new(),
         }
     }
 
@@ -174,12 +183,23 @@ impl UlogRecorder {
         if self.origin.is_none() {
             self.origin = truth;
         }
-        let (journal, lost) = stack.take_journal();
+        let (mut journal, lost) = stack.take_journal();
         let armed = output.status.phase.is_armed();
         let t = output.status.time_us;
-        if armed && self.open.is_none() {
+        if self.open.is_none() {
+            // On the ground the last seconds are kept: the arming command (answered between
+            // two steps) and the texts just before it go into the flight's log.
+            self.before_arming.append(&mut journal);
+            self.before_arming
+                .retain(|(at, _)| at.saturating_add(PRE_ARM_US) >= t);
+            let excess = self.before_arming.len().saturating_sub(PRE_ARM_RECORDS);
+            self.before_arming.drain(..excess);
+            if !armed {
+                return Ok(());
+            }
             let name = self.start(stack, t)?;
             stack.set_flight_log(Some(name));
+            journal = std::mem::take(&mut self.before_arming);
         }
         let Some(log) = self.open.as_mut() else {
             return Ok(());
@@ -479,6 +499,15 @@ mod tests {
             rec.files().is_empty(),
             "nothing is logged on the ground, disarmed"
         );
+        // Long before arming: not in the log; just before (the arming command): in it.
+        stack.journal(Record::Reached(9));
+        for _ in 0..600 {
+            step(&mut stack, &mut rec, &mut k);
+        }
+        stack.journal(Record::Text {
+            level: 6,
+            text: "Armed by test".into(),
+        });
         stack.command(Command::Arm).unwrap();
         for _ in 0..400 {
             step(&mut stack, &mut rec, &mut k);
@@ -568,9 +597,29 @@ mod tests {
             assert_eq!(n(f), 1, "{}: one journal record, one sample", f.name);
         }
         let texts: Vec<&Vec<u8>> = msgs.iter().filter(|m| m.0 == b'L').map(|m| &m.1).collect();
-        assert_eq!(texts.len(), 1);
-        assert_eq!(texts[0][0], b'4');
-        assert_eq!(&texts[0][9..], b"Takeoff refused: test");
+        assert_eq!(
+            texts.len(),
+            2,
+            "{:?}",
+            texts
+                .iter()
+                .map(|t| String::from_utf8_lossy(&t[9..]).into_owned())
+                .collect::<Vec<_>>()
+        );
+        assert_eq!(&texts[0][9..], b"Armed by test");
+        assert_eq!(texts[1][0], b'4');
+        assert_eq!(&texts[1][9..], b"Takeoff refused: test");
+        let result = topics::id_of(&topics::MISSION_RESULT).to_le_bytes();
+        let reached = msgs
+            .iter()
+            .filter(|m| m.0 == b'D' && m.1[..2] == result)
+            .map(|m| i32::from_le_bytes(m.1[10..14].try_into().unwrap()))
+            .collect::<Vec<_>>();
+        assert_eq!(
+            reached,
+            [-1],
+            "the item reached 3 s before arming is not this flight's"
+        );
         let syncs = msgs.iter().filter(|m| m.0 == b'S').count();
         assert!((2..=3).contains(&syncs), "one a simulated second: {syncs}");
 
