@@ -99,7 +99,12 @@ def test_a_60_s_flight_log_reads_in_pyulog_with_px4_topics_rates_params_and_the_
     acks = u.get_dataset("vehicle_command_ack").data
     assert {mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LAND} <= set(commands), commands
     assert np.all(np.isin(acks["command"], commands)), (acks["command"], commands)
-    assert np.all(acks["result"] == mavlink.MAV_RESULT_ACCEPTED), acks["result"]
+    # The flight's own commands were accepted (the log also keeps the last 2 s before
+    # arming: arming attempts refused while the estimator initialised may be there).
+    flight = np.isin(acks["command"], [mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LAND])
+    assert np.all(acks["result"][flight] == mavlink.MAV_RESULT_ACCEPTED), acks
+    arms = acks["result"][acks["command"] == mavlink.MAV_CMD_COMPONENT_ARM_DISARM]
+    assert arms[-1] == mavlink.MAV_RESULT_ACCEPTED, arms
     status = u.get_dataset("vehicle_status").data
     assert {17, 4, 18} <= set(status["nav_state"]), "take-off, hold and land were logged"
     assert status["arming_state"][0] == 2
@@ -172,11 +177,13 @@ def test_a_mission_log_has_the_mission_its_commands_and_its_progress(tmp_path):
     assert report["mission_finished"] and report["landed"], report
     u = ULog(path)
     cmd = u.get_dataset("vehicle_command").data
-    # sitl fly arms, then asks for PX4's AUTO.MISSION (DO_SET_MODE 4/4).
-    assert list(cmd["command"]) == [mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
-                                    mavlink.MAV_CMD_DO_SET_MODE], cmd["command"]
-    assert (cmd["param2"][1], cmd["param3"][1]) == (4, 4)
-    assert cmd["source_system"][1] == 255
+    # sitl fly arms (retrying while the estimator initialises), then asks for PX4's
+    # AUTO.MISSION (DO_SET_MODE 4/4).
+    c = list(cmd["command"])
+    assert c[-1] == mavlink.MAV_CMD_DO_SET_MODE, c
+    assert set(c[:-1]) == {mavlink.MAV_CMD_COMPONENT_ARM_DISARM}, c
+    assert (cmd["param2"][-1], cmd["param3"][-1]) == (4, 4)
+    assert cmd["source_system"][-1] == 255
     result = u.get_dataset("mission_result").data
     assert result["seq_total"][-1] > 0 and result["finished"][-1] == 1, result
     assert result["seq_reached"][-1] == result["seq_total"][-1] - 1, result
@@ -236,7 +243,8 @@ def test_a_log_cut_by_kill_9_mid_flight_still_parses_up_to_its_last_second(tmp_p
     last_s = float(t[-1]) * 1e-6
     print(f"\nkilled at >= {seen_s:.2f} s simulated (as the GCS saw it); the log has {n} "
           f"messages up to {last_s:.2f} s")
-    # Written at least every simulated second: at most the last second is lost.
-    assert last_s >= seen_s - 1.0, (last_s, seen_s)
+    # Written at least every simulated second: at most the last second is lost (the last
+    # position sample is then up to one 50 Hz period older).
+    assert last_s >= seen_s - 1.0 - 0.02 - 1e-6, (last_s, seen_s)
     z = u.get_dataset("vehicle_local_position").data["z"]
     assert float(np.min(z)) < -1.0, "the climb is in the log"
