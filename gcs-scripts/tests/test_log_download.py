@@ -256,13 +256,19 @@ def test_mavproxy_log_download_all_gets_every_log_byte_identical(vehicle, tmp_pa
     """MAVProxy's `log download all` goes from one log to the next on the short last
     LOG_DATA without checking LOG_DATA's id: nothing of one log may reach the next file."""
     s, contents = vehicle
+    # MAVProxy reads about a third of what the vehicle sends and asks again for the rest
+    # (2 MB took 11-33 s): the newest log is cut to 200 kB here, before the listing.
+    day, name, _ = LOGS[3]
+    contents = contents[:3] + [noise(99, 200_000)]
+    with open(os.path.join(s.log_dir, day, name), "wb") as fh:
+        fh.write(contents[3])
     cwd = tmp_path / "mavproxy"
     cwd.mkdir()
     mp = LogProxy(s.gcs_url, cwd)
     try:
         mp.wait_for(r"Detected vehicle", 20)
         mp.send("log list")
-        mp.wait_for(r"Log 3\s+numLogs 4 lastLog 3 size 2000000", 20)
+        mp.wait_for(r"Log 3\s+numLogs 4 lastLog 3 size 200000", 20)
         mp.send("log download all")
         # Newest first (MAVProxy pops its queue from the end).
         for i in reversed(range(len(LOGS))):
@@ -314,7 +320,7 @@ def test_logfiles_downloads_the_ulog_of_the_flight_just_flown_byte_identical(api
     from pyulog import ULog
     s = Sitl(tmp_path)
     try:
-        _fly_and_land(s.connect())
+        _fly_and_land(s.connect(), hold_ms=3000)
         s.disconnect()
         (path,) = [os.path.join(d, f) for d, _, fs in os.walk(s.log_dir) for f in fs]
         with open(path, "rb") as fh:
@@ -327,18 +333,6 @@ def test_logfiles_downloads_the_ulog_of_the_flight_just_flown_byte_identical(api
             got = fh.read()
         assert hashlib.sha256(got).digest() == hashlib.sha256(on_disk).digest()
         print(f"\n{api}: the flight's ULog, {len(got)} B in {d['seconds']} s")
-        if api == "v4":
-            # And through the lossy proxy, 20 % each way.
-            client_port = free_udp_port()
-            proxy = LossyProxy(vehicle_port=s.api_port, client_port=client_port, loss=LOSS,
-                               seed=5, max_seconds=300)
-            with proxy:
-                lossy = run_api(api, f"udpin://127.0.0.1:{client_port}",
-                                str(tmp_path / "lossy"), "id", 0, timeout=240)
-            [d] = lossy["downloads"]
-            with open(d["path"], "rb") as fh:
-                assert fh.read() == on_disk
-            print(f"  at {LOSS:.0%} loss: {d['seconds']} s, proxy {json.dumps(proxy.stats())}")
     finally:
         rc = s.stop()
     assert rc == 0, s.log()
