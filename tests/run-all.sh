@@ -10,8 +10,9 @@ echo "== cargo fmt --check"
 cargo fmt --all -- --check
 echo "== cargo clippy --all-targets -- -D warnings"
 cargo clippy --workspace --all-targets -- -D warnings
-echo "== cargo check of the fuzz targets (their own workspace; fuzz/run.sh runs them)"
-RUSTC_BOOTSTRAP=1 cargo check --manifest-path fuzz/Cargo.toml --bins --examples
+echo "== fuzz targets, 10 s each (their own workspace: stable toolchain, coverage, no sanitizer)"
+RUSTC_BOOTSTRAP=1 cargo check --manifest-path fuzz/Cargo.toml --examples
+FUZZ_SANITIZER=none FUZZ_PROFILE=smoke bash fuzz/run.sh 10
 echo "== cargo build --release (binaries used by the Python tests)"
 cargo build --workspace --release --bins
 echo "== cargo test"
@@ -26,8 +27,10 @@ fi
 # (editable: gcs-scripts/mambo_gcs is what the venv imports).
 .venv/bin/python -m pip install --quiet --disable-pip-version-check \
   -r gcs-scripts/requirements.txt -r gcs-scripts/requirements-bench.txt -e gcs-scripts
-# Each test starts its own `sitl up` (instances 40+, --speed max; flights at --speed 5) and
-# stops it with SIGINT; the whole Python suite takes about 9 min on 2 cores (both MAVSDK
-# APIs, their Offboard and manual-control flows, the RotorPy peer and the 3-vehicle flight
-# included).
-SITL_BIN="$PWD/target/release/sitl" .venv/bin/python -m pytest gcs-scripts/tests -q -p no:cacheprovider
+# Each test starts its own `sitl up` (instances 40+ per worker, --speed max; flights at
+# --speed 5) and stops it with SIGINT. Two pytest workers (pytest-xdist) share the 2 cores:
+# each test claims its own instance and ports. The tests marked `serial` measure wall-clock
+# rates (a flood at 1x) and run afterwards, alone.
+export SITL_BIN="$PWD/target/release/sitl"
+.venv/bin/python -m pytest gcs-scripts/tests -q -p no:cacheprovider -n 2 -m "not serial"
+.venv/bin/python -m pytest gcs-scripts/tests -q -p no:cacheprovider -m serial

@@ -49,6 +49,30 @@ fn raw(frame: &[u8]) -> Vec<u8> {
     op
 }
 
+/// How a `gcs_receive` operation is sent (its first byte divided by 10, over 8).
+#[derive(Clone, Copy)]
+enum Sent {
+    Plain = 0,
+    Signed = 1,
+    WrongKey = 2,
+    Replay = 3,
+}
+
+/// A raw-datagram operation of `gcs_receive` from ground station `peer` (0..4) on `link`
+/// (0 GCS, 1 API), sent as `sent` (signed inputs only).
+fn raw_from(peer: u8, link: u8, sent: Sent, frame: &[u8]) -> Vec<u8> {
+    let sel = (sent as u8) * 8 + link * 4 + peer;
+    // The op byte is 10 * sel (op 0, raw): a replay exists only from peers 0 and 1 on the
+    // GCS link (sel 24 and 25).
+    assert!(
+        peer < 4 && link < 2 && sel <= 25,
+        "no op byte for {peer}/{link}"
+    );
+    let mut op = raw(frame);
+    op[0] = sel * 10;
+    op
+}
+
 /// A tick operation of `gcs_receive`: `n` lockstep steps (1..=256).
 fn tick(n: u16) -> Vec<u8> {
     vec![8, (n.clamp(1, 256) - 1) as u8]
@@ -353,6 +377,49 @@ fn gcs_receive_seeds() -> Seeds {
         mission.extend(tick(256));
     }
     s.push(("mission-upload-start", mission));
+    // Two copies of one script (same system and component id, different UDP ports, the
+    // fuzz target's peers 0 and 1) upload three-item missions at once, interleaved.
+    let count = |n: u16| {
+        gcs_frame(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: n,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            opaque_id: 0,
+        }))
+    };
+    let mut two = raw_from(0, 0, Sent::Plain, &count(3));
+    two.extend(raw_from(1, 0, Sent::Plain, &count(3)));
+    for it in &items {
+        for peer in [0, 1] {
+            two.extend(raw_from(
+                peer,
+                0,
+                Sent::Plain,
+                &FrameSpec::gcs(73, payload::mission_item(it, (1, 1))).build(),
+            ));
+        }
+    }
+    two.extend(tick(256));
+    s.push(("two-uploaders-one-id", two));
+    // A signed vehicle (first byte 128 or more): a heartbeat with another key, a signed
+    // heartbeat and arm on the API link, a disarm with another key and one unsigned (both
+    // refused), then the signed arm replayed on the GCS link.
+    let arm = |v: f32| {
+        gcs_frame(&long(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [v, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ))
+    };
+    let mut signed = raw_from(0, 1, Sent::WrongKey, &hb);
+    signed.extend(raw_from(1, 1, Sent::Signed, &hb));
+    signed.extend(raw_from(1, 1, Sent::Signed, &arm(1.0)));
+    signed.extend(tick(40));
+    signed.extend(raw_from(1, 1, Sent::WrongKey, &arm(0.0)));
+    signed.extend(raw_from(2, 0, Sent::Plain, &arm(0.0)));
+    signed.extend(raw_from(1, 0, Sent::Replay, &hb));
+    signed.extend(tick(40));
+    s.push(("signed-replay", signed));
     // The same upload through the typed operations (op 4: type 0, flags 8 = steps between).
     let mut typed = vec![4u8, 0, 0x08, 3, 0, 3];
     for _ in 0..3 {

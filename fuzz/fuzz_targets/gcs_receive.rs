@@ -10,14 +10,24 @@
 //! mission re-requests). After every step: motor commands in 0..1, estimate, reference and
 //! U finite. At the end: the link still answers PARAM_REQUEST_READ and still sends its
 //! heartbeat.
+//!
+//! Several peers on two links: the rest of an operation's byte (divided by 10) picks which
+//! of four ground stations sends it (two UDP addresses with the same system id, two with
+//! others) and on which link (GCS or API), so uploads, parameter lists and commands from
+//! different peers interleave. Signed inputs: an input whose first byte is 128 or more runs
+//! a vehicle with a signing key, as `run --signing-key` does (frames go through
+//! `Signing::decode` before the services, answers through `Signing::sign`); each
+//! operation's datagram is then sent unsigned, signed with the key by its peer's own stream,
+//! signed with another key, or as a replay of an earlier signed datagram.
 
 #![no_main]
 
 use std::net::SocketAddr;
 
 use autopilot::link::gcs::codec::{Inbound, decode_datagram};
+use autopilot::link::gcs::signing::EPOCH_2015_UNIX_S;
 use autopilot::link::gcs::telemetry::LinkProfile;
-use autopilot::link::gcs::{LinkSpec, Service, ServiceConfig};
+use autopilot::link::gcs::{LinkSpec, Service, ServiceConfig, Signing, SigningKey};
 use libfuzzer_sys::fuzz_target;
 use mambo_fuzz::payload::{self, ItemFields};
 use mambo_fuzz::{FrameSpec, IFLAG_SIGNED, IFLAG_SYSID32, Input, Loop, check_stack, known_ids};
@@ -42,29 +52,84 @@ const FRAMES: [u8; 10] = [0, 1, 2, 3, 5, 6, 7, 10, 21, 200];
 /// half the 2 s stall watchdog of run.sh.
 const MAX_STEPS: u32 = 3_000;
 
+/// The ground stations: (UDP port, system id, component id). The first two share a system
+/// and component id from different addresses (two copies of one script).
+const PEERS: [(u16, u8, u8); 4] = [
+    (40000, 255, 190),
+    (40001, 255, 190),
+    (40002, 245, 190),
+    (14540, 1, 240),
+];
+
+/// How an operation's datagram is sent to a signed vehicle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Sent {
+    /// As built (unsigned).
+    Plain,
+    /// Signed with the vehicle's key by the peer's own stream.
+    Signed,
+    /// Signed with another key.
+    WrongKey,
+    /// The last datagram signed with the key, again (a replay).
+    Replay,
+}
+
+/// The vehicle's key in signed inputs, and the forger's.
+const KEY: [u8; 32] = [0x5a; 32];
+const OTHER_KEY: [u8; 32] = [0xa5; 32];
+
+/// Wall time at the start of an input, in signing units (10 µs since 2015): a fixed day in
+/// 2026, so every run of one input is the same.
+const START_TIMESTAMP: u64 = (1_798_000_000 - EPOCH_2015_UNIX_S) * 100_000;
+
 struct Rig {
     lp: Loop,
     service: Service,
     offset_ms: f64,
     steps: u32,
-    peer: SocketAddr,
+    /// Who sends the current operation: index into [`PEERS`], and the link.
+    peer: usize,
+    link: usize,
+    sent: Sent,
+    /// The vehicle's signing, in a signed input.
+    signing: Option<Signing>,
+    /// Each peer's signing stream (link id = the peer's index) and a forger's.
+    clients: Vec<Signing>,
+    forger: Signing,
+    last_signed: Option<Vec<u8>>,
     /// Highest true altitude reached, m (for MAMBO_FUZZ_TRACE).
     highest_m: f64,
 }
 
+fn key(bytes: [u8; 32]) -> SigningKey {
+    match SigningKey::new(bytes) {
+        Ok(k) => k,
+        Err(e) => panic!("fuzz key refused: {e:?}"),
+    }
+}
+
 impl Rig {
-    fn new() -> Self {
+    fn new(signed: bool) -> Self {
         let lp = Loop::aligned();
         let a: SocketAddr = SocketAddr::from(([127, 0, 0, 1], 14550));
+        let b: SocketAddr = SocketAddr::from(([127, 0, 0, 1], 14540));
         let service = Service::new(
             ServiceConfig {
                 system_id: 1,
-                links: vec![LinkSpec {
-                    name: "gcs",
-                    bind: a,
-                    remote: a,
-                    profile: LinkProfile::Normal,
-                }],
+                links: vec![
+                    LinkSpec {
+                        name: "gcs",
+                        bind: a,
+                        remote: a,
+                        profile: LinkProfile::Normal,
+                    },
+                    LinkSpec {
+                        name: "api",
+                        bind: b,
+                        remote: b,
+                        profile: LinkProfile::Onboard,
+                    },
+                ],
                 params_file: None,
                 // No folders: the FTP and log requests a fuzzer sends touch no disk (the
                 // protocols themselves, @PARAM/param.pck included, are still exercised).
@@ -78,7 +143,13 @@ impl Rig {
             service,
             offset_ms: 0.0,
             steps: 0,
-            peer: SocketAddr::from(([127, 0, 0, 1], 40000)),
+            peer: 0,
+            link: 0,
+            sent: Sent::Plain,
+            signing: signed.then(|| Signing::new(key(KEY))),
+            clients: (0..PEERS.len()).map(|_| Signing::new(key(KEY))).collect(),
+            forger: Signing::new(key(OTHER_KEY)),
+            last_signed: None,
             highest_m: 0.0,
         }
     }
@@ -87,14 +158,66 @@ impl Rig {
         self.lp.time_ms() + self.offset_ms
     }
 
-    /// One datagram in; every answer must be non-empty MAVLink.
+    /// The wall clock's signing timestamp now (the links read it for every datagram).
+    fn timestamp(&self) -> u64 {
+        START_TIMESTAMP + (self.now_ms() * 100.0) as u64
+    }
+
+    fn address(&self) -> SocketAddr {
+        SocketAddr::from(([127, 0, 0, 1], PEERS[self.peer].0))
+    }
+
+    /// Who sends the next operation, from its first byte: the peer and link, and (signed
+    /// inputs) how it is signed.
+    fn select(&mut self, op: u8) {
+        let sel = op / 10;
+        self.peer = usize::from(sel % 4);
+        self.link = usize::from((sel / 4) % 2);
+        self.sent = match sel / 8 {
+            0 => Sent::Plain,
+            1 => Sent::Signed,
+            2 => Sent::WrongKey,
+            _ => Sent::Replay,
+        };
+    }
+
+    /// One datagram in from the current peer on the current link, as the links pass it on;
+    /// every answer must be non-empty MAVLink.
     fn datagram(&mut self, bytes: &[u8]) -> Vec<Inbound> {
         let now = self.now_ms();
-        let out = self
-            .service
-            .on_datagram(0, self.peer, bytes, now, &mut self.lp.stack);
+        let ts = self.timestamp();
+        let peer = self.address();
+        let link = self.link;
+        let out = match self.signing.as_mut() {
+            None => self
+                .service
+                .on_datagram(link, peer, bytes, now, &mut self.lp.stack),
+            Some(signing) => {
+                let wire = match self.sent {
+                    Sent::Plain => bytes.to_vec(),
+                    Sent::Signed => {
+                        let signed = self.clients[self.peer].sign(self.peer as u8, bytes, ts);
+                        self.last_signed = Some(signed.clone());
+                        signed
+                    }
+                    Sent::WrongKey => self.forger.sign(self.peer as u8, bytes, ts),
+                    Sent::Replay => self.last_signed.clone().unwrap_or_default(),
+                };
+                let frames = signing.decode(&wire, ts);
+                let out = self
+                    .service
+                    .on_frames(link, peer, frames, now, &mut self.lp.stack);
+                out.into_iter()
+                    .map(|mut o| {
+                        o.bytes = signing.sign(o.link as u8, &o.bytes, ts);
+                        o
+                    })
+                    .collect()
+            }
+        };
         let mut got = Vec::new();
         for o in out {
+            assert!(o.link < 2, "answer on link {}", o.link);
             // CRC-valid frames (a COMMAND_ACK for a command id the dialect does not know
             // is valid MAVLink the typed parser refuses).
             let mut reader = MavlinkReader::new(&o.bytes[..]);
@@ -109,7 +232,13 @@ impl Rig {
     }
 
     fn frame(&mut self, id: u32, payload: Vec<u8>) {
-        self.datagram(&FrameSpec::gcs(id, payload).build());
+        let (_, system_id, component_id) = PEERS[self.peer];
+        let spec = FrameSpec {
+            system_id: u32::from(system_id),
+            component_id,
+            ..FrameSpec::gcs(id, payload)
+        };
+        self.datagram(&spec.build());
     }
 
     fn tick(&mut self, steps: u32) {
@@ -200,11 +329,13 @@ fn item_fields(inp: &mut Input, seq: u16, mission_type: u8) -> ItemFields {
 }
 
 fn run(data: &[u8]) {
-    let mut rig = Rig::new();
+    let mut rig = Rig::new(data.first().is_some_and(|&b| b >= 128));
     let mut inp = Input::new(data);
     // Bounded: every operation reads at least one byte.
     while !inp.is_empty() {
-        match inp.u8() % 10 {
+        let op = inp.u8();
+        rig.select(op);
+        match op % 10 {
             0 => {
                 let n = usize::from(inp.u8());
                 let bytes = inp.bytes(n).to_vec();
@@ -337,7 +468,11 @@ fn run(data: &[u8]) {
             rig.lp.stack.mission_state(),
         );
     }
-    // The link still works: a parameter read is answered and the heartbeat still goes out.
+    // The link still works: a parameter read (signed, in a signed input, by the first peer's
+    // stream) is answered and the heartbeat still goes out.
+    rig.peer = 0;
+    rig.link = 0;
+    rig.sent = Sent::Signed;
     let read = FrameSpec::gcs(20, payload::param_request_read(0, b"", (1, 1))).build();
     let answers = rig.datagram(&read);
     assert!(

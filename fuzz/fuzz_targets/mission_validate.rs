@@ -102,8 +102,22 @@ fn check_accepted(item: &Item, kind: PlanKind, l: &Limits) {
             assert!(
                 matches!(
                     cmd,
-                    16 | 17 | 18 | 19 | 20 | 21 | 22 | 82 | 93 | 112 | 115 | 177 | 178 | 189
-                        | 195 | 197 | 201
+                    16 | 17
+                        | 18
+                        | 19
+                        | 20
+                        | 21
+                        | 22
+                        | 82
+                        | 93
+                        | 112
+                        | 115
+                        | 177
+                        | 178
+                        | 189
+                        | 195
+                        | 197
+                        | 201
                 ) || autopilot::mission::validate::is_payload_command(item.command),
                 "command not flown: {}",
                 ctx()
@@ -210,7 +224,9 @@ fn check_nav(item: &Item, home_ned_m: [f64; 3]) {
             rate_rad_s,
             ..
         } => heading_rad.is_finite() && rate_rad_s.is_none_or(|r| r.is_finite() && r > 0.0),
-        NavItem::Roi { point_ned_m } => point_ned_m.is_none_or(|p| p[0].is_finite() && p[1].is_finite()),
+        NavItem::Roi { point_ned_m } => {
+            point_ned_m.is_none_or(|p| p[0].is_finite() && p[1].is_finite())
+        }
         NavItem::Jump { .. } | NavItem::LandStart | NavItem::NoDevice { .. } => true,
     };
     assert!(ok, "accepted item {item:?} became {nav:?}");

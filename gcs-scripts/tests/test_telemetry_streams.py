@@ -37,6 +37,8 @@ def _quiet():
     mavsdk_link.quiet_mavsdk_logs()
 
 
+# A wall-clock rate: measured alone, after the tests that run two at a time.
+@pytest.mark.serial
 def test_classic_mavsdk_reads_the_simulated_gps_and_a_50_hz_imu_while_landed(make_sitl):
     s = make_sitl("1")
 
