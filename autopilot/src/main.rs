@@ -100,6 +100,11 @@ struct RunArgs {
     /// nothing) and sign everything they send.
     #[arg(long, value_name = "FILE")]
     signing_key: Option<PathBuf>,
+    /// Where the newest signing timestamp is kept across restarts, so that a frame taken
+    /// before a restart is refused after it (default: beside the key file, KEY.timestamp,
+    /// or KEY-I.timestamp for instance I > 0).
+    #[arg(long, value_name = "FILE", requires = "signing_key")]
+    signing_state: Option<PathBuf>,
     /// Wall seconds without a simulator message before it is declared stalled.
     #[arg(long, default_value_t = 1.0)]
     stall_timeout: f64,
@@ -320,6 +325,21 @@ fn run(args: &RunArgs) -> Result<()> {
         }),
     };
     tracing::info!(controller = %config.controller, %sim, "autopilot starting");
+    // The newest signing timestamp of the last run: frames taken before are refused.
+    let signed = match (key, &args.signing_key) {
+        (Some(key), Some(key_file)) => {
+            let state = args
+                .signing_state
+                .clone()
+                .unwrap_or_else(|| gcs::signing_state::default_path(key_file, args.instance));
+            Some(gcs::signing_state::open(
+                key,
+                Some(&state),
+                gcs::wall_timestamp_now(),
+            ))
+        }
+        _ => None,
+    };
     let stack = Arc::new(Mutex::new(FlightStack::new(config)));
     // Set inside the signal handler itself, before tokio's signal task runs: a Ctrl-C in a
     // terminal interrupts both processes, and the simulator may close the link before that
@@ -339,7 +359,13 @@ fn run(args: &RunArgs) -> Result<()> {
         });
         // Before the lockstep loop starts: a link that cannot bind ends the run (exit 1).
         let sockets = gcs::bind(&gcs).await?;
-        let gcs_task = tokio::spawn(gcs::run(gcs, sockets, key, stack.clone(), shutdown.clone()));
+        let gcs_task = tokio::spawn(gcs::run(
+            gcs,
+            sockets,
+            signed,
+            stack.clone(),
+            shutdown.clone(),
+        ));
         let stack_for_report = stack.clone();
         let lockstep_token = shutdown.clone();
         let result = tokio::task::spawn_blocking(move || {

@@ -146,10 +146,34 @@ class Sitl:
                     "--seed", "1", "--gcs-remote", f"127.0.0.1:{self.gcs_port}",
                     "--params", os.path.join(str(tmp_path), "params.toml"),
                     "--log-dir", self.log_dir, "--data-dir", self.data_dir, *extra_args]
+        self._env = env
         self._log = open(self.log_path, "w")
         self.proc = subprocess.Popen(self.cmd, cwd=ROOT, stdout=self._log, env=env,
                                      stderr=subprocess.STDOUT, start_new_session=True)
         self.mav = None
+
+    def restart(self, kill: bool = False, timeout: float = 20.0) -> int:
+        """Stop this sitl (SIGINT; with `kill`, SIGKILL of its whole process group) and start
+        the same command again on the same instance, its locks kept; the log goes on in the
+        same file. Returns the exit code of the run that ended."""
+        self.disconnect()
+        if kill:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait(5)
+        else:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(5)
+                pytest.fail(f"sitl did not stop within {timeout} s of SIGINT:\n{self.log()}")
+        rc = self.proc.returncode
+        self._log.close()
+        self._log = open(self.log_path, "a")
+        self.proc = subprocess.Popen(self.cmd, cwd=ROOT, stdout=self._log, env=self._env,
+                                     stderr=subprocess.STDOUT, start_new_session=True)
+        return rc
 
     def log(self) -> str:
         if not self._log.closed:

@@ -15,6 +15,7 @@ import re
 import socket
 import struct
 import subprocess
+import sys
 import time
 
 import pytest
@@ -176,11 +177,14 @@ def test_a_signed_client_is_served_and_every_reply_is_signed_with_the_key(signed
     assert all(m.get_signed() and m.get_link_id() == 0 for m in seen), seen
     signing = mav.mav.signing
     assert signing.goodsig_count > 20 and signing.badsig_count == 0
-    # SETUP_SIGNING (signed, addressed to us) is ignored: the key stays the file's.
-    # (The read after it is handled after it: its answer, verified with the file's key,
-    # shows the key did not change.)
+    # SETUP_SIGNING (signed, addressed to us) is refused with a STATUSTEXT: the key stays
+    # the file's. (The read after it is handled after it: its answer, verified with the
+    # file's key, shows the key did not change.)
     now = int((time.time() - EPOCH_2015) * 100_000)
     mav.mav.setup_signing_send(mav.target_system, 1, list(WRONG_KEY), now)
+    text = _wait(mav, "STATUSTEXT", lambda m: "SETUP_SIGNING" in m.text)
+    assert text is not None and "key file" in text.text, text
+    assert text.severity <= mavlink.MAV_SEVERITY_WARNING
     assert _param_read(mav, "MIS_TAKEOFF_ALT") == pytest.approx(1.5)
     assert mav.mav.signing.badsig_count == 0
 
@@ -405,3 +409,125 @@ def test_mavproxy_with_the_same_passphrase_uploads_and_lists_a_mission(tmp_path)
         if proxy is not None:
             proxy.close()
         assert s.stop() == 0
+
+
+def _raw_send(datagram: bytes, port: int):
+    """`datagram` to 127.0.0.1:`port` from a socket of its own (another source port)."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.sendto(datagram, ("127.0.0.1", port))
+    finally:
+        sock.close()
+
+
+def _set_and_see(mav, name, value):
+    """A PARAM_SET whose echo carries `value`; returns the datagram as sent."""
+    sent = _param_set(mav, name, value)
+    echo = _wait(mav, "PARAM_VALUE", lambda m: m.param_id == name)
+    assert echo is not None and echo.param_value == pytest.approx(value), echo
+    return sent
+
+
+@pytest.mark.parametrize("stop", ["sigint", "kill9"])
+def test_a_signed_param_set_captured_before_a_restart_is_refused_after_it(tmp_path, stop):
+    """Finding 1 of issue 18: the vehicle restarted (same key file, same parameter file) must
+    not take a signed frame it took before the restart, sent again unchanged from another
+    port: SIGINT (the state file is written at shutdown) and kill -9 (it is not: the boot
+    time rule refuses it)."""
+    env = dict(os.environ, RUST_LOG=LOG_FILTER)
+    s = Sitl(tmp_path, extra_args=["--signing-key", _write_key(tmp_path)], env=env)
+    try:
+        mav = s.connect()
+        _sign(mav, KEY, link_id=1)
+        captured = _set_and_see(mav, "MIS_TAKEOFF_ALT", 2.0)
+        assert captured[2] & 0x01, "the captured frame is signed"
+        _set_and_see(mav, "MIS_TAKEOFF_ALT", 1.5)
+        rc = s.restart(kill=stop == "kill9")
+        assert stop == "kill9" or rc == 0, s.log()
+        mav = s.connect()
+        # A client started after the restart (another stream than the captured frame's):
+        # its timestamps start at the clock.
+        _sign(mav, KEY, link_id=2)
+        _set_and_see(mav, "MIS_TAKEOFF_ALT", 1.5)
+        spy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            spy.bind(("127.0.0.1", 0))
+            spy.sendto(captured, ("127.0.0.1", 18570 + s.instance))
+            # Handled before this read (one socket, in order): the value stayed.
+            assert _param_read(mav, "MIS_TAKEOFF_ALT") == pytest.approx(1.5)
+            spy.setblocking(False)
+            try:
+                got = spy.recv(4096)
+            except BlockingIOError:
+                got = b""
+            assert not got, f"the replay's sender got an answer: {got!r}"
+        finally:
+            spy.close()
+        c = _final_counts(s)
+    finally:
+        s.stop()
+    assert c["stale"] == 1 and c["rejected"] == 1, c
+    state = os.path.join(str(tmp_path), f"gcs.key-{s.instance}.timestamp")
+    with open(state, encoding="ascii") as fh:
+        assert fh.read().endswith(" clean\n")
+
+
+def test_sixty_four_idle_signed_streams_do_not_lock_out_a_new_client(signed_sitl):
+    """Finding 8 of issue 18: with the stream table full (64), a new client is served once
+    the least recently heard stream has been silent 10 s; a frame of a forgotten stream sent
+    again stays refused."""
+    mav = signed_sitl.mav
+    first = None
+    for k in range(64):
+        _sign(mav, KEY, link_id=100 + k)
+        if k == 0:
+            first = _set_and_see(mav, "MIS_TAKEOFF_ALT", 2.0)
+        else:
+            mav.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    filled = time.monotonic()
+    # A new client now: the table is full of streams heard less than 10 s ago.
+    _sign(mav, KEY, link_id=250)
+    assert _param_read(mav, "MIS_TAKEOFF_ALT", timeout=1.0) is None
+    value = None
+    while value is None and time.monotonic() < filled + 20:
+        value = _param_read(mav, "MIS_TAKEOFF_ALT", timeout=1.0)
+    served = time.monotonic() - filled
+    print(f"the new client was served {served:.1f} s after the table filled")
+    assert value == pytest.approx(2.0), "the new client was never served"
+    # The first stream's PARAM_SET again: refused (forgotten or not), the value stays.
+    _set_and_see(mav, "MIS_TAKEOFF_ALT", 1.5)
+    mav.write(first)
+    assert _param_read(mav, "MIS_TAKEOFF_ALT") == pytest.approx(1.5)
+    c = _final_counts(signed_sitl)
+    assert c["too_many_streams"] >= 3 and c["stale"] + c["replay"] == 1, c
+
+
+def _readme_snippet() -> str:
+    with open(os.path.join(ROOT, "README.md"), encoding="utf-8") as fh:
+        blocks = re.findall(r"```python\n(.*?)```", fh.read(), re.S)
+    found = [b for b in blocks if "setup_signing" in b]
+    assert found, "README.md has no pymavlink signing snippet"
+    return found[0]
+
+
+def test_the_readme_pymavlink_signing_snippet_as_written_gets_a_signed_answer(tmp_path):
+    """Finding 8 of issue 18: the README's snippet, run as written (only the port changed to
+    this test's), against `sitl up --signing-key` with the README's passphrase."""
+    key = os.path.join(str(tmp_path), "gcs.key")
+    with open(key, "w", encoding="ascii") as fh:
+        fh.write("my long passphrase\n")
+    os.chmod(key, 0o600)
+    code = _readme_snippet()
+    assert "udpin:127.0.0.1:14550" in code
+    s = Sitl(tmp_path, extra_args=["--signing-key", key])
+    try:
+        s.connect()
+        s.disconnect()
+        code = code.replace("udpin:127.0.0.1:14550", f"udpin:127.0.0.1:{s.gcs_port}")
+        env = {k: v for k, v in os.environ.items() if k != "MAVLINK20"}
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           timeout=30, env=env, cwd=str(tmp_path))
+    finally:
+        assert s.stop() == 0
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "MIS_TAKEOFF_ALT 1.0 signed" in r.stdout, r.stdout + r.stderr

@@ -20,7 +20,9 @@ pub struct UpArgs {
     params: Option<PathBuf>,
     /// MAVLink 2 signing key file for the autopilot's links (64 hex digits, 32 raw bytes or a
     /// one-line passphrase, SHA-256 like MAVProxy's `signing setup`): only signed frames are
-    /// served, and everything the autopilot sends is signed.
+    /// served, and everything the autopilot sends is signed. The newest signing timestamp is
+    /// kept beside it (FILE.timestamp, FILE-I.timestamp for instance I > 0) so that frames
+    /// taken before a restart are refused after it.
     #[arg(long, value_name = "FILE")]
     signing_key: Option<PathBuf>,
     /// Stop both after this many simulated seconds.

@@ -19,6 +19,7 @@ pub mod mission_glue;
 pub mod service;
 pub mod setpoints;
 pub mod signing;
+pub mod signing_state;
 pub mod telemetry;
 
 use std::net::SocketAddr;
@@ -71,18 +72,27 @@ pub async fn bind(config: &ServiceConfig) -> anyhow::Result<Vec<UdpSocket>> {
     Ok(sockets)
 }
 
+/// The signing timestamp of the wall clock now (for [`signing_state::open`] at start).
+pub fn wall_timestamp_now() -> u64 {
+    wall_timestamp()
+}
+
 /// Run the links on `sockets` (from [`bind`]) until `shutdown` (they keep answering after
-/// the lockstep loop has ended). With `key`, both links take only frames signed with it and
-/// sign all they send.
+/// the lockstep loop has ended). With `signed` (from [`signing_state::open`]), both links
+/// take only frames signed with its key and sign all they send, and the saver keeps the
+/// newest timestamp in the state file (every second while it moves, and at the end).
 pub async fn run(
     config: ServiceConfig,
     sockets: Vec<UdpSocket>,
-    key: Option<SigningKey>,
+    signed: Option<(Signing, Option<signing_state::StateSaver>)>,
     stack: Arc<Mutex<FlightStack>>,
     shutdown: CancellationToken,
 ) -> anyhow::Result<()> {
     let remotes: Vec<SocketAddr> = config.links.iter().map(|l| l.remote).collect();
-    let mut signing = key.map(Signing::new);
+    let (mut signing, mut state_saver) = match signed {
+        Some((s, saver)) => (Some(s), saver),
+        None => (None, None),
+    };
     if signing.is_some() {
         tracing::info!("MAVLink 2 signing on: unsigned and badly signed frames are dropped");
     }
@@ -149,6 +159,9 @@ pub async fn run(
                     let out = service.text(Severity::Warning, &e);
                     send(&service, &mut signing, &sockets, out);
                 }
+                if let (Some(s), Some(saver)) = (&signing, state_saver.as_mut()) {
+                    saver.tick(s.newest(), Instant::now());
+                }
                 if let Some(s) = &signing
                     && Instant::now() >= next_log
                     && s.counters().rejected() != logged.rejected()
@@ -181,6 +194,9 @@ pub async fn run(
     };
     // Let the last accepted parameters reach the file before the process exits.
     saver.finish();
+    if let (Some(s), Some(saver)) = (&signing, state_saver.take()) {
+        saver.finish(s.newest());
+    }
     if let Some(s) = &signing {
         let c = s.counters();
         tracing::info!(
@@ -191,6 +207,8 @@ pub async fn run(
             bad_signature = c.bad_signature,
             replay = c.replay,
             stale = c.stale,
+            too_many_streams = c.too_many_streams,
+            unknown_flags = c.unknown_flags,
             "signing: frames received"
         );
     }

@@ -38,6 +38,10 @@ use crate::mission::{Event as MissionEvent, Limits, MissionServer, Peer, PlanKin
 use crate::params::ParamService;
 use crate::params::table::{ParamTable, ParamType};
 
+/// The answer to SETUP_SIGNING (a STATUSTEXT, at most 50 characters): the key is not changed
+/// over MAVLink.
+pub const SETUP_SIGNING_REFUSED: &str = "SETUP_SIGNING refused: the key file sets the key";
+
 /// How long an accepted command's answer is replayed for a duplicate instead of acting again, ms.
 const DUPLICATE_WINDOW_MS: f64 = 3000.0;
 
@@ -422,6 +426,16 @@ impl Service {
                         throttle: sticks.throttle,
                     });
                     stack.manual_control(sticks);
+                }
+            }
+            MavMessage::SETUP_SIGNING(m) => {
+                // The key comes from the key file only (`docs/mavlink.md`, Message
+                // signing); the message (it carries a key) is never logged.
+                if self.addressed_to_us(m.target_system, m.target_component) {
+                    tracing::info!("SETUP_SIGNING refused: the key file sets the key");
+                    let t = telemetry::status_text(Severity::Warning, SETUP_SIGNING_REFUSED);
+                    let o = self.reply(link, peer, &t);
+                    out.push(o);
                 }
             }
             MavMessage::PING(p) => {
@@ -1987,5 +2001,31 @@ mod tests {
             }
         }
         assert_eq!(got as u32, size);
+    }
+
+    #[test]
+    fn setup_signing_is_refused_with_a_statustext_to_its_sender_only() {
+        let mut st = stack();
+        let mut s = service(&st);
+        let setup = |target_system| {
+            MavMessage::SETUP_SIGNING(mavlink::dialects::common::SETUP_SIGNING_DATA {
+                initial_timestamp: 1,
+                target_system,
+                target_component: 1,
+                secret_key: [9; 32],
+            })
+        };
+        let out = send(&mut s, &mut st, &setup(1), 0.0);
+        assert_eq!(
+            texts(&out),
+            vec![(
+                mavlink::dialects::common::MavSeverity::MAV_SEVERITY_WARNING,
+                SETUP_SIGNING_REFUSED.to_string()
+            )]
+        );
+        assert!(SETUP_SIGNING_REFUSED.len() <= 50);
+        assert!(out.iter().all(|o| matches!(o.dest, Dest::To(_))));
+        // Another vehicle's: nothing.
+        assert!(texts(&send(&mut s, &mut st, &setup(7), 0.0)).is_empty());
     }
 }

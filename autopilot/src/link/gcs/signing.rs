@@ -13,10 +13,16 @@
 //!   constant time;
 //! - a stream seen before must have a strictly larger timestamp than its last good frame
 //!   (an equal one is a replay);
-//! - a stream seen for the first time is accepted only if its timestamp is at most one minute
-//!   behind our local timestamp (the larger of the clock, our last outgoing timestamp and the
-//!   newest good incoming one). Later frames of a known stream only need to increase: a
-//!   pymavlink client advances its timestamp by one unit per message, not with the clock;
+//! - a stream seen for the first time is accepted only if its timestamp is later than the
+//!   floor (see below) and at most one minute behind our local timestamp (the larger of the
+//!   clock, our last outgoing timestamp and the newest good incoming one). Later frames of a
+//!   known stream only need to increase: a pymavlink client advances its timestamp by one
+//!   unit per message, not with the clock;
+//! - the floor is the newest timestamp of everything no longer remembered: the newest
+//!   timestamp seen or sent before a restart ([`Signing::resume`], kept in a file by
+//!   [`super::signing_state`]) and the last timestamp of every stream forgotten since. A
+//!   frame taken before, sent again to a vehicle that has forgotten its stream, is refused:
+//!   its timestamp is not above the floor;
 //! - nothing is remembered from a frame that fails: a forged frame with a timestamp far in
 //!   the future cannot lock a stream out (pymavlink 2.4.50 stores the timestamp before it
 //!   checks the signature and can be locked out that way);
@@ -25,7 +31,10 @@
 //!   the services ([`Signing::decode`]): a HEARTBEAT would otherwise keep the GCS-loss
 //!   failsafe quiet and make its sender the peer that receives telemetry, and both must need
 //!   the key;
-//! - at most [`MAX_STREAMS`] streams are remembered; a new one beyond that is refused;
+//! - at most [`MAX_STREAMS`] streams are remembered. A new one beyond that replaces the
+//!   least recently heard stream if that one has been silent for [`IDLE_FORGET`] (its last
+//!   timestamp raises the floor), and is refused otherwise: throwaway streams of a key
+//!   holder cannot lock new clients out until a restart;
 //! - what we sign is remembered as a stream of ours, so our own frames sent back to us (a
 //!   reflection: a UDP echo, or an attacker replaying our telemetry) are refused as replays.
 
@@ -48,6 +57,12 @@ pub const EPOCH_2015_UNIX_S: u64 = 1_420_070_400;
 pub const ONE_MINUTE: u64 = 6_000_000;
 /// At most this many streams are remembered (the C library keeps 16).
 pub const MAX_STREAMS: usize = 64;
+/// With [`MAX_STREAMS`] known, a stream silent this long (10 s, in timestamp units) gives
+/// its place to a new one: PX4's default ground-station-loss timeout (`COM_DL_LOSS_T`,
+/// 10 s), so a ground station that sends its 1 Hz heartbeats is never forgotten, and a test
+/// of the table stays short. Forgetting costs no safety (the stream's last timestamp raises
+/// the floor), only the "known streams need not be within a minute" leniency for it.
+pub const IDLE_FORGET: u64 = 10 * 100_000;
 /// Message ids accepted unsigned: HEARTBEAT (0) and RADIO_STATUS (109), as PX4 and ArduPilot.
 pub const UNSIGNED_ALLOWED: [u32; 2] = [0, 109];
 
@@ -269,9 +284,11 @@ pub enum Reject {
     BadSignature,
     /// Not newer than the last good frame of its stream.
     Replay,
-    /// A new stream more than a minute behind our time.
+    /// A new stream more than a minute behind our time, or not later than the floor (the
+    /// newest timestamp before the restart, or of a forgotten stream).
     Stale,
-    /// A new stream when [`MAX_STREAMS`] are known.
+    /// A new stream when [`MAX_STREAMS`] are known and none has been silent for
+    /// [`IDLE_FORGET`].
     TooManyStreams,
     /// Incompatibility flags other than "signed".
     UnknownFlags,
@@ -301,7 +318,7 @@ pub struct Counters {
     pub bad_signature: u64,
     /// Refused: replayed or old timestamp on a known stream.
     pub replay: u64,
-    /// Refused: a new stream more than a minute old.
+    /// Refused: a new stream more than a minute old, or not above the floor.
     pub stale: u64,
     /// Refused: too many streams.
     pub too_many_streams: u64,
@@ -335,23 +352,48 @@ impl Counters {
     }
 }
 
+/// What is remembered of one stream.
+#[derive(Debug, Clone, Copy)]
+struct Stream {
+    /// Its last good timestamp.
+    last: u64,
+    /// Our time (the `now` of the call) when it was last heard, timestamp units.
+    heard: u64,
+}
+
 /// Signing state of the vehicle, shared by its links: the key, the last good timestamp of
-/// each incoming stream, and the local timestamp (never decreasing).
+/// each incoming stream, the local timestamp (never decreasing) and the floor for new
+/// streams.
 #[derive(Debug)]
 pub struct Signing {
     key: SigningKey,
-    streams: HashMap<(u8, u32, u8), u64>,
+    streams: HashMap<(u8, u32, u8), Stream>,
     timestamp: u64,
+    /// The newest timestamp sent or accepted (or the floor): what a restart must not go
+    /// below ([`Signing::newest`]).
+    newest: u64,
+    /// New streams must be later than this.
+    floor: u64,
     counters: Counters,
 }
 
 impl Signing {
-    /// Signing with `key`, no stream known yet.
+    /// Signing with `key`, no stream known yet, nothing known from before (floor 0).
     pub fn new(key: SigningKey) -> Self {
+        Self::resume(key, 0)
+    }
+
+    /// Signing with `key` after a restart: `floor` is the newest timestamp seen or sent
+    /// before it (or the wall clock at start, when that is not known). A new stream must be
+    /// later than it, and our own timestamps start above it.
+    pub fn resume(key: SigningKey, floor: u64) -> Self {
+        let floor = floor.min(MAX_TIMESTAMP);
         Self {
             key,
             streams: HashMap::new(),
-            timestamp: 0,
+            timestamp: floor,
+            newest: floor,
+            floor,
             counters: Counters::default(),
         }
     }
@@ -359,6 +401,32 @@ impl Signing {
     /// Frames counted so far.
     pub fn counters(&self) -> Counters {
         self.counters
+    }
+
+    /// The newest timestamp sent or accepted so far, and at least the floor: the value to
+    /// keep across a restart ([`Signing::resume`]).
+    pub fn newest(&self) -> u64 {
+        self.newest
+    }
+
+    /// The floor new streams must be above.
+    pub fn floor(&self) -> u64 {
+        self.floor
+    }
+
+    /// With the table full: forget the least recently heard stream if it has been silent
+    /// for [`IDLE_FORGET`] at `now`, raising the floor to its last timestamp.
+    fn forget_idle(&mut self, now: u64) -> bool {
+        let Some((&id, &oldest)) = self.streams.iter().min_by_key(|(_, s)| s.heard) else {
+            return false;
+        };
+        if now.saturating_sub(oldest.heard) < IDLE_FORGET {
+            return false;
+        }
+        self.streams.remove(&id);
+        self.floor = self.floor.max(oldest.last);
+        self.newest = self.newest.max(self.floor);
+        true
     }
 
     /// The local timestamp: the largest of `now`, the last one sent and the newest good
@@ -408,19 +476,26 @@ impl Signing {
         let local = self.local(now);
         let stream = (link_id, v2.system_id(), v2.component_id());
         match self.streams.get(&stream) {
-            Some(&last) if ts <= last => return Verdict::Rejected(Reject::Replay),
+            Some(s) if ts <= s.last => return Verdict::Rejected(Reject::Replay),
             Some(_) => {}
             None => {
-                if ts.saturating_add(ONE_MINUTE) < local {
+                if ts <= self.floor || ts.saturating_add(ONE_MINUTE) < local {
                     return Verdict::Rejected(Reject::Stale);
                 }
-                if self.streams.len() >= MAX_STREAMS {
+                if self.streams.len() >= MAX_STREAMS && !self.forget_idle(now) {
                     return Verdict::Rejected(Reject::TooManyStreams);
                 }
             }
         }
-        self.streams.insert(stream, ts);
+        self.streams.insert(
+            stream,
+            Stream {
+                last: ts,
+                heard: now,
+            },
+        );
         self.timestamp = self.timestamp.max(ts);
+        self.newest = self.newest.max(ts);
         Verdict::Signed
     }
 
@@ -435,6 +510,7 @@ impl Signing {
     fn next_timestamp(&mut self, now: u64) -> u64 {
         let t = now.max(self.timestamp.saturating_add(1)).min(MAX_TIMESTAMP);
         self.timestamp = t;
+        self.newest = self.newest.max(t);
         t
     }
 
@@ -461,7 +537,13 @@ impl Signing {
             // Our own streams are remembered too: a frame of ours sent back to us (a
             // reflection) is then an old timestamp on a known stream, not a new good frame.
             let own = (link_id, u32::from(frame[5]), frame[6]);
-            self.streams.insert(own, ts);
+            self.streams.insert(
+                own,
+                Stream {
+                    last: ts,
+                    heard: now,
+                },
+            );
             out.push(link_id);
             out.extend_from_slice(&ts.to_le_bytes()[..6]);
             let signature = self.key.sha256_48(&out[start..]);
@@ -843,6 +925,95 @@ mod tests {
         // Known streams go on.
         let b = signed_from(&key(), (255, 0), 0, NOW + 1, &arm());
         assert_eq!(verdict(&mut s, &b, NOW), Verdict::Signed);
+    }
+
+    #[test]
+    fn after_a_restart_new_streams_must_be_later_than_the_floor_and_ours_start_above_it() {
+        // The newest timestamp before the restart was NOW; the clock says NOW + 5 s.
+        let mut s = Signing::resume(key(), NOW);
+        let at = NOW + 5 * SECOND;
+        // A frame signed up to a minute before: inside the window, but not after the floor.
+        for ts in [NOW - 30 * SECOND, NOW - 1, NOW] {
+            assert_eq!(
+                verdict(&mut s, &signed(&key(), 0, ts, &arm()), at),
+                Verdict::Rejected(Reject::Stale),
+                "{ts}"
+            );
+        }
+        assert_eq!(
+            verdict(&mut s, &signed(&key(), 0, NOW + 1, &arm()), at),
+            Verdict::Signed
+        );
+        // The clock behind the floor (set back while we were down): we still sign above it.
+        let mut s = Signing::resume(key(), NOW);
+        let out = s.sign(0, &unsigned_v2(&heartbeat()), NOW - 3600 * SECOND);
+        let MAVLinkMessageRaw::V2(r) = raw(&out) else {
+            panic!("v2")
+        };
+        assert_eq!(r.signature_timestamp(), NOW + 1);
+        assert_eq!((s.newest(), s.floor()), (NOW + 1, NOW));
+        assert_eq!(s.counters().stale, 0);
+    }
+
+    #[test]
+    fn the_newest_timestamp_is_the_newest_sent_or_accepted_not_the_clock() {
+        let mut s = Signing::new(key());
+        assert_eq!(s.newest(), 0);
+        let b = signed(&key(), 0, NOW + 5, &arm());
+        assert_eq!(verdict(&mut s, &b, NOW + 30 * SECOND), Verdict::Signed);
+        assert_eq!(s.newest(), NOW + 5);
+        // A forged frame moves nothing.
+        let forged = signed(
+            &SigningKey::from_passphrase("x"),
+            0,
+            NOW + 9 * SECOND,
+            &arm(),
+        );
+        assert_eq!(
+            verdict(&mut s, &forged, NOW + 30 * SECOND),
+            Verdict::Rejected(Reject::BadSignature)
+        );
+        assert_eq!(s.newest(), NOW + 5);
+        let _ = s.sign(0, &unsigned_v2(&heartbeat()), NOW + 200 * SECOND);
+        assert_eq!(s.newest(), NOW + 200 * SECOND);
+    }
+
+    #[test]
+    fn a_full_table_forgets_its_least_recently_heard_stream_after_ten_silent_seconds() {
+        let mut s = Signing::new(key());
+        for i in 0..MAX_STREAMS {
+            let b = signed_from(&key(), (255, i as u8), 0, NOW, &arm());
+            assert_eq!(verdict(&mut s, &b, NOW), Verdict::Signed);
+        }
+        // Stream 0 is heard again 5 s later.
+        let again = signed_from(&key(), (255, 0), 0, NOW + 1, &arm());
+        assert_eq!(verdict(&mut s, &again, NOW + 5 * SECOND), Verdict::Signed);
+        // A new stream 9.99 s after the others were last heard: refused.
+        let new = |sys: u8, ts: u64| signed_from(&key(), (sys, 1), 0, ts, &arm());
+        let early = NOW + IDLE_FORGET - 1;
+        assert_eq!(
+            verdict(&mut s, &new(200, early), early),
+            Verdict::Rejected(Reject::TooManyStreams)
+        );
+        // 10 s: one of the silent ones makes room, not stream 0.
+        let late = NOW + IDLE_FORGET;
+        assert_eq!(verdict(&mut s, &new(200, late), late), Verdict::Signed);
+        assert_eq!(
+            verdict(&mut s, &again, late),
+            Verdict::Rejected(Reject::Replay),
+            "stream 0 is still known"
+        );
+        // The forgotten stream's frame sent again is not a new stream: its timestamp is not
+        // above the raised floor.
+        assert_eq!(s.floor(), NOW);
+        let forgotten = (1..MAX_STREAMS)
+            .map(|i| signed_from(&key(), (255, i as u8), 0, NOW, &arm()))
+            .filter(|b| verdict(&mut s, b, late) == Verdict::Rejected(Reject::Stale))
+            .count();
+        assert_eq!(forgotten, 1);
+        // Each further new stream takes the place of another silent one.
+        assert_eq!(verdict(&mut s, &new(201, late + 1), late), Verdict::Signed);
+        assert_eq!(s.counters().too_many_streams, 1);
     }
 
     #[test]
