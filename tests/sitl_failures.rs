@@ -212,3 +212,54 @@ fn a_simulator_whose_port_is_taken_exits_at_start_naming_the_address() {
     assert!(report.contains(&reason), "{report}");
     drop(taken);
 }
+
+#[test]
+fn an_autopilot_whose_api_port_is_taken_exits_at_start_naming_the_address() {
+    let dir = out_dir("api-port-taken");
+    let mut o = options(3, &dir);
+    o.autopilot_stderr = Some(dir.join("autopilot-stderr.txt"));
+    // The API link: UDP 14580 + instance (PX4's onboard/MAVSDK port); the instance is locked
+    // by this process, so only this socket can be in the way.
+    let addr = std::net::SocketAddr::from(([127, 0, 0, 1], 14580 + o.instance));
+    let taken = UdpSocket::bind(addr).unwrap();
+    let mut sitl = start(o);
+    let status = wait_timeout(&mut sitl.autopilot, "autopilot", DEADLINE)
+        .unwrap()
+        .expect("the autopilot flew on without its API link");
+    assert_eq!(status.code(), Some(1));
+    let reason = format!("api link: cannot bind {addr}");
+    let err = stderr_of(&dir, "autopilot");
+    assert!(err.contains(&reason), "stderr: {err}");
+    drop(taken);
+}
+
+#[test]
+fn sitl_fly_hover_with_the_gcs_port_taken_fails_at_once_naming_the_address() {
+    let dir = out_dir("fly-port-taken");
+    let instance = sitl::launcher::free_instance().unwrap();
+    let addr = std::net::SocketAddr::from(([127, 0, 0, 1], 18570 + instance));
+    let taken = UdpSocket::bind(addr).unwrap();
+    let out = dir.join("fly-stderr.txt");
+    let mut child = std::process::Command::new(sitl::launcher::binary("sitl").unwrap())
+        .args(["--config-dir", &e2e::config_dir().display().to_string()])
+        .args(["fly", "hover", "--instance", &instance.to_string(), "--out"])
+        .arg(&dir)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::fs::File::create(&out).unwrap())
+        .spawn()
+        .unwrap();
+    let status = wait_timeout(&mut child, "sitl fly", DEADLINE).unwrap();
+    if status.is_none() {
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+    let status = status.expect("sitl fly waited on an autopilot that had exited");
+    assert!(!status.success(), "sitl fly: {status}");
+    let err = std::fs::read_to_string(&out).unwrap();
+    assert!(
+        err.contains(&format!("gcs link: cannot bind {addr}")),
+        "stderr: {err}"
+    );
+    drop(taken);
+}

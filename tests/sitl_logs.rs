@@ -172,3 +172,86 @@ fn a_killed_simulator_leaves_its_truth_log_readable_to_within_a_second() {
     let d = *sim.numbers("pos_d_m").unwrap().last().unwrap();
     assert!((-1.1..-0.9).contains(&d), "pos_d_m {d}");
 }
+
+/// The size of the file at `path`, bytes (0 if absent).
+fn size_of(path: &Path) -> u64 {
+    std::fs::metadata(path).map_or(0, |m| m.len())
+}
+
+/// A full disk in flight (issue 18, finding 8): the autopilot's file-size limit is lowered
+/// (`prlimit --fsize`, unprivileged, as `ulimit -f`) below the size of the CSV log and just
+/// above the ULog's, so that every write past it fails with EFBIG. The flight goes on and
+/// holds its altitude; a STATUSTEXT names each failed log once; the scripted landing ends
+/// the run with exit code 4 and a message naming both logs.
+#[test]
+fn a_full_log_disk_in_flight_keeps_the_vehicle_flying_and_ends_with_exit_code_4() {
+    let dir = out_dir("logs-disk-full");
+    let mut o = options(4, &dir);
+    o.speed = Speed::Factor(5.0);
+    o.autopilot_stderr = Some(dir.join("autopilot-stderr.txt"));
+    o.autopilot_args = [
+        "--auto-takeoff",
+        "1.0",
+        "--auto-hold",
+        "8",
+        "--exit-after-landing",
+    ]
+    .map(String::from)
+    .to_vec();
+    let mut gcs = gcs_for(&mut o);
+    let mut sitl = start(o);
+    gcs.heartbeat().unwrap();
+    let cap = Duration::from_secs(60);
+    // Holding at 1 m (armed at 1 s, about 5 s to climb).
+    gcs.wait_sim_time(6_500, cap).unwrap();
+    let csv = dir.join("autopilot.csv");
+    let ulog = sitl::fly::ulog_files(&dir.join("log"))
+        .pop()
+        .expect("no ULog while flying");
+    let limit = size_of(&ulog) + 32 * 1024;
+    assert!(size_of(&csv) > limit, "csv {} B", size_of(&csv));
+    let pid = sitl.autopilot.id().to_string();
+    let set = std::process::Command::new("prlimit")
+        .args(["--pid", &pid, &format!("--fsize={limit}:{limit}")])
+        .status()
+        .expect("prlimit (util-linux) runs");
+    assert!(set.success(), "prlimit: {set}");
+    let failed_at_s = f64::from(gcs.telemetry().time_boot_ms.unwrap_or(0)) * 1e-3;
+    // Until 12 s: both failures said, the altitude held all along.
+    let mut lowest_m = f64::INFINITY;
+    let deadline = std::time::Instant::now() + cap;
+    loop {
+        gcs.poll(Duration::from_millis(20)).unwrap();
+        let t = gcs.telemetry();
+        let now_s = f64::from(t.time_boot_ms.unwrap_or(0)) * 1e-3;
+        if let Some(p) = t.pos_ned_m {
+            lowest_m = lowest_m.min(-f64::from(p[2]));
+        }
+        if now_s >= 12.0 || std::time::Instant::now() > deadline {
+            break;
+        }
+    }
+    eprintln!(
+        "the logs failed from {failed_at_s:.2} s; the lowest altitude until 12 s: {lowest_m:.3} m"
+    );
+    let texts = gcs.status_texts().to_vec();
+    let count = |s: &str| texts.iter().filter(|t| t.contains(s)).count();
+    assert_eq!(count("CSV flight log write failed"), 1, "{texts:?}");
+    assert_eq!(count("Flight log write failed"), 1, "{texts:?}");
+    assert!(
+        lowest_m > 0.8,
+        "the vehicle came down to {lowest_m} m after the logs failed at {failed_at_s} s"
+    );
+    let status = wait_timeout(&mut sitl.autopilot, "autopilot", cap)
+        .unwrap()
+        .expect("the autopilot did not end after its scripted landing");
+    assert_eq!(status.code(), Some(4), "autopilot: {status}");
+    let err = std::fs::read_to_string(dir.join("autopilot-stderr.txt")).unwrap();
+    let last = err.lines().last().unwrap_or_default();
+    assert!(
+        last.contains("flight log write failed")
+            && last.contains(&csv.display().to_string())
+            && last.contains(".ulg"),
+        "{last}"
+    );
+}

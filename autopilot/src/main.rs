@@ -5,7 +5,9 @@
 //! `HIL_SENSOR` on simulated time, and serves a ground station on UDP
 //! (127.0.0.1:18570+i → 127.0.0.1:14550). `--auto-takeoff ALT` flies a scripted
 //! arm/take-off/hold/land without a ground station. Exit codes: 0 done, 2 bad flag or
-//! config, 3 simulator lost (closed or stalled), 1 other errors.
+//! config (a refused `--params` file among them), 3 simulator lost (closed or stalled),
+//! 4 the run ended normally but a flight log (the CSV `--log`, or a ULog) could not be
+//! written (the flight went on; the message names the log), 1 other errors.
 //!
 //! `autopilot check --nominal FILE --params FILE` loads the nominal model and a controller
 //! parameter set, validates them, and prints what the controllers will use: Eq. 4's
@@ -92,8 +94,14 @@ struct RunArgs {
     #[arg(long)]
     api_port: Option<u16>,
     /// Parameter file: loaded at start if it exists, written after every accepted PARAM_SET.
+    /// An empty, cut-short or corrupt file is refused (exit 2) unless --params-reset.
     #[arg(long)]
     params: Option<PathBuf>,
+    /// Start with the default parameters if the --params file is refused (empty, cut short,
+    /// corrupt, or with a bad value): the file is kept aside as FILE.bad-<n> and a fresh one
+    /// written. A file that loads is loaded as usual.
+    #[arg(long, requires = "params")]
+    params_reset: bool,
     /// MAVLink 2 signing key file (64 hex digits, 32 raw bytes, or a one-line passphrase
     /// hashed with SHA-256 like MAVProxy's `signing setup`). With it both links take only
     /// frames signed with the key (unsigned HEARTBEAT and RADIO_STATUS are tolerated but do
@@ -162,6 +170,12 @@ fn positive_secs(name: &str, v: f64) -> Result<Duration, UsageError> {
 #[error("{0}")]
 struct UsageError(String);
 
+/// A flight log that could not be written, in a run that otherwise ended normally: exit
+/// code 4.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+struct LogFailed(String);
+
 /// A lost simulator: exit code 3.
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
@@ -213,9 +227,7 @@ fn run(args: &RunArgs) -> Result<()> {
     };
     let mut config = StackConfig::load(&args.config).map_err(|e| UsageError(format!("{e}")))?;
     if let Some(path) = &args.params {
-        let n = param_file::load(path, &mut config)
-            .map_err(|e| UsageError(format!("--params {}: {e}", path.display())))?;
-        tracing::info!(applied = n, file = %path.display(), "parameters loaded");
+        load_params(path, args.params_reset, &mut config)?;
     }
     if let Some(c) = args.controller {
         config.controller = c;
@@ -325,6 +337,7 @@ fn run(args: &RunArgs) -> Result<()> {
     // terminal interrupts both processes, and the simulator may close the link before that
     // task has cancelled the loop. The loop's end is then a shutdown, not a lost simulator.
     let interrupted = interrupt_flag();
+    ignore_file_size_signal();
     // The GCS link runs on this one runtime thread; the lockstep loop has a thread of its own.
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -378,31 +391,100 @@ fn run(args: &RunArgs) -> Result<()> {
     } else {
         0.0
     };
+    let failed_logs = report.failed_logs.join("; ");
     match report.end {
         LinkEnd::Shutdown | LinkEnd::Finished => {
             eprintln!(
                 "autopilot: {:?} after {} steps, {:.3} s simulated in {:.4} s wall ({:.1}x)",
                 report.end, report.steps, report.sim_time_s, report.wall_time_s, rtf
             );
-            Ok(())
+            if report.failed_logs.is_empty() {
+                Ok(())
+            } else {
+                Err(LogFailed(format!("flight log write failed: {failed_logs}")).into())
+            }
         }
         LinkEnd::SimulatorClosed => {
             tracing::error!("the simulator closed the connection");
             Err(SimulatorLost(format!(
-                "simulator closed the connection at t = {:.3} s (simulated)",
-                report.sim_time_s
+                "simulator closed the connection at t = {:.3} s (simulated){}",
+                report.sim_time_s,
+                also_failed(&failed_logs)
             ))
             .into())
         }
         LinkEnd::SimulatorStalled => {
             tracing::error!("the simulator stalled");
             Err(SimulatorLost(format!(
-                "simulator sent nothing for {:.1} s of wall time at t = {:.3} s (simulated)",
-                args.stall_timeout, report.sim_time_s
+                "simulator sent nothing for {:.1} s of wall time at t = {:.3} s (simulated){}",
+                args.stall_timeout,
+                report.sim_time_s,
+                also_failed(&failed_logs)
             ))
             .into())
         }
     }
+}
+
+/// The failed logs, as a clause after a lost simulator's message ("" if none).
+fn also_failed(failed_logs: &str) -> String {
+    if failed_logs.is_empty() {
+        String::new()
+    } else {
+        format!("; also, flight log write failed: {failed_logs}")
+    }
+}
+
+/// Load the parameter file `path` over `config` at start: a stale `FILE.tmp` is removed, a
+/// refused file is a usage error (exit 2) unless `reset` (then it is kept aside and the
+/// defaults written in its place), and a file without an integrity record is rewritten
+/// with one.
+fn load_params(path: &Path, reset: bool, config: &mut StackConfig) -> Result<(), UsageError> {
+    let usage = |e: &dyn std::fmt::Display| UsageError(format!("--params {}: {e}", path.display()));
+    match param_file::remove_stale_tmp(path) {
+        Ok(true) => tracing::warn!(
+            file = %path.display(),
+            "removed the temporary file of a save that did not finish (the parameter file is the last one saved)"
+        ),
+        Ok(false) => {}
+        Err(e) => tracing::warn!("--params {}: {e}", path.display()),
+    }
+    let loaded = match param_file::load_checked(path, config) {
+        Ok(l) => l,
+        Err(e @ param_file::ParamFileError::Read { .. }) => return Err(usage(&e)),
+        Err(e) if reset => {
+            let aside = param_file::keep_aside(path).map_err(|e| usage(&e))?;
+            tracing::warn!(
+                "--params {}: {e}; --params-reset: starting with the default parameters, the refused file is kept as {}",
+                path.display(),
+                aside.display()
+            );
+            param_file::save(path, config).map_err(|e| usage(&e))?;
+            return Ok(());
+        }
+        Err(e) => {
+            return Err(UsageError(format!(
+                "--params {}: {e} (refused; --params-reset starts with the defaults and keeps the file aside)",
+                path.display()
+            )));
+        }
+    };
+    tracing::info!(applied = loaded.applied, file = %path.display(), "parameters loaded");
+    if param_file::is_read_only(path) {
+        tracing::warn!(
+            file = %path.display(),
+            "the parameter file is read-only: parameter changes will not be saved"
+        );
+    } else if loaded.integrity == param_file::Integrity::Unrecorded {
+        tracing::warn!(
+            file = %path.display(),
+            "the parameter file has no integrity record (an earlier version's, or edited by hand): accepted, and rewritten with one"
+        );
+        if let Err(e) = param_file::save(path, config) {
+            tracing::warn!("--params {}: {e}", path.display());
+        }
+    }
+    Ok(())
 }
 
 /// A flag raised by SIGINT or SIGTERM (never raised where signals cannot be hooked).
@@ -415,6 +497,19 @@ fn interrupt_flag() -> Arc<AtomicBool> {
         }
     }
     flag
+}
+
+/// A file grown past the process's size limit (`ulimit -f`) must fail the write (EFBIG,
+/// reported as a flight log failure) rather than end the flight: SIGXFSZ's default action
+/// kills the process. A handler that only sets a flag nobody reads turns it off.
+fn ignore_file_size_signal() {
+    #[cfg(unix)]
+    if let Err(e) = signal_hook::flag::register(
+        signal_hook::consts::SIGXFSZ,
+        Arc::new(AtomicBool::new(false)),
+    ) {
+        tracing::warn!("cannot hook SIGXFSZ: {e}");
+    }
 }
 
 async fn wait_for_signal() {
@@ -506,6 +601,8 @@ fn main() -> ExitCode {
                 2
             } else if e.downcast_ref::<SimulatorLost>().is_some() {
                 3
+            } else if e.downcast_ref::<LogFailed>().is_some() {
+                4
             } else {
                 1
             }

@@ -92,6 +92,20 @@ pub fn ulog_files(dir: &Path) -> Vec<PathBuf> {
     files
 }
 
+/// Unless the children's output is shown, their stderr goes to `autopilot-stderr.txt` and
+/// `simulator-stderr.txt` in `out_dir`: a process that ends at start (a port taken, a
+/// refused parameter file) is then reported with its last words.
+fn keep_stderr(options: &mut SitlOptions, out_dir: &Path) {
+    if !options.show_output {
+        options
+            .autopilot_stderr
+            .get_or_insert_with(|| out_dir.join("autopilot-stderr.txt"));
+        options
+            .simulator_stderr
+            .get_or_insert_with(|| out_dir.join("simulator-stderr.txt"));
+    }
+}
+
 /// Start the pair of `options` for a flight logged into `out_dir`, with a ground station
 /// bound to a port the OS chose that the autopilot sends to. Returns the pair, the ground
 /// station and the autopilot's and the simulator's log paths.
@@ -104,6 +118,7 @@ pub(crate) fn launch_logged(
         source,
     })?;
     let (ap_log, sim_log) = log_paths(out_dir);
+    keep_stderr(&mut options, out_dir);
     let gcs = Gcs::bind(0, options.gcs_addr())?;
     options.gcs_remote = Some(gcs.local_addr()?);
     options.autopilot_log = Some(ap_log.clone());
@@ -121,11 +136,9 @@ pub fn fly_hover(
     plan: &HoverPlan,
 ) -> Result<FlightTimes, FlyError> {
     let cap = Duration::from_secs_f64(plan.wall_cap_s);
-    gcs.heartbeat()?;
-    // First telemetry: the lockstep loop runs and the estimator has had 0.5 s.
-    gcs.wait_until("first telemetry", cap, |t| {
-        t.time_boot_ms.is_some_and(|ms| ms >= 500) && t.system_id.is_some()
-    })?;
+    // First telemetry: the lockstep loop runs and the estimator has had 0.5 s. A process
+    // that ends meanwhile (a port taken) ends the flight at once, with its reason.
+    crate::fly_mission::await_first_telemetry(sitl, gcs)?;
     // Simulated time is read from the streams: ask for them often.
     gcs.set_rate(32, 200.0)?;
     gcs.set_rate(30, 200.0)?;
@@ -182,6 +195,7 @@ pub fn hover(mut options: SitlOptions, plan: &HoverPlan) -> Result<HoverReport, 
         source,
     })?;
     let (ap_log, sim_log) = log_paths(&plan.out_dir);
+    keep_stderr(&mut options, &plan.out_dir);
     let mut gcs = Gcs::bind(0, options.gcs_addr())?;
     options.gcs_remote = Some(gcs.local_addr()?);
     options.autopilot_log = Some(ap_log.clone());

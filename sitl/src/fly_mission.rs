@@ -130,14 +130,10 @@ pub(crate) fn await_first_telemetry(sitl: &mut Sitl, gcs: &mut Gcs) -> Result<()
         match seen {
             Ok(_) => break,
             Err(GcsError::Timeout { .. }) if started.elapsed() < Duration::from_secs(30) => {
-                if let Some(status) = sitl.autopilot.try_wait().ok().flatten() {
+                // Its last words name the reason, e.g. the address a link could not bind.
+                if let Some(report) = sitl.ended()? {
                     return Err(FlyError::Ended(format!(
-                        "the autopilot exited before its first telemetry: {status}"
-                    )));
-                }
-                if let Some(status) = sitl.simulator.try_wait().ok().flatten() {
-                    return Err(FlyError::Ended(format!(
-                        "the simulator exited before the first telemetry: {status}"
+                        "before the first telemetry: {report}"
                     )));
                 }
             }

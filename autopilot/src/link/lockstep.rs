@@ -4,6 +4,11 @@
 //! Failure behaviour: if the simulator closes the connection, or sends nothing for
 //! `stall_timeout` of wall time, the loop ends with [`LinkEnd::SimulatorClosed`] or
 //! [`LinkEnd::SimulatorStalled`]; the binary logs it and exits with code 3.
+//!
+//! A flight log that cannot be written (a full disk, a file-size limit) does not end the
+//! flight, as PX4 flies on without its SD card (`src/modules/logger/log_writer_file.cpp`
+//! stops its writer on a write error): that log stops, a CRITICAL STATUSTEXT says so once, and the
+//! failure is in [`LinkReport::failed_logs`] (the binary exits with code 4 at the end).
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -62,7 +67,7 @@ pub enum LinkEnd {
 }
 
 /// Figures of a finished run.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct LinkReport {
     /// Why it ended.
     pub end: LinkEnd,
@@ -72,6 +77,61 @@ pub struct LinkReport {
     pub sim_time_s: f64,
     /// Wall time from the first frame, s.
     pub wall_time_s: f64,
+    /// The flight logs that could not be written, each "what, file: why" (empty when all
+    /// were written).
+    pub failed_logs: Vec<String>,
+}
+
+/// The flight logs of the loop, each dropped at its first write error (module doc).
+struct Logs {
+    csv: Option<FlightLog>,
+    csv_path: Option<PathBuf>,
+    ulog: Option<UlogRecorder>,
+    ulog_dir: Option<PathBuf>,
+    failed: Vec<String>,
+}
+
+impl Logs {
+    /// The CSV log failed with `e`: stop it and say so.
+    fn csv_failed(&mut self, stack: &Mutex<FlightStack>, e: &std::io::Error) {
+        let file = self
+            .csv_path
+            .as_ref()
+            .map_or_else(String::new, |p| p.display().to_string());
+        tracing::error!("CSV flight log {file}: {e}; no more rows are written");
+        lock(stack).tell(Severity::Critical, "CSV flight log write failed".into());
+        self.failed.push(format!("CSV flight log {file}: {e}"));
+        self.csv = None;
+    }
+
+    /// The ULog failed with `e`: stop it and say so.
+    fn ulog_failed(&mut self, stack: &Mutex<FlightStack>, e: &std::io::Error) {
+        let file = self
+            .ulog
+            .as_ref()
+            .and_then(|r| r.files().last().cloned())
+            .or_else(|| self.ulog_dir.clone())
+            .map_or_else(String::new, |p| p.display().to_string());
+        tracing::error!("ULog flight log {file}: {e}; no more ULog is written");
+        {
+            let mut stack = lock(stack);
+            // No file is being written any more: the log list may serve the part written.
+            stack.set_flight_log(None);
+            stack.tell(Severity::Critical, "Flight log write failed".into());
+        }
+        self.failed.push(format!("ULog flight log {file}: {e}"));
+        self.ulog = None;
+    }
+
+    /// Write everything buffered to the OS.
+    fn flush(&mut self, stack: &Mutex<FlightStack>) {
+        if let Some(Err(e)) = self.csv.as_mut().map(FlightLog::flush) {
+            self.csv_failed(stack, &e);
+        }
+        if let Some(Err(e)) = self.ulog.as_mut().map(UlogRecorder::flush) {
+            self.ulog_failed(stack, &e);
+        }
+    }
 }
 
 fn connect(
@@ -226,17 +286,24 @@ pub fn run(
             steps: 0,
             sim_time_s: 0.0,
             wall_time_s: 0.0,
+            failed_logs: Vec::new(),
         });
     };
     tracing::info!(sim = %options.sim, "connected to the simulator");
     stream.set_read_timeout(Some(POLL.min(options.stall_timeout)))?;
     let mut write_half = stream.try_clone()?;
     let mut reader = MavlinkReader::new(stream);
-    let mut log = match &options.log {
-        Some(p) => Some(FlightLog::create(p)?),
-        None => None,
+    // A log that cannot even be created is a start-up error: nothing has flown yet.
+    let mut logs = Logs {
+        csv: match &options.log {
+            Some(p) => Some(FlightLog::create(p)?),
+            None => None,
+        },
+        csv_path: options.log.clone(),
+        ulog: options.ulog.clone().map(UlogRecorder::new),
+        ulog_dir: options.ulog.as_ref().map(|u| u.dir.clone()),
+        failed: Vec::new(),
     };
-    let mut ulog = options.ulog.clone().map(UlogRecorder::new);
     let mut encoder = Encoder::new(SYSTEM_ID, COMPONENT_ID);
     let mut out = Vec::with_capacity(256);
     // PX4 speaks first: a HEARTBEAT starts the simulator's sensor stream.
@@ -273,12 +340,7 @@ pub fn run(
                     break LinkEnd::SimulatorStalled;
                 }
                 // Idle for a read poll: the rows of the last steps go to the OS now.
-                if let Some(l) = log.as_mut() {
-                    l.flush()?;
-                }
-                if let Some(r) = ulog.as_mut() {
-                    let _ = r.flush();
-                }
+                logs.flush(&stack);
                 continue;
             }
             SimRead::Closed => break LinkEnd::SimulatorClosed,
@@ -293,7 +355,7 @@ pub fn run(
             let mut stack = lock(&stack);
             let LockstepStep { output, answer, .. } =
                 step_on_frame(&mut stack, script.as_mut(), &frame);
-            let laws = log.is_some().then(|| stack.controller().law_states());
+            let laws = logs.csv.is_some().then(|| stack.controller().law_states());
             (output, answer, laws)
         };
         out.clear();
@@ -304,17 +366,22 @@ pub fn run(
         if options.spin_wait > Duration::ZERO {
             write_half.spin_until_readable(options.spin_wait);
         }
-        if let (Some(l), Some(laws)) = (log.as_mut(), laws) {
-            l.row(&output, assembler.truth(), &laws)?;
-        }
-        // After the answer went out: the simulator steps on while the log is written.
-        if let Some(r) = ulog.as_mut()
-            && let Err(e) = r.record(&mut lock(&stack), &output, assembler.truth())
+        // After the answer went out: the simulator steps on while the logs are written. A
+        // full disk must not end the flight: the log stops, the flight goes on.
+        if let (Some(l), Some(laws)) = (logs.csv.as_mut(), laws)
+            && let Err(e) = l.row(&output, assembler.truth(), &laws)
         {
-            // A full disk must not end the flight: the flight log stops, the flight goes on.
-            tracing::error!("flight log: {e}; no more ULog is written");
-            lock(&stack).tell(Severity::Critical, "Flight log write failed".into());
-            ulog = None;
+            logs.csv_failed(&stack, &e);
+        }
+        // The stack's guard must be gone before a failure is told: `lock` inside an `if let`
+        // condition would hold it through the block, and the telling locks it again (that
+        // deadlocked the loop at the first ULog write error).
+        let recorded = logs
+            .ulog
+            .as_mut()
+            .map(|r| r.record(&mut lock(&stack), &output, assembler.truth()));
+        if let Some(Err(e)) = recorded {
+            logs.ulog_failed(&stack, &e);
         }
         steps += 1;
         sim_time_s = now_us as f64 * 1e-6;
@@ -335,16 +402,12 @@ pub fn run(
         }
         e => e,
     };
-    if let Some(l) = log.as_mut() {
-        l.flush()?;
-    }
-    if let Some(r) = ulog.as_mut() {
-        let _ = r.flush();
-    }
+    logs.flush(&stack);
     Ok(LinkReport {
         end,
         steps,
         sim_time_s,
         wall_time_s: started.map_or(0.0, |s| s.elapsed().as_secs_f64()),
+        failed_logs: logs.failed,
     })
 }

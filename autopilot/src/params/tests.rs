@@ -751,3 +751,147 @@ fn range_texts_read_as_before_and_name_the_bounds_that_are_checked() {
         }
     }
 }
+
+// ---------------------------------------------------------------- file integrity
+
+/// A saved file with MIS_TAKEOFF_ALT = 0.75, and its text.
+fn saved(test: &str) -> (PathBuf, String, StackConfig) {
+    let path = temp_path(test);
+    let mut c = config();
+    ParamTable::set(&mut c, "MIS_TAKEOFF_ALT", ParamValue::Real32(0.75), false).unwrap();
+    file::save(&path, &c).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    (path, text, c)
+}
+
+#[test]
+fn a_saved_file_ends_with_an_integrity_record_counting_every_parameter() {
+    let (path, text, c) = saved("record");
+    assert!(text.starts_with(file::FORMAT_LINE));
+    let last = text.lines().last().unwrap();
+    let n = ParamTable::defs().len();
+    assert!(
+        last.starts_with(&format!("# integrity: count={n} sha256=")),
+        "{last}"
+    );
+    assert_eq!(
+        last.len(),
+        format!("# integrity: count={n} sha256=").len() + 64
+    );
+    let mut loaded = config();
+    let l = file::load_checked(&path, &mut loaded).unwrap();
+    assert_eq!((l.applied, l.integrity), (n, file::Integrity::Verified));
+    assert_eq!(snapshot(&loaded), snapshot(&c));
+}
+
+#[test]
+fn a_file_cut_short_anywhere_is_refused_and_changes_nothing() {
+    let (path, text, _) = saved("cut");
+    let cuts: Vec<usize> = (0..text.len() - 1).step_by(7).collect();
+    for cut in cuts {
+        std::fs::write(&path, &text[..cut]).unwrap();
+        let mut c = config();
+        let before = snapshot(&c);
+        let err = file::load(&path, &mut c).expect_err(&format!("cut at byte {cut}"));
+        assert!(
+            matches!(
+                err,
+                ParamFileError::Empty { .. }
+                    | ParamFileError::Truncated { .. }
+                    | ParamFileError::Corrupt { .. }
+            ),
+            "cut at {cut}: {err}"
+        );
+        assert!(err.to_string().contains("params.toml"), "{err}");
+        assert_eq!(snapshot(&c), before, "cut at {cut}");
+    }
+    // Cut after the last value line: whole lines, valid TOML, still refused as cut short.
+    let body_end = text.trim_end().rfind('\n').unwrap() + 1;
+    std::fs::write(&path, &text[..body_end]).unwrap();
+    let err = file::load(&path, &mut config()).unwrap_err();
+    assert!(matches!(err, ParamFileError::Truncated { .. }), "{err}");
+    // Losing only the final newline loses nothing.
+    std::fs::write(&path, &text[..text.len() - 1]).unwrap();
+    assert!(file::load(&path, &mut config()).is_ok());
+}
+
+#[test]
+fn an_empty_file_and_a_changed_value_are_refused() {
+    let (path, text, _) = saved("corrupt");
+    for empty in ["", "\n  \n"] {
+        std::fs::write(&path, empty).unwrap();
+        let err = file::load(&path, &mut config()).unwrap_err();
+        assert!(matches!(err, ParamFileError::Empty { .. }), "{err}");
+        assert!(err.to_string().ends_with("params.toml is empty"), "{err}");
+    }
+    let changed = text.replace("MIS_TAKEOFF_ALT = 0.75", "MIS_TAKEOFF_ALT = 0.76");
+    assert_ne!(changed, text);
+    std::fs::write(&path, changed).unwrap();
+    let err = file::load(&path, &mut config()).unwrap_err();
+    assert!(matches!(err, ParamFileError::Corrupt { .. }), "{err}");
+    assert!(err.to_string().contains("does not match"), "{err}");
+    // A line lost from the middle.
+    let lines: Vec<&str> = text.lines().filter(|l| !l.starts_with("MPC_")).collect();
+    std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+    assert!(matches!(
+        file::load(&path, &mut config()).unwrap_err(),
+        ParamFileError::Corrupt { .. }
+    ));
+}
+
+#[test]
+fn a_file_without_format_line_and_record_is_accepted_as_unrecorded() {
+    let (path, text, c) = saved("unrecorded");
+    let lines: Vec<&str> = text.lines().collect();
+    let hand = lines[1..lines.len() - 1].join("\n") + "\n";
+    std::fs::write(&path, hand).unwrap();
+    let mut loaded = config();
+    let l = file::load_checked(&path, &mut loaded).unwrap();
+    assert_eq!(l.integrity, file::Integrity::Unrecorded);
+    assert_eq!(l.applied, ParamTable::defs().len());
+    assert_eq!(snapshot(&loaded), snapshot(&c));
+}
+
+#[cfg(unix)]
+#[test]
+fn a_save_keeps_the_files_mode_and_a_read_only_file_is_not_replaced() {
+    use std::os::unix::fs::PermissionsExt as _;
+    let (path, _, c) = saved("mode");
+    let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o7777;
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600)).unwrap();
+    file::save(&path, &c).unwrap();
+    assert_eq!(mode(&path), 0o600);
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o444)).unwrap();
+    let before = std::fs::read(&path).unwrap();
+    let mut changed = c.clone();
+    ParamTable::set(
+        &mut changed,
+        "MIS_TAKEOFF_ALT",
+        ParamValue::Real32(2.0),
+        false,
+    )
+    .unwrap();
+    let err = file::save(&path, &changed).unwrap_err();
+    assert!(matches!(err, ParamFileError::ReadOnly { .. }), "{err}");
+    assert_eq!(std::fs::read(&path).unwrap(), before);
+    assert_eq!(mode(&path), 0o444);
+    assert!(file::is_read_only(&path));
+}
+
+#[test]
+fn a_stale_tmp_is_removed_and_a_refused_file_is_kept_aside_under_a_free_name() {
+    let (path, text, _) = saved("aside");
+    let tmp = file::tmp_path(&path).unwrap();
+    std::fs::write(&tmp, "half").unwrap();
+    assert!(file::remove_stale_tmp(&path).unwrap());
+    assert!(!tmp.exists());
+    assert!(!file::remove_stale_tmp(&path).unwrap());
+    let first = file::keep_aside(&path).unwrap();
+    assert_eq!(first, path.with_file_name("params.toml.bad-1"));
+    assert!(!path.exists());
+    std::fs::write(&path, "x").unwrap();
+    let second = file::keep_aside(&path).unwrap();
+    assert_eq!(second, path.with_file_name("params.toml.bad-2"));
+    assert_eq!(std::fs::read_to_string(first).unwrap(), text);
+    assert_eq!(std::fs::read_to_string(second).unwrap(), "x");
+}

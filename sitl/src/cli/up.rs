@@ -18,6 +18,10 @@ pub struct UpArgs {
     /// Autopilot parameter file (loaded if present, saved on every change).
     #[arg(long)]
     params: Option<PathBuf>,
+    /// Start with the default parameters if a --params file is refused (empty, cut short,
+    /// corrupt): it is kept aside as FILE.bad-<n> (`autopilot run --params-reset`).
+    #[arg(long, requires = "params")]
+    params_reset: bool,
     /// MAVLink 2 signing key file for the autopilot's links (64 hex digits, 32 raw bytes or a
     /// one-line passphrase, SHA-256 like MAVProxy's `signing setup`): only signed frames are
     /// served, and everything the autopilot sends is signed.
@@ -57,6 +61,9 @@ pub fn run(cfg: &Path, args: &UpArgs) -> Result<()> {
         .map(|p| std::path::absolute(p).unwrap_or(p.clone()));
     let vehicles = sitl::multi::plan(o.instance, args.vehicles, o.seed, params.as_deref())
         .map_err(|e| UsageError(e.to_string()))?;
+    if args.params_reset {
+        o.autopilot_args.push("--params-reset".into());
+    }
     if let Some(k) = &args.signing_key {
         // Refuse a bad key file here, before anything starts (the autopilot checks it again
         // and warns if other users can read it).

@@ -233,7 +233,13 @@ impl ParamSaver {
                     }
                     if let Err(e) = param_file::save(&job.0, &job.1) {
                         tracing::warn!("saving parameters to {}: {e}", job.0.display());
-                        let _ = err_tx.send("parameter file could not be written".to_string());
+                        let text = match e {
+                            param_file::ParamFileError::ReadOnly { .. } => {
+                                "parameter file is read-only: not saved"
+                            }
+                            _ => "parameter file could not be written",
+                        };
+                        let _ = err_tx.send(text.to_string());
                     }
                 }
             })
