@@ -69,6 +69,12 @@ impl ParamService {
         }
     }
 
+    /// The PARAM_VALUE of parameter `index` of `config` (None past the last one): a
+    /// PARAM_REQUEST_LIST is answered with these, a few per tick, by the link.
+    pub fn value(config: &StackConfig, index: u16) -> Option<MavMessage> {
+        param_value(config, index)
+    }
+
     fn is_for_us(&self, target_system: u8, target_component: u8) -> bool {
         (target_system == 0 || target_system == self.system_id)
             && (target_component == 0 || target_component == self.component_id)

@@ -4,12 +4,15 @@
 //! - API link: binds 127.0.0.1:(14580 + i), speaks first to 127.0.0.1:(14540 + i) (MAVSDK
 //!   `udpin://0.0.0.0:14540`), PX4's "onboard" stream rates.
 //!
-//! Each link also answers whoever last sent to it. Identity: system 1 + i, component 1,
+//! Each link answers a request to its sender, and sends its broadcasts (heartbeat,
+//! telemetry) also to the peers that send it heartbeats or asked for a stream
+//! ([`Service::telemetry_peers`]). Identity: system 1 + i, component 1,
 //! `MAV_TYPE_QUADROTOR`, `MAV_AUTOPILOT_PX4`, PX4 custom modes. MAVLink 2 out; 1 and 2 in.
 //! The services themselves are in [`service`]; this module only moves datagrams. With a
 //! signing key ([`signing`]) it checks every incoming frame's signature before the services
 //! see it and signs every outgoing frame (link id = the link's index: 0 GCS, 1 API).
 
+pub mod budget;
 pub mod calibration;
 pub mod codec;
 pub mod commands;
@@ -40,10 +43,11 @@ use crate::params::file as param_file;
 /// How often the links look for due telemetry, ms (the fastest stream is 100 Hz).
 const TICK_MS: u64 = 2;
 
-/// At most this many datagrams are read per tick (64 000 a second): a flood fills the
+/// At most this many datagrams are read per tick (128 000 a second): a flood fills the
 /// socket's buffer and the kernel drops the rest, instead of the links taking the stack's
-/// lock from the control loop without end.
-const DATAGRAMS_PER_TICK: u32 = 128;
+/// lock from the control loop without end. Of these, only [`budget::FRAMES_PER_TICK`]
+/// frames are decoded and served, [`budget::FRAMES_PER_PEER`] from one peer.
+const DATAGRAMS_PER_TICK: u32 = 256;
 
 /// Refused frames are logged (debug) at most this often, as counts.
 const REJECT_LOG_PERIOD: Duration = Duration::from_secs(1);
@@ -96,6 +100,8 @@ pub async fn run(
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut bufs: Vec<Vec<u8>> = sockets.iter().map(|_| vec![0u8; 4096]).collect();
     let mut budget = DATAGRAMS_PER_TICK;
+    let mut frame_budget = budget::RecvBudget::default();
+    let mut next_drop_log = Instant::now();
 
     let send = |service: &Service,
                 signing: &mut Option<Signing>,
@@ -116,7 +122,7 @@ pub async fn run(
                 Dest::Broadcast => {
                     let remote = remotes[o.link];
                     let _ = socket.try_send_to(&bytes, remote);
-                    if let Some(p) = service.last_peer(o.link).filter(|p| *p != remote) {
+                    for p in service.telemetry_peers(o.link).filter(|p| *p != remote) {
                         let _ = socket.try_send_to(&bytes, p);
                     }
                 }
@@ -139,10 +145,20 @@ pub async fn run(
                 [] => std::future::pending().await,
             }
         };
+        // Biased: a due tick (the telemetry) goes before more received datagrams.
         tokio::select! {
+            biased;
             _ = shutdown.cancelled() => break Ok(()),
             _ = tick.tick() => {
                 budget = DATAGRAMS_PER_TICK;
+                frame_budget.reset();
+                if Instant::now() >= next_drop_log {
+                    let dropped = frame_budget.take_dropped();
+                    if dropped > 0 {
+                        tracing::debug!(dropped, "receive budget: datagrams dropped");
+                    }
+                    next_drop_log = Instant::now() + REJECT_LOG_PERIOD;
+                }
                 let out = service.on_tick(now_ms(), &mut lock(&stack));
                 send(&service, &mut signing, &sockets, out);
                 while let Ok(e) = save_errors.try_recv() {
@@ -158,17 +174,21 @@ pub async fn run(
                     next_log = Instant::now() + REJECT_LOG_PERIOD;
                 }
             }
-            (link, received) = recv_any, if budget > 0 => {
+            (link, received) = recv_any, if budget > 0 && frame_budget.open() => {
                 let Ok((n, peer)) = received else { continue };
                 budget -= 1;
+                // A peer over its share of this tick: dropped before decoding.
+                if !frame_budget.admit(peer) {
+                    continue;
+                }
                 // Garbage, and on a signed link everything not signed with the key, is
                 // dropped without touching the stack (no lock taken).
                 let bytes = &bufs[link][..n];
-                let frames = match signing.as_mut() {
+                let mut frames = match signing.as_mut() {
                     Some(s) => s.decode(bytes, wall_timestamp()),
                     None => decode_datagram(bytes),
                 };
-                if frames.is_empty() {
+                if frame_budget.charge(peer, &mut frames) == 0 {
                     continue;
                 }
                 let out = service.on_frames(link, peer, frames, now_ms(), &mut lock(&stack));

@@ -38,8 +38,64 @@ use crate::mission::{Event as MissionEvent, Limits, MissionServer, Peer, PlanKin
 use crate::params::ParamService;
 use crate::params::table::{ParamTable, ParamType};
 
-/// How long an accepted command's answer is replayed for a duplicate instead of acting again, ms.
+/// How long an accepted command's answer is replayed for a retransmission instead of acting
+/// again, ms (as long as no other command was accepted in between).
 const DUPLICATE_WINDOW_MS: f64 = 3000.0;
+
+/// A peer that sent a HEARTBEAT stays a telemetry peer this long after its last one, ms (five
+/// missed heartbeats at the 1 Hz that QGroundControl, MAVProxy and MAVSDK send).
+const HEARTBEAT_PEER_MS: f64 = 5000.0;
+
+/// At most this many telemetry peers per link besides its remote (the least recently heard
+/// is dropped for a new one).
+const TELEMETRY_PEERS: usize = 8;
+
+/// At most this many PARAM_REQUEST_LISTs run at once (one per link and peer; the oldest is
+/// dropped for a new one).
+const PARAM_LISTS: usize = 8;
+
+/// PARAM_VALUEs each running list sends per tick (2 ms): 2 000 a second, the 81 values in
+/// about 40 ms. PX4 too keeps one list per MAVLink instance (a new PARAM_REQUEST_LIST
+/// restarts it) and sends it a few values per pass of the link's loop, never all at once: up
+/// to 20 on UDP (3 on a radio), only while the TX buffer has room
+/// (PX4-Autopilot `src/modules/mavlink/mavlink_parameters.cpp`,
+/// `MavlinkParametersManager::send()` / `send_one()`, `_send_all_index`).
+const PARAMS_PER_TICK: u16 = 4;
+
+/// The last accepted command (any sender): a retransmission of it is answered from here.
+#[derive(Debug, Clone, Copy)]
+struct LastCommand {
+    key: CommandKey,
+    /// The highest `confirmation` seen for it (COMMAND_LONG; 0 for COMMAND_INT).
+    confirmation: u8,
+    result: MavResult,
+    at_ms: f64,
+}
+
+/// A peer the link's broadcasts (heartbeat, telemetry, STATUSTEXT) go to, besides its remote.
+#[derive(Debug, Clone, Copy)]
+struct TelemetryPeer {
+    addr: SocketAddr,
+    /// When its last HEARTBEAT came, ms (None: it only asked for streams).
+    heartbeat_ms: Option<f64>,
+    /// It asked for a stream (SET_MESSAGE_INTERVAL): kept until the table is full, also
+    /// without heartbeats (pymavlink scripts often send none).
+    requested: bool,
+    /// When it was last heard with a heartbeat or a stream request, ms (eviction order).
+    heard_ms: f64,
+}
+
+/// A PARAM_REQUEST_LIST being answered on the tick.
+#[derive(Debug, Clone, Copy)]
+struct ParamList {
+    link: usize,
+    peer: SocketAddr,
+    /// The next index to send.
+    next: u16,
+    /// How many values are still to send (a new request from the same peer makes it a
+    /// whole list again, from where it is).
+    remaining: u16,
+}
 
 /// One link's settings.
 #[derive(Debug, Clone)]
@@ -57,7 +113,7 @@ pub struct LinkSpec {
 /// Where a datagram goes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Dest {
-    /// To the link's remote and to its last peer.
+    /// To the link's remote and to its telemetry peers ([`Service::telemetry_peers`]).
     Broadcast,
     /// To one address.
     To(SocketAddr),
@@ -78,6 +134,8 @@ pub struct Outgoing {
 struct LinkState {
     schedule: Schedule,
     last_peer: Option<SocketAddr>,
+    /// Broadcast to these besides the remote.
+    peers: Vec<TelemetryPeer>,
     /// Simulated time of the step this link's last streamed HIGHRES_IMU described, µs: its
     /// `fields_updated` flags the samples that came after it.
     highres_imu_us: Option<u64>,
@@ -107,7 +165,8 @@ pub struct Service {
     missions: MissionServer,
     params: ParamService,
     frame: LocalFrame,
-    recent: VecDeque<(CommandKey, MavResult, f64)>,
+    last_command: Option<LastCommand>,
+    param_lists: VecDeque<ParamList>,
     next_heartbeat_ms: f64,
     last_heartbeat: Option<(Phase, Mode, u8)>,
     last_home: Option<[f64; 3]>,
@@ -148,6 +207,7 @@ impl Service {
             .map(|l| LinkState {
                 schedule: Schedule::new(l.profile),
                 last_peer: None,
+                peers: Vec::new(),
                 highres_imu_us: None,
             })
             .collect();
@@ -165,7 +225,8 @@ impl Service {
             links,
             missions,
             frame: LocalFrame::new(GeoPoint::from(home)),
-            recent: VecDeque::new(),
+            last_command: None,
+            param_lists: VecDeque::new(),
             next_heartbeat_ms: 0.0,
             last_heartbeat: None,
             last_home: None,
@@ -205,6 +266,98 @@ impl Service {
     /// The last peer heard on `link`.
     pub fn last_peer(&self, link: usize) -> Option<SocketAddr> {
         self.links.get(link).and_then(|l| l.last_peer)
+    }
+
+    /// Where `link`'s broadcasts go besides its remote: the peers that sent a HEARTBEAT in
+    /// the last [`HEARTBEAT_PEER_MS`] and those that asked for a stream, at most
+    /// [`TELEMETRY_PEERS`]. A peer that only sends requests gets only their answers.
+    pub fn telemetry_peers(&self, link: usize) -> impl Iterator<Item = SocketAddr> + '_ {
+        self.links
+            .get(link)
+            .into_iter()
+            .flat_map(|l| l.peers.iter().map(|p| p.addr))
+    }
+
+    /// `peer` sent a HEARTBEAT (`heartbeat`) or asked for a stream on `link` at `now_ms`.
+    fn note_telemetry_peer(&mut self, link: usize, peer: SocketAddr, heartbeat: bool, now_ms: f64) {
+        let Some(l) = self.links.get_mut(link) else {
+            return;
+        };
+        if l.peers.iter().all(|p| p.addr != peer) {
+            if l.peers.len() >= TELEMETRY_PEERS
+                && let Some(oldest) = (0..l.peers.len())
+                    .min_by(|&a, &b| l.peers[a].heard_ms.total_cmp(&l.peers[b].heard_ms))
+            {
+                l.peers.swap_remove(oldest);
+            }
+            l.peers.push(TelemetryPeer {
+                addr: peer,
+                heartbeat_ms: None,
+                requested: false,
+                heard_ms: now_ms,
+            });
+        }
+        if let Some(p) = l.peers.iter_mut().find(|p| p.addr == peer) {
+            p.heard_ms = now_ms;
+            if heartbeat {
+                p.heartbeat_ms = Some(now_ms);
+            } else {
+                p.requested = true;
+            }
+        }
+    }
+
+    /// Drop the heartbeat peers whose heartbeats stopped (a stream requester stays).
+    fn expire_telemetry_peers(&mut self, now_ms: f64) {
+        for l in &mut self.links {
+            l.peers.retain(|p| {
+                p.requested
+                    || p.heartbeat_ms
+                        .is_some_and(|t| now_ms - t <= HEARTBEAT_PEER_MS)
+            });
+        }
+    }
+
+    /// A PARAM_REQUEST_LIST from `peer` on `link`: one list per link and peer; a new request
+    /// while one runs makes it a whole list again from where it is (nothing is sent twice in
+    /// a row, and every value comes after the last request).
+    fn start_param_list(&mut self, link: usize, peer: SocketAddr) {
+        let count = ParamTable::count();
+        if let Some(l) = self
+            .param_lists
+            .iter_mut()
+            .find(|l| l.link == link && l.peer == peer)
+        {
+            l.remaining = count;
+            return;
+        }
+        if self.param_lists.len() >= PARAM_LISTS {
+            self.param_lists.pop_front();
+        }
+        self.param_lists.push_back(ParamList {
+            link,
+            peer,
+            next: 0,
+            remaining: count,
+        });
+    }
+
+    /// The running lists' next values ([`PARAMS_PER_TICK`] each), each to its requester.
+    fn poll_param_lists(&mut self, stack: &FlightStack, out: &mut Vec<Outgoing>) {
+        let count = ParamTable::count();
+        let mut lists = std::mem::take(&mut self.param_lists);
+        for l in &mut lists {
+            for _ in 0..PARAMS_PER_TICK.min(l.remaining) {
+                if let Some(m) = ParamService::value(stack.config(), l.next) {
+                    let o = self.reply(l.link, l.peer, &m);
+                    out.push(o);
+                }
+                l.next = if l.next + 1 >= count { 0 } else { l.next + 1 };
+                l.remaining -= 1;
+            }
+        }
+        lists.retain(|l| l.remaining > 0);
+        self.param_lists = lists;
     }
 
     fn frame_bytes(&mut self, msg: &MavMessage) -> Vec<u8> {
@@ -346,6 +499,7 @@ impl Service {
         let sender = (header.system_id as u8, header.component_id);
         match msg {
             MavMessage::HEARTBEAT(h) => {
+                self.note_telemetry_peer(link, peer, true, now_ms);
                 if h.mavtype == MavType::MAV_TYPE_GCS {
                     stack.note_gcs_heartbeat();
                 }
@@ -353,13 +507,15 @@ impl Service {
             MavMessage::COMMAND_LONG(c) => {
                 if self.addressed_to_us(c.target_system, c.target_component) {
                     let cmd = Cmd::from_long(c);
-                    self.on_command(link, peer, sender, cmd, now_ms, stack, out);
+                    let sent = (sender, c.confirmation);
+                    self.on_command(link, peer, sent, cmd, now_ms, stack, out);
                 }
             }
             MavMessage::COMMAND_INT(c) => {
                 if self.addressed_to_us(c.target_system, c.target_component) {
                     let cmd = Cmd::from_int(c);
-                    self.on_command(link, peer, sender, cmd, now_ms, stack, out);
+                    // COMMAND_INT has no confirmation field: a repeat counts as a duplicate.
+                    self.on_command(link, peer, (sender, 0), cmd, now_ms, stack, out);
                 }
             }
             // Offboard setpoints (PX4: any valid one keeps the stream alive, in any mode).
@@ -462,9 +618,13 @@ impl Service {
                     self.logs.on_message(link, peer, msg, stack.flight_log());
                 }
             }
-            MavMessage::PARAM_REQUEST_LIST(_)
-            | MavMessage::PARAM_REQUEST_READ(_)
-            | MavMessage::PARAM_SET(_) => {
+            // A list is sent on the tick, a few values at a time (poll_param_lists).
+            MavMessage::PARAM_REQUEST_LIST(m) => {
+                if self.addressed_to_us(m.target_system, m.target_component) {
+                    self.start_param_list(link, peer);
+                }
+            }
+            MavMessage::PARAM_REQUEST_READ(_) | MavMessage::PARAM_SET(_) => {
                 let mut config = stack.config().clone();
                 let armed = stack.phase().is_armed();
                 let reply = self.params.handle(&mut config, armed, msg);
@@ -557,17 +717,28 @@ impl Service {
         }
     }
 
+    /// A command from `sent` = (sender (system, component), COMMAND_LONG `confirmation`).
+    ///
+    /// Idempotence: the last accepted command, from anyone, is kept for
+    /// [`DUPLICATE_WINDOW_MS`]. The same sender, command and parameters again with a
+    /// `confirmation` equal to it (the same datagram twice, or MAVSDK's resend, which repeats
+    /// the frame unchanged: MAVSDK `src/mavsdk/core/mavlink_command_sender.cpp`,
+    /// `receive_timeout()`) or higher (a retransmission as the command protocol describes it:
+    /// 0 first, counted up on each resend, mavlink.io `services/command.md`) gets its answer again without
+    /// being carried out again. Anything else is carried out: a lower confirmation (a new
+    /// request starts at 0), or any accepted command in between, from any sender.
     #[allow(clippy::too_many_arguments)]
     fn on_command(
         &mut self,
         link: usize,
         peer: SocketAddr,
-        sender: (u8, u8),
+        sent: ((u8, u8), u8),
         cmd: Cmd,
         now_ms: f64,
         stack: &mut FlightStack,
         out: &mut Vec<Outgoing>,
     ) {
+        let (sender, confirmation) = sent;
         let key = cmd.key(sender);
         stack.journal(Record::Command {
             command: cmd.command as u16,
@@ -583,20 +754,18 @@ impl Service {
             target: (self.config.system_id, COMPONENT_ID),
             source: sender,
         });
-        self.recent
-            .retain(|(_, _, t)| now_ms - *t <= DUPLICATE_WINDOW_MS);
-        let replayed = self
-            .recent
-            .iter()
-            .find(|(k, _, _)| *k == key)
-            .map(|(_, r, _)| *r);
+        let replayed = self.last_command.as_mut().filter(|l| {
+            l.key == key
+                && confirmation >= l.confirmation
+                && now_ms - l.at_ms <= DUPLICATE_WINDOW_MS
+        });
         let result = match replayed {
-            Some(r) => r,
+            Some(l) => {
+                l.confirmation = confirmation;
+                tracing::info!(command = ?cmd.command, confirmation, "retransmission: answered again");
+                l.result
+            }
             None => {
-                // Only the sender's last accepted command is a retransmission: once another
-                // comes, an earlier one is new again (arm, disarm, arm within the window
-                // arms; it had been answered ACCEPTED from here and stayed disarmed).
-                self.recent.retain(|(k, _, _)| k.sender() != key.sender());
                 // A refusal is said once (STATUSTEXT), before its COMMAND_ACK.
                 let r = match self.execute(link, peer, cmd, now_ms, stack, out) {
                     Ok(()) => MavResult::MAV_RESULT_ACCEPTED,
@@ -608,10 +777,17 @@ impl Service {
                 // Requests for messages are answered every time; accepted actions only once.
                 // A refusal changed nothing, so a repeat is judged again (it may succeed
                 // now, e.g. after SYS_FAILURE_EN was set).
+                // An accepted action replaces the last one: any other command accepted in
+                // between, from anyone, makes an earlier one new again (land, hold, land lands).
                 if r == MavResult::MAV_RESULT_ACCEPTED && !cmd.is_request() {
-                    self.recent.push_back((key, r, now_ms));
-                    if self.recent.len() > 32 {
-                        self.recent.pop_front();
+                    self.last_command = Some(LastCommand {
+                        key,
+                        confirmation,
+                        result: r,
+                        at_ms: now_ms,
+                    });
+                    if cmd.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL {
+                        self.note_telemetry_peer(link, peer, false, now_ms);
                     }
                 }
                 tracing::info!(command = ?cmd.command, ?r, "command");
@@ -805,8 +981,12 @@ impl Service {
     /// A calibration ended: the same calibration asked again is a new one, not a
     /// retransmission to answer from the duplicate window.
     fn calibration_ended(&mut self) {
-        self.recent
-            .retain(|(k, _, _)| k.command() != MavCmd::MAV_CMD_PREFLIGHT_CALIBRATION as u16);
+        if self
+            .last_command
+            .is_some_and(|l| l.key.command() == MavCmd::MAV_CMD_PREFLIGHT_CALIBRATION as u16)
+        {
+            self.last_command = None;
+        }
     }
 
     /// The messages REQUEST_MESSAGE can ask for.
@@ -887,6 +1067,7 @@ impl Service {
     /// and mission re-requests.
     pub fn on_tick(&mut self, now_ms: f64, stack: &mut FlightStack) -> Vec<Outgoing> {
         let mut out = Vec::new();
+        self.expire_telemetry_peers(now_ms);
         self.poll_calibration(now_ms, &mut out);
         let ftp_replies = self.ftp.poll(now_ms as u64);
         self.ftp_replies(ftp_replies, &mut out);
@@ -979,6 +1160,8 @@ impl Service {
                 });
             }
         }
+        // Parameter lists after the telemetry: they are paced, the streams come first.
+        self.poll_param_lists(stack, &mut out);
         self.journal_texts(stack);
         out
     }
@@ -1115,6 +1298,248 @@ mod tests {
         // A true retransmission (nothing else in between) is still answered, not redone.
         let out = send(&mut s, &mut st, &mode(2.0), 600.0);
         assert_eq!(ack_of(&out).map(|a| a.1), accepted);
+    }
+
+    /// One datagram of `msgs` from `sender` at `peer`.
+    fn datagram_from(sender: (u8, u8), msgs: &[MavMessage]) -> Vec<u8> {
+        let mut buf = Vec::new();
+        for msg in msgs {
+            let header = MavHeader {
+                system_id: sender.0.into(),
+                component_id: sender.1,
+                sequence: 0,
+            };
+            mavlink::write_v2_msg(&mut buf, header, msg).unwrap();
+        }
+        buf
+    }
+
+    fn long_confirmed(command: MavCmd, p: [f32; 7], confirmation: u8) -> MavMessage {
+        let mut c = commands::long_data(command, p, 0);
+        c.confirmation = confirmation;
+        MavMessage::COMMAND_LONG(c)
+    }
+
+    fn px4_mode(sub: f32, confirmation: u8) -> MavMessage {
+        let n = f32::NAN;
+        long_confirmed(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 4.0, sub, n, n, n, n],
+            confirmation,
+        )
+    }
+
+    #[test]
+    fn a_command_repeated_after_another_senders_command_is_carried_out_again() {
+        let mut st = stack();
+        let mut s = service(&st);
+        let a: SocketAddr = "127.0.0.1:2".parse().unwrap();
+        let b: SocketAddr = "127.0.0.1:3".parse().unwrap();
+        // A: takeoff (4/2); B: hold (4/3); A: takeoff again, all within the window. The
+        // second takeoff is a new request (an accepted command came in between).
+        for (peer, sender, sub, want) in [
+            (a, GCS, 2.0, Mode::Takeoff),
+            (b, (254, 190), 3.0, Mode::Hold),
+            (a, GCS, 2.0, Mode::Takeoff),
+        ] {
+            let out = s.on_datagram(
+                0,
+                peer,
+                &datagram_from(sender, &[px4_mode(sub, 0)]),
+                100.0,
+                &mut st,
+            );
+            assert_eq!(
+                ack_of(&out),
+                Some((
+                    MavCmd::MAV_CMD_DO_SET_MODE,
+                    MavResult::MAV_RESULT_ACCEPTED,
+                    sender
+                ))
+            );
+            assert_eq!(st.mode(), want, "4/{sub} from {sender:?}");
+        }
+    }
+
+    #[test]
+    fn a_retransmission_is_answered_not_redone_and_a_new_request_is_carried_out() {
+        let mut st = stack();
+        let mut s = service(&st);
+        let accepted = Some(MavResult::MAV_RESULT_ACCEPTED);
+        let hold = |c| px4_mode(3.0, c);
+        assert_eq!(
+            ack_of(&send(&mut s, &mut st, &hold(0), 0.0)).map(|a| a.1),
+            accepted
+        );
+        assert_eq!(st.mode(), Mode::Hold);
+        // The mode moves without a command (as a failsafe would move it).
+        st.navigate(NavCommand::SetMode(Mode::Takeoff)).unwrap();
+        // Retransmissions (confirmation 1, 2) and a duplicate of one: answered, not redone.
+        for (t, c) in [(300.0, 1), (600.0, 2), (700.0, 2)] {
+            assert_eq!(
+                ack_of(&send(&mut s, &mut st, &hold(c), t)).map(|a| a.1),
+                accepted
+            );
+            assert_eq!(st.mode(), Mode::Takeoff, "confirmation {c} at {t} ms");
+        }
+        // A new request (confirmation 0 again): carried out.
+        assert_eq!(
+            ack_of(&send(&mut s, &mut st, &hold(0), 900.0)).map(|a| a.1),
+            accepted
+        );
+        assert_eq!(st.mode(), Mode::Hold);
+        // After the window a retransmission is carried out too.
+        st.navigate(NavCommand::SetMode(Mode::Takeoff)).unwrap();
+        assert_eq!(
+            ack_of(&send(&mut s, &mut st, &hold(1), 4000.0)).map(|a| a.1),
+            accepted
+        );
+        assert_eq!(st.mode(), Mode::Hold);
+    }
+
+    fn param_values(out: &[Outgoing]) -> Vec<(SocketAddr, u16)> {
+        out.iter()
+            .filter_map(|o| {
+                let Dest::To(peer) = o.dest else { return None };
+                let v: Vec<u16> = decode_datagram(&o.bytes)
+                    .into_iter()
+                    .filter_map(|f| match f {
+                        Inbound::Message(_, MavMessage::PARAM_VALUE(p)) => Some(p.param_index),
+                        _ => None,
+                    })
+                    .collect();
+                Some(v.into_iter().map(move |i| (peer, i)))
+            })
+            .flatten()
+            .collect()
+    }
+
+    #[test]
+    fn a_flood_of_param_lists_from_one_peer_is_one_paced_list() {
+        let mut st = stack();
+        let mut s = service(&st);
+        let a: SocketAddr = "127.0.0.1:2".parse().unwrap();
+        let b: SocketAddr = "127.0.0.1:3".parse().unwrap();
+        let list =
+            MavMessage::PARAM_REQUEST_LIST(mavlink::dialects::common::PARAM_REQUEST_LIST_DATA {
+                target_system: 1,
+                target_component: 1,
+            });
+        let flood = datagram_from(GCS, &vec![list.clone(); 64]);
+        assert_eq!(flood.len(), 896);
+        // Nothing is answered at once: the list goes out on the ticks.
+        let out = s.on_datagram(0, a, &flood, 0.0, &mut st);
+        assert!(param_values(&out).is_empty());
+        let count = ParamTable::count();
+        let mut sent = Vec::new();
+        let mut t = 0.0;
+        let mut max_per_tick = 0;
+        for k in 0..200 {
+            t += 2.0;
+            let v = param_values(&s.on_tick(t, &mut st));
+            max_per_tick = max_per_tick.max(v.len());
+            sent.extend(v);
+            // Halfway through, the same peer asks again and another peer asks once.
+            if k == 5 {
+                s.on_datagram(0, a, &flood, t, &mut st);
+                s.on_datagram(
+                    0,
+                    b,
+                    &datagram_from((254, 190), std::slice::from_ref(&list)),
+                    t,
+                    &mut st,
+                );
+            }
+        }
+        assert_eq!(max_per_tick, 2 * usize::from(PARAMS_PER_TICK));
+        let to_a: Vec<u16> = sent
+            .iter()
+            .filter(|(p, _)| *p == a)
+            .map(|(_, i)| *i)
+            .collect();
+        let to_b: Vec<u16> = sent
+            .iter()
+            .filter(|(p, _)| *p == b)
+            .map(|(_, i)| *i)
+            .collect();
+        // A: the first 6 ticks' values, then one whole list from there (merged, not added).
+        let first = 6 * usize::from(PARAMS_PER_TICK);
+        assert_eq!(to_a.len(), first + usize::from(count));
+        let mut after: Vec<u16> = to_a[first..].to_vec();
+        after.sort_unstable();
+        assert_eq!(after, (0..count).collect::<Vec<_>>());
+        // B: one whole list in order.
+        assert_eq!(to_b, (0..count).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn broadcasts_go_to_heartbeat_and_stream_peers_not_to_a_sender_of_requests() {
+        let mut st = stack();
+        let mut s = service(&st);
+        let peer = |p: u16| -> SocketAddr { SocketAddr::from(([127, 0, 0, 1], p)) };
+        let hb = MavMessage::HEARTBEAT(mavlink::dialects::common::HEARTBEAT_DATA {
+            mavtype: MavType::MAV_TYPE_GCS,
+            ..mavlink::dialects::common::HEARTBEAT_DATA::DEFAULT
+        });
+        let read = long(MavCmd::MAV_CMD_REQUEST_MESSAGE, REQUEST_VERSION, 0);
+        s.on_datagram(
+            0,
+            peer(10),
+            &datagram_from(GCS, std::slice::from_ref(&hb)),
+            0.0,
+            &mut st,
+        );
+        s.on_datagram(
+            0,
+            peer(11),
+            &datagram_from((254, 190), std::slice::from_ref(&hb)),
+            0.0,
+            &mut st,
+        );
+        s.on_datagram(
+            0,
+            peer(12),
+            &datagram_from((200, 1), &[read]),
+            10.0,
+            &mut st,
+        );
+        s.on_datagram(
+            0,
+            peer(13),
+            &datagram_from((201, 1), &[interval(105.0, 20_000.0)]),
+            10.0,
+            &mut st,
+        );
+        let mut peers: Vec<SocketAddr> = s.telemetry_peers(0).collect();
+        peers.sort();
+        assert_eq!(peers, vec![peer(10), peer(11), peer(13)]);
+        assert_eq!(s.last_peer(0), Some(peer(13)));
+        // Heartbeats stop: dropped 5 s later; the stream requester stays.
+        s.on_datagram(
+            0,
+            peer(11),
+            &datagram_from((254, 190), std::slice::from_ref(&hb)),
+            4000.0,
+            &mut st,
+        );
+        s.on_tick(5500.0, &mut st);
+        let mut peers: Vec<SocketAddr> = s.telemetry_peers(0).collect();
+        peers.sort();
+        assert_eq!(peers, vec![peer(11), peer(13)]);
+        // At most TELEMETRY_PEERS: the least recently heard makes room.
+        for p in 0..20u16 {
+            let t = 5600.0 + f64::from(p);
+            s.on_datagram(
+                0,
+                peer(100 + p),
+                &datagram_from((1, 1), std::slice::from_ref(&hb)),
+                t,
+                &mut st,
+            );
+        }
+        let peers: Vec<SocketAddr> = s.telemetry_peers(0).collect();
+        assert_eq!(peers.len(), TELEMETRY_PEERS);
+        assert!(peers.contains(&peer(119)) && !peers.contains(&peer(11)));
     }
 
     #[test]
