@@ -270,11 +270,13 @@ fn run(data: &[u8]) {
     let peers = [
         Peer {
             link: 0,
+            addr: std::net::SocketAddr::from(([127, 0, 0, 1], 14550)),
             system_id: 255,
             component_id: 190,
         },
         Peer {
             link: 1,
+            addr: std::net::SocketAddr::from(([127, 0, 0, 1], 14551)),
             system_id: 245,
             component_id: 190,
         },
@@ -359,6 +361,7 @@ fn run(data: &[u8]) {
             let (ts, tc) = (r.msg.target_system_id(), r.msg.target_component_id());
             if let (Some(ts), Some(tc)) = (ts, tc) {
                 let to = peers[r.link];
+                assert_eq!(r.addr, to.addr, "sent to another address {r:?}");
                 assert_eq!(
                     (ts, tc),
                     (to.system_id, to.component_id),

@@ -174,38 +174,59 @@ def send_item(master, it: Item, legacy: bool, mission_type: int = 0) -> None:
                                          it.param4, x, y, it.z, mission_type)
 
 
+# Mission transfer timing, as PX4's mavlink_mission.h: a request (or item) unanswered for
+# RETRY_S is sent again; PROTOCOL_TIMEOUT_S without progress ends the transfer
+# (MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT, MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT).
+RETRY_S = 0.25
+PROTOCOL_TIMEOUT_S = 5.0
+
+
 def upload(master, items: list[Item], legacy: bool = False, timeout: float = 30.0,
            mission_type: int = 0, progress=None) -> None:
     """Upload items; return on MISSION_ACK ACCEPTED, raise MissionRefused on an error ACK
-    and MissionError on timeout."""
+    and MissionError after PROTOCOL_TIMEOUT_S without progress (or `timeout` in all).
+    MISSION_COUNT is sent again every RETRY_S until the first request comes, and the last
+    item likewise until the ACK (the autopilot answers a repeated last item with the same
+    ACK, so a lost final ACK costs one retry, never a second upload)."""
     ts, tc = master.target_system, master.target_component
     deadline = time.monotonic() + timeout
     master.mav.mission_count_send(ts, tc, len(items), mission_type)
-    count_sends, sent = 1, set()
+    sent: set[int] = set()
+    highest = -1
+    last_progress = last_send = time.monotonic()
     while time.monotonic() < deadline:
+        wait = max(0.0, min(last_send + RETRY_S, last_progress + PROTOCOL_TIMEOUT_S)
+                   - time.monotonic())
         m = recv_from_target(master, ["MISSION_REQUEST", "MISSION_REQUEST_INT",
-                                      "MISSION_ACK"], deadline, 1.5)
-        if m is None:
-            if sent or count_sends >= 5:
-                raise MissionError("upload: the autopilot stopped requesting items "
-                                   f"({len(sent)} of {len(items)} sent)")
-            master.mav.mission_count_send(ts, tc, len(items), mission_type)
-            count_sends += 1
+                                      "MISSION_ACK"], deadline, wait)
+        now = time.monotonic()
+        if m is not None and getattr(m, "mission_type", 0) == mission_type:
+            if m.get_type() == "MISSION_ACK":
+                if m.type != mavlink.MAV_MISSION_ACCEPTED:
+                    raise MissionRefused(m.type, "upload")
+                if not items or len(items) - 1 in sent:
+                    return
+                # An ACCEPTED before our last item belongs to another transfer.
+                continue
+            if not 0 <= m.seq < len(items):
+                raise MissionError(f"upload: the autopilot requested seq {m.seq} of {len(items)}")
+            if m.seq > highest:
+                highest, last_progress = m.seq, now
+            send_item(master, items[m.seq], legacy, mission_type)
+            sent.add(m.seq)
+            last_send = now
+            if progress:
+                progress(m.seq, len(items))
             continue
-        if getattr(m, "mission_type", 0) != mission_type:
-            continue
-        if m.get_type() == "MISSION_ACK":
-            if m.type != mavlink.MAV_MISSION_ACCEPTED:
-                raise MissionRefused(m.type, "upload")
-            if len(sent) < len(items):
-                raise MissionError(f"upload: ACCEPTED after only {len(sent)} of {len(items)} items")
-            return
-        if not 0 <= m.seq < len(items):
-            raise MissionError(f"upload: the autopilot requested seq {m.seq} of {len(items)}")
-        send_item(master, items[m.seq], legacy, mission_type)
-        sent.add(m.seq)
-        if progress:
-            progress(m.seq, len(items))
+        if now - last_progress >= PROTOCOL_TIMEOUT_S:
+            raise MissionError(f"upload: no progress for {PROTOCOL_TIMEOUT_S} s "
+                               f"({len(sent)} of {len(items)} sent)")
+        if now - last_send >= RETRY_S:
+            last_send = now
+            if highest < 0:
+                master.mav.mission_count_send(ts, tc, len(items), mission_type)
+            elif items and highest == len(items) - 1:
+                send_item(master, items[-1], legacy, mission_type)
     raise MissionError(f"upload: no MISSION_ACK within {timeout} s")
 
 
@@ -213,42 +234,42 @@ def download(master, legacy: bool = False, timeout: float = 30.0,
              mission_type: int = 0) -> list[Item]:
     """Download the stored mission. With legacy=True the items are requested with
     MISSION_REQUEST (and arrive as float MISSION_ITEM), else with MISSION_REQUEST_INT.
+    Each request is sent again every RETRY_S until answered; PROTOCOL_TIMEOUT_S without
+    progress (or `timeout` in all) raises MissionError.
     Returned items carry x/y as on the wire: degrees (float32 for legacy, int/1e7 for int)."""
     ts, tc = master.target_system, master.target_component
     deadline = time.monotonic() + timeout
-    count = None
-    for _ in range(5):
-        master.mav.mission_request_list_send(ts, tc, mission_type)
-        m = recv_from_target(master, ["MISSION_COUNT"], deadline, 1.0)
-        if m is not None and getattr(m, "mission_type", 0) == mission_type:
-            count = m.count
-            break
-    if count is None:
-        raise MissionError("download: no MISSION_COUNT")
+
+    def ask(send, types, accept, what):
+        """send() every RETRY_S until a message of `types` that accept() takes."""
+        start = time.monotonic()
+        while time.monotonic() < deadline and time.monotonic() - start < PROTOCOL_TIMEOUT_S:
+            send()
+            end = time.monotonic() + RETRY_S
+            while time.monotonic() < end:
+                m = recv_from_target(master, types, deadline, end - time.monotonic())
+                if m is None:
+                    break
+                if getattr(m, "mission_type", 0) != mission_type:
+                    continue
+                if m.get_type() == "MISSION_ACK":
+                    raise MissionRefused(m.type, what)
+                if accept(m):
+                    return m
+        raise MissionError(f"download: no answer to {what} for {PROTOCOL_TIMEOUT_S} s")
+
+    m = ask(lambda: master.mav.mission_request_list_send(ts, tc, mission_type),
+            ["MISSION_COUNT"], lambda m: True, "MISSION_REQUEST_LIST")
+    count = m.count
     items: list[Item] = []
     want = "MISSION_ITEM" if legacy else "MISSION_ITEM_INT"
     for seq in range(count):
-        got = None
-        for _ in range(5):
-            if legacy:
-                master.mav.mission_request_send(ts, tc, seq, mission_type)
-            else:
-                master.mav.mission_request_int_send(ts, tc, seq, mission_type)
-            end = time.monotonic() + 0.5
-            while time.monotonic() < end:
-                m = recv_from_target(master, [want, "MISSION_ACK"], deadline,
-                                     end - time.monotonic())
-                if m is None:
-                    break
-                if m.get_type() == "MISSION_ACK":
-                    raise MissionRefused(m.type, f"download of seq {seq}")
-                if m.seq == seq:
-                    got = m
-                    break
-            if got is not None:
-                break
-        if got is None:
-            raise MissionError(f"download: no {want} for seq {seq}")
+        if legacy:
+            send = lambda: master.mav.mission_request_send(ts, tc, seq, mission_type)  # noqa: E731
+        else:
+            send = lambda: master.mav.mission_request_int_send(ts, tc, seq, mission_type)  # noqa: E731
+        got = ask(send, [want, "MISSION_ACK"], lambda m: m.seq == seq,
+                  f"the request of seq {seq}")
         items.append(item_from_msg(got))
     master.mav.mission_ack_send(ts, tc, mavlink.MAV_MISSION_ACCEPTED, mission_type)
     return items

@@ -82,15 +82,16 @@ def test_interrupted_upload_leaves_the_previous_mission(sitl):
         um.send_item(mav, other[m.seq], legacy=False)
         answered += 1
     silent_from = time.monotonic()
-    seen = _wait_upload_abandoned(mav, 5.0)
+    seen = _wait_upload_abandoned(mav, 9.0)
     rerequests = [m for _, m in seen if m.get_type() != "MISSION_ACK"]
     assert rerequests, "the autopilot never re-requested the missing item"
     assert all(m.seq == len(other) // 2 for m in rerequests)
-    assert len(rerequests) <= 6
+    # As PX4: re-requested every 250 ms until 5 s pass without progress (about 19 times).
+    assert 15 <= len(rerequests) <= 21, len(rerequests)
     gave_up = (seen[-1][0] - silent_from) if seen else 0.0
-    assert 1.0 < gave_up < 3.0, f"gave up {gave_up:.2f} s after the uploader went silent"
+    assert 4.5 < gave_up < 6.5, f"gave up {gave_up:.2f} s after the uploader went silent"
     acks = [m for _, m in seen if m.get_type() == "MISSION_ACK"]
-    assert all(a.type != mavlink.MAV_MISSION_ACCEPTED for a in acks)
+    assert [a.type for a in acks] == [mavlink.MAV_MISSION_OPERATION_CANCELLED]
     got = um.download(mav, timeout=10)
     _assert_same(square, got, False)
 

@@ -9,9 +9,10 @@ use std::time::{Duration, Instant};
 use autopilot::link::gcs::{Inbound, decode_datagram};
 use mav_frame::FrameEncoder;
 use mavlink::dialects::common::{
-    COMMAND_LONG_DATA, HEARTBEAT_DATA, MISSION_COUNT_DATA, MISSION_REQUEST_INT_DATA,
-    MISSION_REQUEST_LIST_DATA, MavAutopilot, MavMessage, MavMissionResult, MavMissionType,
-    MavModeFlag, MavState, MavType, PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, MISSION_ACK_DATA, MISSION_COUNT_DATA,
+    MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA, MavAutopilot, MavMessage,
+    MavMissionResult, MavMissionType, MavModeFlag, MavState, MavType, PARAM_REQUEST_READ_DATA,
+    PARAM_SET_DATA,
 };
 pub use mavlink::dialects::common::{MavCmd, MavParamType, MavResult};
 
@@ -78,6 +79,13 @@ pub struct Telemetry {
     /// Last EXTENDED_SYS_STATE landed state (1 on ground, 2 in air, 3 take-off, 4 landing).
     pub landed_state: Option<u8>,
 }
+
+/// Mission transfers: a request or item unanswered this long is sent again (PX4's
+/// `MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT`, src/modules/mavlink/mavlink_mission.h).
+pub const TRANSFER_RETRY: Duration = Duration::from_millis(250);
+/// Mission transfers: this long without progress ends the transfer (PX4's
+/// `MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT`).
+pub const TRANSFER_TIMEOUT: Duration = Duration::from_secs(5);
 
 /// The read timeout of the ground station's socket.
 const READ_TIMEOUT: Duration = Duration::from_millis(50);
@@ -471,66 +479,89 @@ impl Gcs {
         result
     }
 
-    /// Download the mission (MISSION_REQUEST_LIST, then MISSION_REQUEST_INT for each item).
+    /// Download the mission (MISSION_REQUEST_LIST, then MISSION_REQUEST_INT for each item,
+    /// then MISSION_ACK). Each request is re-sent every [`TRANSFER_RETRY`] until its answer
+    /// comes; [`TRANSFER_TIMEOUT`] without progress (or `wall_cap` in all) ends it.
     pub fn download_mission(
         &mut self,
         wall_cap: Duration,
     ) -> Result<Vec<autopilot::mission::Item>, GcsError> {
         let target = (self.vehicle_system_id, 1u8);
-        let timeout = || GcsError::Timeout {
-            what: "the mission download".into(),
-            wall_s: wall_cap.as_secs_f64(),
-        };
         let deadline = Instant::now() + wall_cap;
+        let stalled = |what: String| GcsError::Timeout {
+            what,
+            wall_s: TRANSFER_TIMEOUT.as_secs_f64(),
+        };
         self.drain()?;
         let list = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
             target_system: target.0,
             target_component: target.1,
             mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
         });
+        let mut last_progress = Instant::now();
         let mut count = None;
         while count.is_none() {
-            if Instant::now() >= deadline {
-                return Err(timeout());
+            if Instant::now() >= deadline || last_progress.elapsed() >= TRANSFER_TIMEOUT {
+                return Err(stalled("MISSION_COUNT".into()));
             }
             self.send(&list)?;
-            for m in self.poll(Duration::from_millis(100))? {
-                if let MavMessage::MISSION_COUNT(c) = m {
-                    count = Some(c.count);
+            let asked = Instant::now();
+            while count.is_none() && asked.elapsed() < TRANSFER_RETRY {
+                for m in self.poll_any(Duration::from_millis(1))? {
+                    if let MavMessage::MISSION_COUNT(c) = m
+                        && c.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION
+                    {
+                        count = Some(c.count);
+                    }
                 }
             }
         }
         let n = count.unwrap_or(0);
         let mut items = Vec::with_capacity(usize::from(n));
+        last_progress = Instant::now();
         while items.len() < usize::from(n) {
-            if Instant::now() >= deadline {
-                return Err(timeout());
-            }
             let seq = items.len() as u16;
+            if Instant::now() >= deadline || last_progress.elapsed() >= TRANSFER_TIMEOUT {
+                return Err(stalled(format!("mission item {seq} of {n}")));
+            }
             self.send(&MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
                 seq,
                 target_system: target.0,
                 target_component: target.1,
                 mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
             }))?;
-            // Wait up to 100 ms for the item (returning as soon as it is here), then ask again.
+            // Wait up to TRANSFER_RETRY for the item (returning as soon as it is here), then
+            // ask again.
             let asked = Instant::now();
-            while items.len() == usize::from(seq) && asked.elapsed() < Duration::from_millis(100) {
+            while items.len() == usize::from(seq) && asked.elapsed() < TRANSFER_RETRY {
                 for m in self.poll_any(Duration::from_millis(1))? {
                     if let MavMessage::MISSION_ITEM_INT(i) = m
                         && i.seq == seq
+                        && i.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION
                         && items.len() == usize::from(seq)
                     {
                         items.push(autopilot::mission::Item::from_int(&i));
+                        last_progress = Instant::now();
                     }
                 }
             }
         }
+        // The download is done: the autopilot may forget it (a lost ACK costs it 5 s).
+        self.send(&MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+            target_system: target.0,
+            target_component: target.1,
+            mavtype: MavMissionResult::MAV_MISSION_ACCEPTED,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            opaque_id: 0,
+        }))?;
         Ok(items)
     }
 
     /// Upload a mission (MISSION_COUNT, then a MISSION_ITEM_INT for each MISSION_REQUEST_INT
-    /// or MISSION_REQUEST, until the MISSION_ACK); returns the ACK's result.
+    /// or MISSION_REQUEST, until the MISSION_ACK); returns the ACK's result. MISSION_COUNT is
+    /// re-sent every [`TRANSFER_RETRY`] until the first request, and the last item likewise
+    /// until the ACK (the autopilot answers a repeated last item with the same ACK); the
+    /// upload ends after [`TRANSFER_TIMEOUT`] without progress, or `wall_cap` in all.
     pub fn upload_mission(
         &mut self,
         items: &[autopilot::mission::Item],
@@ -550,19 +581,30 @@ impl Gcs {
         self.send(&count)?;
         let deadline = Instant::now() + wall_cap;
         let mut last_progress = Instant::now();
+        let mut last_send = Instant::now();
         // An ACCEPTED before the last item went out belongs to another transfer (MAVSDK
         // treats it as a protocol error); only one after it ends this upload.
         let mut sent_last = items.is_empty();
-        let mut requested = false;
-        let mut last_resend = Instant::now();
+        // The highest seq requested so far (a request for a new seq is progress).
+        let mut highest: Option<u16> = None;
         while Instant::now() < deadline {
             for m in self.poll_any(Duration::from_millis(1))? {
                 let seq = match &m {
-                    MavMessage::MISSION_REQUEST_INT(r) => Some(r.seq),
+                    MavMessage::MISSION_REQUEST_INT(r)
+                        if r.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION =>
+                    {
+                        Some(r.seq)
+                    }
                     #[allow(deprecated)]
-                    MavMessage::MISSION_REQUEST(r) => Some(r.seq),
+                    MavMessage::MISSION_REQUEST(r)
+                        if r.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION =>
+                    {
+                        Some(r.seq)
+                    }
                     MavMessage::MISSION_ACK(a)
-                        if a.mavtype != MavMissionResult::MAV_MISSION_ACCEPTED || sent_last =>
+                        if a.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION
+                            && (a.mavtype != MavMissionResult::MAV_MISSION_ACCEPTED
+                                || sent_last) =>
                     {
                         return Ok(a.mavtype);
                     }
@@ -571,36 +613,42 @@ impl Gcs {
                 if let Some(seq) = seq
                     && let Some(item) = items.get(usize::from(seq))
                 {
+                    if highest.is_none_or(|h| seq > h) {
+                        highest = Some(seq);
+                        last_progress = Instant::now();
+                    }
                     if usize::from(seq) + 1 == items.len() {
                         sent_last = true;
-                        last_resend = Instant::now();
                     }
-                    requested = true;
-                    last_progress = Instant::now();
+                    last_send = Instant::now();
                     let msg = MavMessage::MISSION_ITEM_INT(item.to_int(PlanKind::Mission, target));
                     self.send(&msg)?;
                 }
             }
-            // Like MAVSDK: MISSION_COUNT again while no request has come (a COUNT later on
-            // would restart the transfer); once the autopilot requests, it re-requests on its
-            // own, and 3 s without any request means it gave up.
-            if !requested && last_progress.elapsed() > Duration::from_millis(500) {
-                last_progress = Instant::now();
-                self.send(&count)?;
-            }
-            // The final ACK may be lost: the last item again makes the autopilot repeat it.
-            if sent_last && last_resend.elapsed() > Duration::from_millis(500) {
-                last_resend = Instant::now();
-                if let Some(item) = items.last() {
-                    let msg = MavMessage::MISSION_ITEM_INT(item.to_int(PlanKind::Mission, target));
-                    self.send(&msg)?;
-                }
-            }
-            if requested && last_progress.elapsed() > Duration::from_secs(3) {
+            if last_progress.elapsed() >= TRANSFER_TIMEOUT {
+                let what = match highest {
+                    None => "the first MISSION_REQUEST".to_string(),
+                    Some(_) if sent_last => "MISSION_ACK".to_string(),
+                    Some(h) => format!("the request after item {h}"),
+                };
                 return Err(GcsError::Timeout {
-                    what: "the next MISSION_REQUEST".into(),
-                    wall_s: 3.0,
+                    what,
+                    wall_s: TRANSFER_TIMEOUT.as_secs_f64(),
                 });
+            }
+            if last_send.elapsed() >= TRANSFER_RETRY {
+                last_send = Instant::now();
+                if highest.is_none() {
+                    // Like MAVSDK: MISSION_COUNT again while no request has come (a COUNT
+                    // later on would restart the transfer); once the autopilot requests, it
+                    // re-requests on its own.
+                    self.send(&count)?;
+                } else if sent_last && let Some(item) = items.last() {
+                    // The final ACK may be lost: the last item again makes the autopilot
+                    // repeat it.
+                    let msg = MavMessage::MISSION_ITEM_INT(item.to_int(PlanKind::Mission, target));
+                    self.send(&msg)?;
+                }
             }
         }
         Err(GcsError::Timeout {

@@ -19,7 +19,8 @@ mod server_tests;
 
 pub use item::{Item, NotASinglePlan, Plan, PlanKind, mav_cmd_from_id, mav_frame_from_id};
 pub use server::{
-    Event, MissionServer, Peer, Reply, ServerConfig, UnparsedItem, decode_unparsed_item,
+    Event, MissionServer, Peer, Reply, ServerConfig, UnparsedItem, UnparsedTransfer,
+    decode_unparsed_item, decode_unparsed_transfer,
 };
 pub use validate::{Limits, PlanContext, Refused, validate, validate_in_plan};
 pub use wpl::{WplError, format_wpl, parse_wpl};

@@ -2,13 +2,18 @@
 //! types, driven by the caller with wall-clock milliseconds (no clock, no sockets).
 //!
 //! Protocol rules: mavlink.md §5 (atomic upload, re-request of out-of-sequence items, count 0
-//! = clear, 250 ms / 5 retries), §1.4 (MAVSDK: REQUEST_INT only, ACK after the last item,
+//! = clear, re-request every 250 ms until 5 s pass without progress, as PX4's
+//! `MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT` / `MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT` in
+//! PX4-Autopilot src/modules/mavlink/mavlink_mission.h and the timeout check in
+//! `MavlinkMissionManager::send()` of mavlink_mission.cpp), §1.4 (MAVSDK: REQUEST_INT only, ACK after the last item,
 //! COUNT resent on timeout), §3 (pymavlink: legacy MISSION_ITEM / MISSION_REQUEST, target 0),
 //! §4 (MAVProxy bursts all REQUEST_INTs of a download at once).
 
 // MISSION_ITEM / MISSION_REQUEST / MISSION_SET_CURRENT are deprecated in common.xml, but
 // pymavlink and MAVProxy still use them (mavlink.md §3, §5).
 #![allow(deprecated)]
+
+use std::net::SocketAddr;
 
 use mavlink::dialects::common::{
     MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_REQUEST_DATA, MISSION_REQUEST_INT_DATA,
@@ -30,33 +35,38 @@ pub struct ServerConfig {
     pub component_id: u8,
     /// Maximum items per plan, indexed by `PlanKind::index()` (mission, fence, rally).
     pub capacity: [usize; 3],
-    /// Time without the expected item before a request is re-sent, ms (spec: 250).
+    /// Time without the expected item before a request is re-sent, ms (PX4: 250).
     pub retry_ms: u64,
-    /// Re-sends without progress before the upload is cancelled (spec: 5).
-    pub retries: u32,
+    /// Time without progress before a transfer is given up, ms (PX4: 5000): an upload is
+    /// cancelled, a download's snapshot dropped.
+    pub timeout_ms: u64,
     /// Limits items are validated against.
     pub limits: Limits,
 }
 
 impl ServerConfig {
-    /// The defaults of mavlink.md §5: capacity 1000 / 64 / 32, 250 ms, 5 retries.
+    /// The defaults of mavlink.md §5: capacity 1000 / 64 / 32, 250 ms re-requests, 5 s.
     pub fn with_defaults(system_id: u8, component_id: u8, limits: Limits) -> Self {
         ServerConfig {
             system_id,
             component_id,
             capacity: [1000, 64, 32],
             retry_ms: 250,
-            retries: 5,
+            timeout_ms: 5000,
             limits,
         }
     }
 }
 
-/// Where a message came from: the link index (the caller's numbering) and the sender ids.
+/// Where a message came from: the link index (the caller's numbering), the sender's UDP
+/// address and its MAVLink ids. A transfer belongs to one peer, all four equal: two clients
+/// with the same ids on different ports are two peers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Peer {
     /// The caller's link index; replies go back on it.
     pub link: usize,
+    /// The sender's UDP address; replies go to it.
+    pub addr: SocketAddr,
     /// Sender system id.
     pub system_id: u8,
     /// Sender component id.
@@ -68,6 +78,8 @@ pub struct Peer {
 pub struct Reply {
     /// Link index to send on.
     pub link: usize,
+    /// The UDP address to send to.
+    pub addr: SocketAddr,
     /// The message.
     pub msg: MavMessage,
 }
@@ -129,6 +141,46 @@ pub fn decode_unparsed_item(message_id: u32, payload: &[u8]) -> Option<UnparsedI
     })
 }
 
+/// A transfer message (MISSION_COUNT, MISSION_REQUEST_LIST, MISSION_CLEAR_ALL,
+/// MISSION_REQUEST(_INT)) whose `mission_type` the typed parser refused (a value that names no
+/// MAV_MISSION_TYPE, e.g. 7), as read from the raw payload. It still gets a MISSION_ACK
+/// UNSUPPORTED naming that value, or the client would wait for its timeout.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct UnparsedTransfer {
+    /// MAVLink message id.
+    pub message_id: u32,
+    /// Raw mission_type.
+    pub mission_type: u8,
+    /// Addressed system id.
+    pub target_system: u8,
+    /// Addressed component id.
+    pub target_component: u8,
+}
+
+/// MAVLink ids of MISSION_REQUEST, MISSION_REQUEST_LIST, MISSION_COUNT, MISSION_CLEAR_ALL and
+/// MISSION_REQUEST_INT.
+const TRANSFER_IDS: [u32; 5] = [40, 43, 44, 45, 51];
+
+/// Read a transfer message the typed parser refused ([`UnparsedTransfer`]) from its raw payload
+/// (zero-padded, as MAVLink 2 truncates trailing zeros). Layouts: REQUEST / REQUEST_INT: seq
+/// u16 @0, target @2, @3, mission_type @4; REQUEST_LIST / CLEAR_ALL: target @0, @1,
+/// mission_type @2; COUNT: count u16 @0, target @2, @3, mission_type @4. `None` for other ids.
+pub fn decode_unparsed_transfer(message_id: u32, payload: &[u8]) -> Option<UnparsedTransfer> {
+    if !TRANSFER_IDS.contains(&message_id) {
+        return None;
+    }
+    let mut p = [0u8; 5];
+    let n = payload.len().min(5);
+    p[..n].copy_from_slice(&payload[..n]);
+    let at = if matches!(message_id, 43 | 45) { 0 } else { 2 };
+    Some(UnparsedTransfer {
+        message_id,
+        mission_type: p[at + 2],
+        target_system: p[at],
+        target_component: p[at + 1],
+    })
+}
+
 /// An upload in progress.
 #[derive(Debug, Clone)]
 struct Upload {
@@ -140,8 +192,9 @@ struct Upload {
     legacy: bool,
     /// When the expected item was last requested, ms.
     last_request_ms: u64,
-    /// Re-sends since the last progress.
-    resends: u32,
+    /// When the upload began or last received an expected item, ms: `timeout_ms` after it
+    /// the upload is given up.
+    last_progress_ms: u64,
     /// The zones a mission is checked against: the fence plan stored when its upload began
     /// (checked whole when it was uploaded); none for the other plans.
     fence: Geofence,
@@ -163,12 +216,33 @@ struct Finished {
     id: u32,
 }
 
+/// A download in progress: which stored plan (by id) the peer is reading. While it runs, a
+/// plan replaced or cleared under it is kept here, so the peer reads the whole old plan and
+/// never a mix of old and new items (PX4 holds its `MAVLINK_WPM_STATE_SENDLIST` state the same
+/// way, mavlink_mission.cpp `handle_mission_request_list`).
+#[derive(Debug, Clone)]
+struct Download {
+    peer: Peer,
+    kind: PlanKind,
+    /// The id of the plan the MISSION_COUNT announced.
+    id: u32,
+    /// That plan's items, once the stored plan has been replaced (else read the stored one).
+    kept: Option<Vec<Item>>,
+    /// When the peer last asked (REQUEST_LIST or an item request), ms: `timeout_ms` after it
+    /// the download is dropped.
+    last_activity_ms: u64,
+}
+
+/// Downloads tracked at once; the least recently active one is dropped for a new one.
+const MAX_DOWNLOADS: usize = 8;
+
 /// The mission-protocol server for the mission, fence and rally plans.
 #[derive(Debug, Clone)]
 pub struct MissionServer {
     config: ServerConfig,
     plans: [Plan; 3],
     upload: Option<Upload>,
+    downloads: Vec<Download>,
     finished: Option<Finished>,
     events: Vec<Event>,
     last_id: u32,
@@ -192,6 +266,7 @@ impl MissionServer {
             config,
             plans: [Plan::default(), Plan::default(), Plan::default()],
             upload: None,
+            downloads: Vec::new(),
             finished: None,
             events: Vec::new(),
             last_id: 0,
@@ -236,13 +311,19 @@ impl MissionServer {
             MavMessage::MISSION_ITEM(d) => {
                 self.on_item(from, Item::from_float(d), d.mission_type, true, now_ms)
             }
-            MavMessage::MISSION_REQUEST_LIST(d) => self.on_request_list(from, d.mission_type),
-            MavMessage::MISSION_REQUEST_INT(d) => {
-                self.on_request(from, d.seq, d.mission_type, false)
+            MavMessage::MISSION_REQUEST_LIST(d) => {
+                self.on_request_list(from, d.mission_type, now_ms)
             }
-            MavMessage::MISSION_REQUEST(d) => self.on_request(from, d.seq, d.mission_type, true),
+            MavMessage::MISSION_REQUEST_INT(d) => {
+                self.on_request(from, d.seq, d.mission_type, false, now_ms)
+            }
+            MavMessage::MISSION_REQUEST(d) => {
+                self.on_request(from, d.seq, d.mission_type, true, now_ms)
+            }
             MavMessage::MISSION_ACK(d) => {
-                // From a downloader: nothing to do. From the uploader: a cancel ends it.
+                // From a downloader: its download ends. From the uploader: a cancel ends it.
+                self.downloads
+                    .retain(|x| !(x.peer == from && d.mission_type == x.kind.into()));
                 if d.mavtype == Res::MAV_MISSION_OPERATION_CANCELLED
                     && self.upload.as_ref().is_some_and(|u| u.peer == from)
                 {
@@ -270,7 +351,12 @@ impl MissionServer {
         }
         let mission_type = mission_type_from_u8(item.mission_type);
         let Some(up) = self.upload.as_mut().filter(|u| u.peer == from) else {
-            return vec![self.ack(from, Res::MAV_MISSION_INVALID_SEQUENCE, mission_type, 0)];
+            let code = if self.upload.is_some() {
+                Res::MAV_MISSION_DENIED
+            } else {
+                Res::MAV_MISSION_INVALID_SEQUENCE
+            };
+            return vec![self.ack(from, code, mission_type, 0)];
         };
         let (kind, count) = (up.kind, up.count);
         if item.mission_type as usize != kind.index() {
@@ -300,26 +386,58 @@ impl MissionServer {
         }
     }
 
-    /// Re-send the pending request after `retry_ms` without the expected item; after
-    /// `retries` re-sends without progress, ACK OPERATION_CANCELLED and drop the upload
-    /// (the stored plan is untouched). Call it every few tens of ms.
+    /// Answer a transfer message with a `mission_type` no plan has ([`UnparsedTransfer`]):
+    /// the STATUSTEXT naming it, and the result for the MISSION_ACK the caller builds by hand
+    /// (the typed MISSION_ACK cannot carry the value): MAV_MISSION_UNSUPPORTED. `None` when
+    /// it is addressed elsewhere.
+    pub fn handle_unparsed_transfer(
+        &self,
+        from: Peer,
+        t: UnparsedTransfer,
+    ) -> Option<(Reply, MavMissionResult)> {
+        if !self.addressed(t.target_system, t.target_component) {
+            return None;
+        }
+        let what = match t.message_id {
+            44 => "Upload",
+            45 => "Clear",
+            _ => "Download",
+        };
+        let text = refusal::text(
+            what,
+            format_args!("mission_type {} unsupported", t.mission_type),
+        );
+        Some((warning(from, &text), Res::MAV_MISSION_UNSUPPORTED))
+    }
+
+    /// Re-send the pending request every `retry_ms` without the expected item; once
+    /// `timeout_ms` pass without progress, ACK OPERATION_CANCELLED and drop the upload (the
+    /// stored plan is untouched). Downloads idle for `timeout_ms` are forgotten. Call it
+    /// every few tens of ms. (PX4: mavlink_mission.cpp `MavlinkMissionManager::send()`,
+    /// 250 ms re-requests, 5 s "Operation timeout".)
     pub fn poll(&mut self, now_ms: u64) -> Vec<Reply> {
+        let timeout_ms = self.config.timeout_ms;
+        self.downloads
+            .retain(|d| now_ms < d.last_activity_ms.saturating_add(timeout_ms));
         let Some(up) = self.upload.as_mut() else {
             return Vec::new();
         };
+        if now_ms >= up.last_progress_ms.saturating_add(timeout_ms) {
+            let (peer, kind, seq) = (up.peer, up.kind, up.expected());
+            self.upload = None;
+            let why = format_args!("no item {seq} for {:.1} s", timeout_ms as f64 / 1000.0);
+            return self.refuse(peer, kind, Res::MAV_MISSION_OPERATION_CANCELLED, why);
+        }
         if now_ms < up.last_request_ms.saturating_add(self.config.retry_ms) {
             return Vec::new();
         }
-        if up.resends >= self.config.retries {
-            let (peer, kind, seq) = (up.peer, up.kind, up.expected());
-            self.upload = None;
-            let tries = self.config.retries.saturating_add(1);
-            let why = format_args!("no item {seq} after {tries} requests");
-            return self.refuse(peer, kind, Res::MAV_MISSION_OPERATION_CANCELLED, why);
-        }
-        up.resends += 1;
         up.last_request_ms = now_ms;
         vec![Self::request(up)]
+    }
+
+    /// Whether `from` may start an upload of `kind` now: no upload runs, or `from` owns it.
+    fn owner_or_idle(&self, from: Peer) -> bool {
+        self.upload.as_ref().is_none_or(|u| u.peer == from)
     }
 
     fn addressed(&self, target_system: u8, target_component: u8) -> bool {
@@ -336,6 +454,7 @@ impl MissionServer {
     fn ack(&self, to: Peer, result: Res, mission_type: MavMissionType, opaque_id: u32) -> Reply {
         Reply {
             link: to.link,
+            addr: to.addr,
             msg: MavMessage::MISSION_ACK(MISSION_ACK_DATA {
                 target_system: to.system_id,
                 target_component: to.component_id,
@@ -368,12 +487,24 @@ impl MissionServer {
         };
         Reply {
             link: up.peer.link,
+            addr: up.peer.addr,
             msg,
+        }
+    }
+
+    /// Before the stored `kind` plan changes: downloads reading it keep its items.
+    fn keep_for_downloads(&mut self, kind: PlanKind) {
+        let plan = &self.plans[kind.index()];
+        for d in &mut self.downloads {
+            if d.kind == kind && d.kept.is_none() && d.id == plan.id {
+                d.kept = Some(plan.items.clone());
+            }
         }
     }
 
     /// Empty one plan with a new id and report it.
     fn clear(&mut self, kind: PlanKind) -> u32 {
+        self.keep_for_downloads(kind);
         let id = self.next_id();
         self.plans[kind.index()] = Plan {
             items: Vec::new(),
@@ -396,6 +527,9 @@ impl MissionServer {
         };
         if let Some(up) = self.upload.as_mut() {
             if up.peer != from {
+                // One upload at a time, owned by (link, address, sysid, compid): a second
+                // uploader (even with the same ids from another port) waits for the first
+                // to finish or time out.
                 let why = "another client is uploading";
                 return self.refuse(from, kind, Res::MAV_MISSION_DENIED, why);
             }
@@ -432,7 +566,7 @@ impl MissionServer {
             items: Vec::with_capacity(usize::from(d.count)),
             legacy: false,
             last_request_ms: now_ms,
-            resends: 0,
+            last_progress_ms: now_ms,
             fence,
         };
         let reply = Self::request(&up);
@@ -456,6 +590,10 @@ impl MissionServer {
                 f.peer == from && mission_type == f.kind.into() && f.last.same_bits(&item)
             }) {
                 return vec![self.ack(from, Res::MAV_MISSION_ACCEPTED, mission_type, f.id)];
+            }
+            // Another client's upload runs: this item is not mixed into it.
+            if !self.owner_or_idle(from) {
+                return vec![self.ack(from, Res::MAV_MISSION_DENIED, mission_type, 0)];
             }
             return vec![self.ack(from, Res::MAV_MISSION_INVALID_SEQUENCE, mission_type, 0)];
         };
@@ -495,7 +633,7 @@ impl MissionServer {
             ];
         }
         up.items.push(item);
-        up.resends = 0;
+        up.last_progress_ms = now_ms;
         up.last_request_ms = now_ms;
         if up.items.len() < usize::from(up.count) {
             return vec![Self::request(up)];
@@ -512,6 +650,7 @@ impl MissionServer {
                 self.ack(from, r.code, kind.into(), 0),
             ];
         }
+        self.keep_for_downloads(kind);
         let id = self.next_id();
         self.finished = Some(Finished {
             peer: from,
@@ -527,7 +666,12 @@ impl MissionServer {
         vec![self.ack(from, Res::MAV_MISSION_ACCEPTED, kind.into(), id)]
     }
 
-    fn on_request_list(&mut self, from: Peer, mission_type: MavMissionType) -> Vec<Reply> {
+    fn on_request_list(
+        &mut self,
+        from: Peer,
+        mission_type: MavMissionType,
+        now_ms: u64,
+    ) -> Vec<Reply> {
         let Ok(kind) = PlanKind::try_from(mission_type) else {
             let text = refusal::text("Download", "mission_type ALL names no plan");
             return vec![
@@ -535,9 +679,30 @@ impl MissionServer {
                 self.ack(from, Res::MAV_MISSION_ERROR, mission_type, 0),
             ];
         };
-        let plan = self.plan(kind);
+        // A new download of this peer and plan replaces its earlier one.
+        self.downloads
+            .retain(|d| !(d.peer == from && d.kind == kind));
+        if self.downloads.len() >= MAX_DOWNLOADS
+            && let Some(oldest) = self
+                .downloads
+                .iter()
+                .enumerate()
+                .min_by_key(|(_, d)| d.last_activity_ms)
+                .map(|(i, _)| i)
+        {
+            self.downloads.swap_remove(oldest);
+        }
+        let plan = &self.plans[kind.index()];
+        self.downloads.push(Download {
+            peer: from,
+            kind,
+            id: plan.id,
+            kept: None,
+            last_activity_ms: now_ms,
+        });
         vec![Reply {
             link: from.link,
+            addr: from.addr,
             msg: MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
                 // Capacity ≤ u16::MAX items can be uploaded, so this never saturates.
                 count: u16::try_from(plan.items.len()).unwrap_or(u16::MAX),
@@ -555,6 +720,7 @@ impl MissionServer {
         seq: u16,
         mission_type: MavMissionType,
         legacy: bool,
+        now_ms: u64,
     ) -> Vec<Reply> {
         let Ok(kind) = PlanKind::try_from(mission_type) else {
             let text = refusal::text("Download", "mission_type ALL names no plan");
@@ -563,8 +729,23 @@ impl MissionServer {
                 self.ack(from, Res::MAV_MISSION_ERROR, mission_type, 0),
             ];
         };
-        let Some(item) = self.plan(kind).items.get(usize::from(seq)) else {
-            let n = self.plan(kind).items.len();
+        // The plan this peer's download announced (kept if replaced since), else the stored.
+        let download = self
+            .downloads
+            .iter_mut()
+            .find(|d| d.peer == from && d.kind == kind);
+        let items = match download {
+            Some(d) => {
+                d.last_activity_ms = now_ms;
+                match &d.kept {
+                    Some(kept) => kept,
+                    None => &self.plans[kind.index()].items,
+                }
+            }
+            None => &self.plans[kind.index()].items,
+        };
+        let Some(item) = items.get(usize::from(seq)) else {
+            let n = items.len();
             let why = format_args!("no item {seq}, the plan has {n}");
             return self.refuse(from, kind, Res::MAV_MISSION_INVALID_SEQUENCE, why);
         };
@@ -576,6 +757,7 @@ impl MissionServer {
         };
         vec![Reply {
             link: from.link,
+            addr: from.addr,
             msg,
         }]
     }
@@ -652,6 +834,7 @@ impl MissionServer {
 fn warning(to: Peer, text: &str) -> Reply {
     Reply {
         link: to.link,
+        addr: to.addr,
         msg: MavMessage::STATUSTEXT(STATUSTEXT_DATA {
             severity: MavSeverity::MAV_SEVERITY_WARNING,
             text: text.into(),

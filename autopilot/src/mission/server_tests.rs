@@ -15,15 +15,28 @@ use mavlink::dialects::common::{
 
 use super::*;
 
+const fn addr(port: u16) -> std::net::SocketAddr {
+    std::net::SocketAddr::V4(std::net::SocketAddrV4::new(
+        std::net::Ipv4Addr::new(127, 0, 0, 1),
+        port,
+    ))
+}
 const GCS: Peer = Peer {
     link: 0,
+    addr: addr(14550),
     system_id: 255,
     component_id: 190,
 };
 const OTHER: Peer = Peer {
     link: 1,
+    addr: addr(14551),
     system_id: 245,
     component_id: 190,
+};
+/// GCS's ids from another UDP port of the same link.
+const TWIN: Peer = Peer {
+    addr: addr(14560),
+    ..GCS
 };
 const LIMITS: Limits = Limits {
     max_alt_m: 30.0,
@@ -543,7 +556,7 @@ fn clear_all(mission_type: T) -> MavMessage {
 // ---- timing and recovery -----------------------------------------------------------
 
 #[test]
-fn an_interrupted_upload_is_re_requested_5_times_at_250_ms_then_cancelled() {
+fn an_interrupted_upload_is_re_requested_every_250_ms_for_5_s_then_cancelled() {
     let (mut s, before) = server_with_mission();
     let msgs: Vec<_> = (0..10).map(|i| int_msg(wp(i))).collect();
     let mut replies = s.handle(GCS, &count(10, T::MAV_MISSION_TYPE_MISSION), 1000);
@@ -555,7 +568,8 @@ fn an_interrupted_upload_is_re_requested_5_times_at_250_ms_then_cancelled() {
     // Silence. Nothing before 250 ms.
     assert!(s.poll(1249).is_empty());
     let mut resent_at = Vec::new();
-    for t in (1250..=3000).step_by(10) {
+    let mut cancelled_at = None;
+    for t in (1250..=7000).step_by(10) {
         let r = s.poll(t);
         if r.is_empty() {
             continue;
@@ -563,36 +577,173 @@ fn an_interrupted_upload_is_re_requested_5_times_at_250_ms_then_cancelled() {
         match &r[r.len() - 1].msg {
             MavMessage::MISSION_REQUEST_INT(q) => {
                 assert_eq!(q.seq, 5);
+                assert_eq!(r[0].addr, GCS.addr);
                 resent_at.push(t);
             }
             MavMessage::MISSION_ACK(a) => {
                 assert_eq!(a.mavtype, R::MAV_MISSION_OPERATION_CANCELLED);
-                assert_eq!(t, 2500);
-                resent_at.push(t);
+                cancelled_at = Some(t);
                 break;
             }
             m => panic!("{m:?}"),
         }
     }
-    assert_eq!(resent_at, vec![1250, 1500, 1750, 2000, 2250, 2500]);
+    // PX4: every 250 ms, until 5 s without progress.
+    let expected: Vec<u64> = (1..20).map(|k| 1000 + 250 * k).collect();
+    assert_eq!(resent_at, expected);
+    assert_eq!(cancelled_at, Some(6000));
     assert!(!s.upload_in_progress());
-    assert!(s.poll(5000).is_empty());
+    assert!(s.poll(9000).is_empty());
     assert_plan_unchanged(&s, &before);
     assert!(s.take_events().is_empty());
 }
 
 #[test]
-fn progress_resets_the_retry_budget() {
+fn progress_restarts_the_5_s_timeout() {
     let mut s = server();
     s.handle(GCS, &count(3, T::MAV_MISSION_TYPE_MISSION), 0);
-    for t in [250, 500, 750, 1000] {
-        assert_eq!(request(&s.poll(t)).0, 0);
+    for t in (250..5000).step_by(250) {
+        assert_eq!(request(&s.poll(t)).0, 0, "at {t}");
     }
-    assert_eq!(request(&s.handle(GCS, &int_msg(wp(0)), 1100)).0, 1);
-    for t in [1350, 1600, 1850, 2100, 2350] {
-        assert_eq!(request(&s.poll(t)).0, 1);
+    assert_eq!(request(&s.handle(GCS, &int_msg(wp(0)), 4900)).0, 1);
+    for t in (5150..9900).step_by(250) {
+        assert_eq!(request(&s.poll(t)).0, 1, "at {t}");
     }
-    assert_eq!(ack(&s.poll(2600)).0, R::MAV_MISSION_OPERATION_CANCELLED);
+    // A duplicate of item 0 is no progress.
+    assert_eq!(request(&s.handle(GCS, &int_msg(wp(0)), 9850)).0, 1);
+    assert_eq!(ack(&s.poll(9900)).0, R::MAV_MISSION_OPERATION_CANCELLED);
+}
+
+#[test]
+fn a_second_uploader_with_the_same_ids_from_another_port_is_denied_and_mixes_nothing() {
+    let (mut s, _) = server_with_mission();
+    let a: Vec<_> = (0..4).map(|i| int_msg(wp(i))).collect();
+    let b: Vec<_> = (0..4)
+        .map(|i| {
+            let mut d = wp(i);
+            d.y += 1000;
+            int_msg(d)
+        })
+        .collect();
+    assert_eq!(
+        request(&s.handle(GCS, &count(4, T::MAV_MISSION_TYPE_MISSION), 0)).0,
+        0
+    );
+    let r = s.handle(TWIN, &count(4, T::MAV_MISSION_TYPE_MISSION), 1);
+    assert_eq!(ack(&r).0, R::MAV_MISSION_DENIED);
+    assert!(r.iter().all(|x| x.addr == TWIN.addr), "{r:?}");
+    // The twin's items are refused, never taken into the running upload.
+    for (k, m) in b.iter().enumerate() {
+        let r = s.handle(TWIN, m, 2 + k as u64);
+        assert_eq!(ack(&r).0, R::MAV_MISSION_DENIED);
+        assert_eq!(r[0].addr, TWIN.addr);
+    }
+    let mut replies = Vec::new();
+    for (k, m) in a.iter().enumerate() {
+        replies = s.handle(GCS, m, 10 + k as u64);
+        assert_eq!(replies[0].addr, GCS.addr);
+    }
+    assert_eq!(ack(&replies).0, R::MAV_MISSION_ACCEPTED);
+    let stored: Vec<i32> = s
+        .plan(PlanKind::Mission)
+        .items
+        .iter()
+        .map(|i| (i.y * 1e7).round() as i32)
+        .collect();
+    assert_eq!(stored, (0..4).map(|i| wp(i).y).collect::<Vec<_>>());
+    // The twin's repeat of its last item is no lost-ACK repeat of the owner's upload.
+    assert_eq!(
+        ack(&s.handle(TWIN, &a[3], 20)).0,
+        R::MAV_MISSION_INVALID_SEQUENCE
+    );
+    // Done: the twin's own upload is taken now.
+    let r = upload(&mut s, TWIN, &b, T::MAV_MISSION_TYPE_MISSION);
+    assert_eq!(ack(&r).0, R::MAV_MISSION_ACCEPTED);
+}
+
+#[test]
+fn an_abandoned_upload_blocks_others_until_its_5_s_timeout() {
+    let mut s = server();
+    s.handle(GCS, &count(3, T::MAV_MISSION_TYPE_MISSION), 0);
+    assert_eq!(
+        ack(&s.handle(TWIN, &count(3, T::MAV_MISSION_TYPE_MISSION), 4000)).0,
+        R::MAV_MISSION_DENIED
+    );
+    let r = (1..=30)
+        .map(|k| s.poll(k * 250))
+        .find(|r| r.len() == 2)
+        .unwrap();
+    assert_eq!(ack(&r).0, R::MAV_MISSION_OPERATION_CANCELLED);
+    assert_eq!(
+        request(&s.handle(TWIN, &count(3, T::MAV_MISSION_TYPE_MISSION), 5100)).0,
+        0
+    );
+}
+
+#[test]
+fn a_download_reads_the_plan_it_was_announced_even_if_replaced_meanwhile() {
+    let (mut s, before) = server_with_mission();
+    let list = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+        target_system: 1,
+        target_component: 1,
+        mission_type: T::MAV_MISSION_TYPE_MISSION,
+    });
+    let req = |seq| {
+        MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+            seq,
+            target_system: 1,
+            target_component: 1,
+            mission_type: T::MAV_MISSION_TYPE_MISSION,
+        })
+    };
+    let r = s.handle(OTHER, &list, 0);
+    assert!(
+        matches!(&r[0].msg, MavMessage::MISSION_COUNT(c) if c.count == 3 && c.opaque_id == before.id)
+    );
+    let item_y = |r: &[Reply]| match &r[0].msg {
+        MavMessage::MISSION_ITEM_INT(i) => i.y,
+        m => panic!("{m:?}"),
+    };
+    assert_eq!(item_y(&s.handle(OTHER, &req(0), 10)), wp(0).y);
+    // GCS replaces the mission with 5 other items during the download.
+    let new: Vec<_> = (0..5)
+        .map(|i| {
+            let mut d = wp(i);
+            d.y += 1000;
+            int_msg(d)
+        })
+        .collect();
+    assert_eq!(
+        ack(&upload(&mut s, GCS, &new, T::MAV_MISSION_TYPE_MISSION)).0,
+        R::MAV_MISSION_ACCEPTED
+    );
+    // OTHER goes on reading the old plan, whole.
+    assert_eq!(item_y(&s.handle(OTHER, &req(1), 4000)), wp(1).y);
+    assert_eq!(item_y(&s.handle(OTHER, &req(2), 8000)), wp(2).y);
+    // Its ACK ends the download: a new request reads the stored plan.
+    let done = MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+        target_system: 1,
+        target_component: 1,
+        mavtype: R::MAV_MISSION_ACCEPTED,
+        mission_type: T::MAV_MISSION_TYPE_MISSION,
+        opaque_id: 0,
+    });
+    assert!(s.handle(OTHER, &done, 8001).is_empty());
+    assert_eq!(item_y(&s.handle(OTHER, &req(2), 8002)), wp(2).y + 1000);
+    // A download idle for 5 s is forgotten too.
+    s.handle(OTHER, &list, 9000);
+    let clear = MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
+        target_system: 1,
+        target_component: 1,
+        mission_type: T::MAV_MISSION_TYPE_MISSION,
+    });
+    s.handle(GCS, &clear, 9001);
+    assert_eq!(item_y(&s.handle(OTHER, &req(4), 13_000)), wp(4).y + 1000);
+    assert!(s.poll(18_001).is_empty());
+    assert_eq!(
+        ack(&s.handle(OTHER, &req(4), 18_002)).0,
+        R::MAV_MISSION_INVALID_SEQUENCE
+    );
 }
 
 #[test]
@@ -1048,7 +1199,7 @@ fn every_protocol_refusal_answers_its_code_and_a_statustext_saying_why() {
     }
     // An upload given up.
     s.handle(GCS, &count(3, T::MAV_MISSION_TYPE_MISSION), 0);
-    let r = (1..=10)
+    let r = (1..=30)
         .map(|k| s.poll(k * 250))
         .find(|r| r.len() == 2)
         .expect("cancelled");
@@ -1056,7 +1207,7 @@ fn every_protocol_refusal_answers_its_code_and_a_statustext_saying_why() {
         texts(&r),
         (
             R::MAV_MISSION_OPERATION_CANCELLED,
-            "Mission refused: no item 0 after 6 requests".into()
+            "Mission refused: no item 0 for 5.0 s".into()
         )
     );
     // Downloads.

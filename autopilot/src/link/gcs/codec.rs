@@ -7,12 +7,14 @@ use std::sync::Mutex;
 
 use mavlink::dialects::common::{
     COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA, MISSION_ITEM_INT_DATA, MavMessage,
-    MavResult,
+    MavMissionResult, MavResult,
 };
 use mavlink::{MavHeader, MessageData as _};
 
 use crate::flight::stack::FlightStack;
-use crate::mission::{UnparsedItem, decode_unparsed_item};
+use crate::mission::{
+    UnparsedItem, UnparsedTransfer, decode_unparsed_item, decode_unparsed_transfer,
+};
 
 /// The vehicle's MAVLink system id of instance 0 (PX4: 1 + instance).
 pub const SYSTEM_ID: u8 = 1;
@@ -43,6 +45,9 @@ pub enum Inbound {
     },
     /// A MISSION_ITEM or MISSION_ITEM_INT with a command id or frame the dialect does not know.
     UnknownMissionItem(MavHeader, UnparsedItem),
+    /// A mission transfer message (COUNT, REQUEST_LIST, CLEAR_ALL, REQUEST(_INT)) with a
+    /// mission_type the dialect does not know.
+    UnknownMissionType(MavHeader, UnparsedTransfer),
 }
 
 /// MAVLink id of COMMAND_LONG.
@@ -56,6 +61,8 @@ const MISSION_ITEM_IDS: [u32; 2] = [
     mavlink::dialects::common::MISSION_ITEM_DATA::ID,
     MISSION_ITEM_INT_DATA::ID,
 ];
+/// MAVLink id of MISSION_ACK.
+const MISSION_ACK_ID: u32 = mavlink::dialects::common::MISSION_ACK_DATA::ID;
 /// MAVLink id of COMMAND_ACK.
 const COMMAND_ACK_ID: u32 = COMMAND_ACK_DATA::ID;
 
@@ -111,10 +118,48 @@ pub fn decode_datagram_with(
                     out.push(Inbound::UnknownMissionItem(header, item));
                 }
             }
-            Err(_) => {}
+            Err(_) => {
+                if let Some(t) = decode_unparsed_transfer(raw.message_id(), raw.payload()) {
+                    out.push(Inbound::UnknownMissionType(header, t));
+                }
+            }
         }
     }
     out
+}
+
+/// A MISSION_ACK frame with a raw `mission_type` (built by hand: the typed MISSION_ACK
+/// cannot carry a value that names no MAV_MISSION_TYPE), from `system_id` / component 1.
+pub fn mission_ack_frame(
+    system_id: u8,
+    sequence: u8,
+    result: MavMissionResult,
+    mission_type: u8,
+    target: (u8, u8),
+) -> Vec<u8> {
+    use mavlink::Message as _;
+    // MISSION_ACK payload: target_system, target_component, type, then the extensions
+    // mission_type u8 and opaque_id u32.
+    let mut payload = vec![target.0, target.1, result as u8, mission_type, 0, 0, 0, 0];
+    while payload.len() > 1 && payload.last() == Some(&0) {
+        payload.pop();
+    }
+    let mut frame = vec![
+        0xFD,
+        payload.len() as u8,
+        0,
+        0,
+        sequence,
+        system_id,
+        COMPONENT_ID,
+        MISSION_ACK_ID as u8,
+        0,
+        0,
+    ];
+    frame.extend_from_slice(&payload);
+    let crc = mavlink::calculate_crc(&frame[1..], MavMessage::extra_crc(MISSION_ACK_ID));
+    frame.extend_from_slice(&crc.to_le_bytes());
+    frame
 }
 
 /// A COMMAND_ACK frame for a command id the dialect has no name for (built by hand: the

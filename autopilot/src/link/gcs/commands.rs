@@ -343,8 +343,26 @@ pub fn decode(cmd: &Cmd, frame: &LocalFrame, stack: &FlightStack) -> Result<Acti
             }
         }
         MavCmd::MAV_CMD_MISSION_START => {
-            let first = (p[0].is_finite() && p[0] >= 0.0).then_some(p[0] as u16);
-            Ok(Action::Nav(NavCommand::StartMission { first }))
+            // common.xml: param1 first_item and param2 last_item are item indexes (minValue 0,
+            // increment 1, no default). PX4 (Commander.cpp, VEHICLE_CMD_MISSION_START) denies
+            // a non-finite param1 too; an index past the mission is refused by the navigator.
+            let index = |v: f32| v.is_finite() && v >= 0.0 && v.fract() == 0.0 && v <= 65535.0;
+            if !index(p[0]) {
+                return Err(Refused::denied(
+                    what,
+                    format_args!("param1 {}, must be an item index", p[0]),
+                ));
+            }
+            // param2 (last item) is not used: NaN or an index is taken, anything else refused.
+            if !(p[1].is_nan() || index(p[1])) {
+                return Err(Refused::denied(
+                    what,
+                    format_args!("param2 {}, must be an item index", p[1]),
+                ));
+            }
+            Ok(Action::Nav(NavCommand::StartMission {
+                first: Some(p[0] as u16),
+            }))
         }
         MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT => {
             if !(p[0].is_finite() && p[0] >= 0.0) {

@@ -21,7 +21,9 @@ use mavlink::dialects::common::{
 use mavlink::{MavHeader, MessageData as _};
 
 use super::calibration::{self, Calibration};
-use super::codec::{COMPONENT_ID, Encoder, Inbound, decode_datagram, unsupported_ack_frame};
+use super::codec::{
+    COMPONENT_ID, Encoder, Inbound, decode_datagram, mission_ack_frame, unsupported_ack_frame,
+};
 use super::commands::{self, Action, Cmd, CommandKey, Refused};
 use super::ftp;
 use super::log_handler::{FRAMES_PER_DATAGRAM, LogService};
@@ -156,7 +158,7 @@ impl Service {
             component_id: COMPONENT_ID,
             capacity: [1000, 64, 32],
             retry_ms: 250,
-            retries: 5,
+            timeout_ms: 5000,
             limits: limits(stack),
         });
         Self {
@@ -314,6 +316,7 @@ impl Service {
                 Inbound::UnknownMissionItem(header, item) => {
                     let from = Peer {
                         link,
+                        addr: peer,
                         system_id: header.system_id as u8,
                         component_id: header.component_id,
                     };
@@ -321,8 +324,32 @@ impl Service {
                         .missions
                         .handle_unparsed_item(from, item, now_ms as u64);
                     for r in replies {
-                        let o = self.reply(r.link, peer, &r.msg);
+                        let o = self.reply(r.link, r.addr, &r.msg);
                         out.push(o);
+                    }
+                }
+                Inbound::UnknownMissionType(header, t) => {
+                    let from = Peer {
+                        link,
+                        addr: peer,
+                        system_id: header.system_id as u8,
+                        component_id: header.component_id,
+                    };
+                    if let Some((text, result)) = self.missions.handle_unparsed_transfer(from, t) {
+                        let o = self.reply(text.link, text.addr, &text.msg);
+                        out.push(o);
+                        let seq = self.encoder.next_sequence();
+                        out.push(Outgoing {
+                            link,
+                            dest: Dest::To(peer),
+                            bytes: mission_ack_frame(
+                                self.config.system_id,
+                                seq,
+                                result,
+                                t.mission_type,
+                                (from.system_id, from.component_id),
+                            ),
+                        });
                     }
                 }
             }
@@ -493,12 +520,13 @@ impl Service {
             _ => {
                 let from = Peer {
                     link,
+                    addr: peer,
                     system_id: sender.0,
                     component_id: sender.1,
                 };
                 let replies = self.missions.handle(from, msg, now_ms as u64);
                 for r in replies {
-                    let o = self.reply(r.link, peer, &r.msg);
+                    let o = self.reply(r.link, r.addr, &r.msg);
                     out.push(o);
                 }
             }
@@ -890,12 +918,10 @@ impl Service {
         self.poll_calibration(now_ms, &mut out);
         let ftp_replies = self.ftp.poll(now_ms as u64);
         self.ftp_replies(ftp_replies, &mut out);
-        // Mission upload re-requests.
+        // Mission upload re-requests, to the uploader's own address.
         for r in self.missions.poll(now_ms as u64) {
-            if let Some(peer) = self.last_peer(r.link) {
-                let o = self.reply(r.link, peer, &r.msg);
-                out.push(o);
-            }
+            let o = self.reply(r.link, r.addr, &r.msg);
+            out.push(o);
         }
         self.after_mission_events(stack, &mut out);
         // Log download: LOG_ENTRY / LOG_DATA, a bounded number per link and tick.
