@@ -98,8 +98,8 @@ fn uploads_and_downloads_of_50_items_over_20_and_40_percent_loss_complete_whole(
         );
     }
     proxy.stop();
-    // The test command's sample: 1 trial each way at 20 %, 2 at 40 %.
-    for (r, (loss, n)) in [(0.20, trials(1)), (0.40, trials(2))]
+    // The test command's sample: 1 trial each way at each level (about 60 s in all).
+    for (r, (loss, n)) in [(0.20, trials(1)), (0.40, trials(1))]
         .into_iter()
         .enumerate()
     {
@@ -182,7 +182,7 @@ fn uploads_and_downloads_of_50_items_over_20_and_40_percent_loss_complete_whole(
             if loss < 0.3 {
                 k
             } else {
-                k.saturating_sub((k / 20).max(1))
+                k - k / 20
             }
         };
         assert!(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import socket
 import time
 from dataclasses import replace
 
@@ -11,7 +12,8 @@ import pytest
 from conftest import mission_path
 import upload_mission
 from mambo_gcs import mission as um
-from mambo_gcs.pymavlink_link import mavlink, recv_from_target
+from mambo_gcs.lossy import LossyProxy
+from mambo_gcs.pymavlink_link import connect, mavlink, recv_from_target
 
 
 def _assert_same(sent, got, legacy):
@@ -163,3 +165,43 @@ def test_shipped_missions_are_the_generators_output():
     for name in ("orbit.waypoints", "square.waypoints", "hundred.waypoints", "square.plan"):
         first = um.load_mission(mission_path(name))[0]
         assert first.command == 22 and first.seq == 0, f"{name}: line 0 must be NAV_TAKEOFF"
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _lossy_mission(n: int) -> list:
+    square = um.load_mission(mission_path("hundred.waypoints"))
+    return [replace(it, seq=k, current=int(k == 0)) for k, it in enumerate(square[:n])]
+
+
+def test_upload_and_download_over_40_percent_loss_both_ways_complete_whole(sitl):
+    """mambo_gcs.mission and the autopilot both re-send every 250 ms until 5 s pass without
+    progress (PX4's timing): a 20-item upload and its download complete whole through a
+    proxy that drops 40 % of the datagrams each way (they used to give up after 1.5 s)."""
+    items = _lossy_mission(20)
+    client_port = _free_udp_port()
+    # The proxy takes the API link's port: the autopilot's datagrams go through it.
+    with LossyProxy(vehicle_port=sitl.api_port, client_port=client_port, loss=0.4, seed=5,
+                    max_seconds=120) as proxy:
+        mav = connect(f"udpin:127.0.0.1:{client_port}", timeout=30)
+        try:
+            t0 = time.monotonic()
+            um.upload(mav, items, timeout=90)
+            up_s = time.monotonic() - t0
+            t0 = time.monotonic()
+            got = um.download(mav, timeout=90)
+            down_s = time.monotonic() - t0
+        finally:
+            mav.close()
+    stats = proxy.stats()
+    print(f"\n40 % loss: 20-item upload {up_s:.1f} s, download {down_s:.1f} s; {stats}")
+    _assert_same(items, got, False)
+    # The loss was real, both ways.
+    for way in ("to_client", "to_vehicle"):
+        assert stats[way]["dropped"] > 0
+    # And what is stored (read over the clean GCS link) is the same.
+    _assert_same(items, um.download(sitl.mav, timeout=30), False)
