@@ -179,11 +179,7 @@ fn uploads_and_downloads_of_50_items_over_20_and_40_percent_loss_complete_whole(
         report.push_str(&lines);
         // The targets: 20/20 at 20 %, at least 19/20 at 40 % (each way).
         let need = |k: u32| {
-            if loss < 0.3 {
-                k
-            } else {
-                k - k / 20
-            }
+            if loss < 0.3 { k } else { k - k / 20 }
         };
         assert!(
             up.ok >= need(n) && down.ok >= need(n),
