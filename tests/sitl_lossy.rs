@@ -56,7 +56,8 @@ struct Tally {
 
 impl Tally {
     fn line(&self, what: &str, loss: f64) -> String {
-        let mean = self.seconds.iter().sum::<f64>() / self.seconds.len().max(1) as f64;
+        // (An empty f64 sum is -0.0: no successes print as 0.0.)
+        let mean = self.seconds.iter().sum::<f64>() / self.seconds.len().max(1) as f64 + 0.0;
         let max = self.seconds.iter().copied().fold(0.0, f64::max);
         format!(
             "{:>3.0}%  {what:<8}  {:>2}/{:<2}  mean {mean:>5.1} s  max {max:>5.1} s\n",

@@ -435,7 +435,7 @@ impl MissionServer {
         vec![Self::request(up)]
     }
 
-    /// Whether `from` may start an upload of `kind` now: no upload runs, or `from` owns it.
+    /// Whether no upload runs, or `from` owns the one that does.
     fn owner_or_idle(&self, from: Peer) -> bool {
         self.upload.as_ref().is_none_or(|u| u.peer == from)
     }
