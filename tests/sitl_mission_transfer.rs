@@ -207,7 +207,7 @@ fn mission_start_with_a_first_item_that_is_no_index_is_denied_naming_it() {
         MavMissionResult::MAV_MISSION_ACCEPTED
     );
     let mode_before = gcs.telemetry().custom_mode;
-    for (k, p1) in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 1.5, -1.0]
+    for (k, p1) in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 1.5, -2.0]
         .into_iter()
         .enumerate()
     {

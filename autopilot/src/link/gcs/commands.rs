@@ -344,9 +344,13 @@ pub fn decode(cmd: &Cmd, frame: &LocalFrame, stack: &FlightStack) -> Result<Acti
         }
         MavCmd::MAV_CMD_MISSION_START => {
             // common.xml: param1 first_item and param2 last_item are item indexes (minValue 0,
-            // increment 1, no default). PX4 (Commander.cpp, VEHICLE_CMD_MISSION_START) denies
-            // a non-finite param1 too; an index past the mission is refused by the navigator.
+            // increment 1, no default). PX4 (Commander.cpp, VEHICLE_CMD_MISSION_START) takes a
+            // finite param1 from -1 up, -1 meaning the current item, and denies a non-finite
+            // one; an index past the mission is refused by the navigator.
             let index = |v: f32| v.is_finite() && v >= 0.0 && v.fract() == 0.0 && v <= 65535.0;
+            if p[0] == -1.0 && (p[1].is_nan() || index(p[1])) {
+                return Ok(Action::Nav(NavCommand::StartMission { first: None }));
+            }
             if !index(p[0]) {
                 return Err(Refused::denied(
                     what,

@@ -2207,7 +2207,8 @@ mod tests {
             ),
         );
         arm(&mut s, &mut st, 100.0);
-        let start = cmd7(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]);
+        // p1 = -1: from the current item (PX4), here item 0.
+        let start = p1(MavCmd::MAV_CMD_MISSION_START, -1.0);
         let past_the_end = p1(MavCmd::MAV_CMD_MISSION_START, 7.0);
         assert_refused(
             &mut s,
