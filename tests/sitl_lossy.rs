@@ -11,30 +11,13 @@
 use std::time::{Duration, Instant};
 
 use autopilot::mission::Item;
-use e2e::{LossyProxy, options, out_dir, start};
-use mavlink::dialects::common::{MavCmd, MavFrame, MavMissionResult};
+use e2e::{LossyProxy, options, out_dir, same_items, start};
+use mavlink::dialects::common::MavMissionResult;
 use sitl::gcs::Gcs;
 
 /// 50 waypoints; `variant` makes two different missions.
 fn mission(variant: u32) -> Vec<Item> {
-    (0..50u16)
-        .map(|k| Item {
-            seq: k,
-            frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
-            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
-            current: k == 0,
-            autocontinue: true,
-            param: [0.0, 0.2, 0.0, f32::NAN],
-            // On the 1e-7 degree grid of MISSION_ITEM_INT, so that they travel exactly.
-            x: f64::from(473_977_420 + i32::from(k) * 10) / 1e7,
-            y: f64::from(85_455_940 + variant as i32 * 10) / 1e7,
-            z: 1.0 + f32::from(k) * 0.01,
-        })
-        .collect()
-}
-
-fn same(a: &[Item], b: &[Item]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.same_bits(y))
+    e2e::grid_mission(50, variant)
 }
 
 /// Trials per loss level: `LOSSY_TRIALS` (e.g. 20 for the figures in docs/reliability.md),
@@ -119,7 +102,7 @@ fn uploads_and_downloads_of_50_items_over_20_and_40_percent_loss_complete_whole(
             up.tried += 1;
             match result {
                 Ok(MavMissionResult::MAV_MISSION_ACCEPTED) => {
-                    if !same(&now, &new) {
+                    if !same_items(&now, &new) {
                         let diff: Vec<String> = now
                             .iter()
                             .zip(&new)
@@ -131,7 +114,7 @@ fn uploads_and_downloads_of_50_items_over_20_and_40_percent_loss_complete_whole(
                             "accepted but stored differs (loss {loss}): {} stored, {} sent, trial {t}, same as before: {}\n{}",
                             now.len(),
                             new.len(),
-                            same(&now, &stored),
+                            same_items(&now, &stored),
                             diff.join("\n")
                         );
                     }
@@ -144,10 +127,10 @@ fn uploads_and_downloads_of_50_items_over_20_and_40_percent_loss_complete_whole(
                     // The autopilot may have completed it with its ACK lost: old or new,
                     // never a mix.
                     assert!(
-                        same(&now, &stored) || same(&now, &new),
+                        same_items(&now, &stored) || same_items(&now, &new),
                         "a half-replaced mission after {other:?} (loss {loss})"
                     );
-                    if same(&now, &new) {
+                    if same_items(&now, &new) {
                         stored = new;
                     }
                 }
@@ -160,7 +143,7 @@ fn uploads_and_downloads_of_50_items_over_20_and_40_percent_loss_complete_whole(
             match got {
                 Ok(items) => {
                     assert!(
-                        same(&items, &stored),
+                        same_items(&items, &stored),
                         "a download that differs from the stored mission (loss {loss}, trial {t})"
                     );
                     down.ok += 1;

@@ -5,32 +5,12 @@
 
 use std::time::{Duration, Instant};
 
-use autopilot::mission::Item;
-use e2e::{gcs_for, options, out_dir, start};
+use e2e::{gcs_for, options, out_dir, same_items, start};
 use mavlink::Message as _;
-use mavlink::dialects::common::{MavCmd, MavFrame, MavMessage, MavMissionResult, MavResult};
+use mavlink::dialects::common::{MavCmd, MavMessage, MavMissionResult, MavResult};
 use sitl::gcs::{GCS_COMPONENT_ID, GCS_SYSTEM_ID, Gcs};
 
-/// `n` waypoints; `variant` moves them east, so that two missions differ in every item.
-fn mission(n: u16, variant: u32) -> Vec<Item> {
-    (0..n)
-        .map(|k| Item {
-            seq: k,
-            frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
-            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
-            current: k == 0,
-            autocontinue: true,
-            param: [0.0, 0.2, 0.0, f32::NAN],
-            x: f64::from(473_977_420 + i32::from(k) * 10) / 1e7,
-            y: f64::from(85_455_940 + variant as i32 * 10) / 1e7,
-            z: 1.0 + f32::from(k) * 0.01,
-        })
-        .collect()
-}
-
-fn same(a: &[Item], b: &[Item]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.same_bits(y))
-}
+use e2e::grid_mission as mission;
 
 #[test]
 fn two_uploaders_with_the_same_ids_on_two_ports_never_store_a_mix() {
@@ -64,13 +44,19 @@ fn two_uploaders_with_the_same_ids_on_two_ports_never_store_a_mix() {
         });
         let stored = first.download_mission(cap).unwrap();
         assert!(
-            same(&stored, &a) || same(&stored, &b),
+            same_items(&stored, &a) || same_items(&stored, &b),
             "trial {trial}: a mix is stored ({ra:?}, {rb:?})"
         );
         use MavMissionResult::{MAV_MISSION_ACCEPTED as OK, MAV_MISSION_DENIED as DENIED};
         match (ra, rb) {
-            (OK, DENIED) => assert!(same(&stored, &a), "trial {trial}: A accepted, B stored"),
-            (DENIED, OK) => assert!(same(&stored, &b), "trial {trial}: B accepted, A stored"),
+            (OK, DENIED) => assert!(
+                same_items(&stored, &a),
+                "trial {trial}: A accepted, B stored"
+            ),
+            (DENIED, OK) => assert!(
+                same_items(&stored, &b),
+                "trial {trial}: B accepted, A stored"
+            ),
             other => panic!("trial {trial}: one ACCEPTED and one DENIED expected, got {other:?}"),
         }
     }
@@ -80,7 +66,7 @@ fn two_uploaders_with_the_same_ids_on_two_ports_never_store_a_mix() {
         second.upload_mission(&c, cap).unwrap(),
         MavMissionResult::MAV_MISSION_ACCEPTED
     );
-    assert!(same(&first.download_mission(cap).unwrap(), &c));
+    assert!(same_items(&first.download_mission(cap).unwrap(), &c));
     sitl.stop().unwrap();
 }
 

@@ -194,3 +194,28 @@ pub fn fly_json(flight: &str, seed: u64, dir: &str) -> serde_json::Value {
     serde_json::from_str(stdout.trim())
         .unwrap_or_else(|e| panic!("sitl fly {flight} --json: {e}: {stdout}"))
 }
+
+/// `n` waypoints near Zürich at 1 m and up; `variant` moves them east, so that two missions
+/// differ in every item. On the 1e-7 degree grid of MISSION_ITEM_INT, so that they travel
+/// exactly (compare with [`same_items`]).
+pub fn grid_mission(n: u16, variant: u32) -> Vec<autopilot::mission::Item> {
+    use mavlink::dialects::common::{MavCmd, MavFrame};
+    (0..n)
+        .map(|k| autopilot::mission::Item {
+            seq: k,
+            frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            current: k == 0,
+            autocontinue: true,
+            param: [0.0, 0.2, 0.0, f32::NAN],
+            x: f64::from(473_977_420 + i32::from(k) * 10) / 1e7,
+            y: f64::from(85_455_940 + variant as i32 * 10) / 1e7,
+            z: 1.0 + f32::from(k) * 0.01,
+        })
+        .collect()
+}
+
+/// The same items, bit for bit (NaN parameters included).
+pub fn same_items(a: &[autopilot::mission::Item], b: &[autopilot::mission::Item]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.same_bits(y))
+}
