@@ -178,11 +178,15 @@ def test_a_mission_log_has_the_mission_its_commands_and_its_progress(tmp_path):
     u = ULog(path)
     cmd = u.get_dataset("vehicle_command").data
     # sitl fly arms (retrying while the estimator initialises), then asks for PX4's
-    # AUTO.MISSION (DO_SET_MODE 4/4).
-    c = list(cmd["command"])
-    assert c[-1] == mavlink.MAV_CMD_DO_SET_MODE, c
-    assert set(c[:-1]) == {mavlink.MAV_CMD_COMPONENT_ARM_DISARM}, c
-    assert (cmd["param2"][-1], cmd["param3"][-1]) == (4, 4)
+    # AUTO.MISSION (DO_SET_MODE 4/4). The log holds the 2 s (simulated) before arming: on a
+    # loaded machine its SET_MESSAGE_INTERVAL can fall in them, and a DO_SET_MODE whose
+    # ACK came late is sent again (a retransmission, logged as received).
+    c = [int(v) for v in cmd["command"]]
+    arm, mode = mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_CMD_DO_SET_MODE
+    assert c[-1] == mode and arm in c and c.index(arm) < c.index(mode), c
+    assert set(c) <= {mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, arm, mode}, c
+    modes = [k for k, v in enumerate(c) if v == mode]
+    assert all((cmd["param2"][k], cmd["param3"][k]) == (4, 4) for k in modes), cmd
     assert cmd["source_system"][-1] == 255
     result = u.get_dataset("mission_result").data
     assert result["seq_total"][-1] > 0 and result["finished"][-1] == 1, result

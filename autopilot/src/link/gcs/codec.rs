@@ -137,29 +137,10 @@ pub fn mission_ack_frame(
     mission_type: u8,
     target: (u8, u8),
 ) -> Vec<u8> {
-    use mavlink::Message as _;
     // MISSION_ACK payload: target_system, target_component, type, then the extensions
     // mission_type u8 and opaque_id u32.
-    let mut payload = vec![target.0, target.1, result as u8, mission_type, 0, 0, 0, 0];
-    while payload.len() > 1 && payload.last() == Some(&0) {
-        payload.pop();
-    }
-    let mut frame = vec![
-        0xFD,
-        payload.len() as u8,
-        0,
-        0,
-        sequence,
-        system_id,
-        COMPONENT_ID,
-        MISSION_ACK_ID as u8,
-        0,
-        0,
-    ];
-    frame.extend_from_slice(&payload);
-    let crc = mavlink::calculate_crc(&frame[1..], MavMessage::extra_crc(MISSION_ACK_ID));
-    frame.extend_from_slice(&crc.to_le_bytes());
-    frame
+    let payload = vec![target.0, target.1, result as u8, mission_type, 0, 0, 0, 0];
+    v2_frame(system_id, sequence, MISSION_ACK_ID, payload)
 }
 
 /// A COMMAND_ACK frame for a command id the dialect has no name for (built by hand: the
@@ -170,7 +151,6 @@ pub fn unsupported_ack_frame(
     command: u16,
     target: (u8, u8),
 ) -> Vec<u8> {
-    use mavlink::Message as _;
     // COMMAND_ACK payload: command u16, result u8, then the extensions progress u8,
     // result_param2 i32, target_system u8, target_component u8.
     let mut payload = vec![0u8; 10];
@@ -178,6 +158,14 @@ pub fn unsupported_ack_frame(
     payload[2] = MavResult::MAV_RESULT_UNSUPPORTED as u8;
     payload[8] = target.0;
     payload[9] = target.1;
+    v2_frame(system_id, sequence, COMMAND_ACK_ID, payload)
+}
+
+/// An unsigned MAVLink 2 frame of message `id` (below 256) with `payload` in wire order, from
+/// `system_id` / component 1: trailing zeros trimmed as MAVLink 2 senders do, the CRC with the
+/// dialect's CRC_EXTRA.
+fn v2_frame(system_id: u8, sequence: u8, id: u32, mut payload: Vec<u8>) -> Vec<u8> {
+    use mavlink::Message as _;
     while payload.len() > 1 && payload.last() == Some(&0) {
         payload.pop();
     }
@@ -189,12 +177,12 @@ pub fn unsupported_ack_frame(
         sequence,
         system_id,
         COMPONENT_ID,
-        COMMAND_ACK_ID as u8,
+        id as u8,
         0,
         0,
     ];
     frame.extend_from_slice(&payload);
-    let crc = mavlink::calculate_crc(&frame[1..], MavMessage::extra_crc(COMMAND_ACK_ID));
+    let crc = mavlink::calculate_crc(&frame[1..], MavMessage::extra_crc(id));
     frame.extend_from_slice(&crc.to_le_bytes());
     frame
 }

@@ -1256,14 +1256,7 @@ mod tests {
     }
 
     fn frame(msg: &MavMessage) -> Vec<u8> {
-        let mut buf = Vec::new();
-        let header = MavHeader {
-            system_id: GCS.0.into(),
-            component_id: GCS.1,
-            sequence: 0,
-        };
-        mavlink::write_v2_msg(&mut buf, header, msg).unwrap();
-        buf
+        datagram_from(GCS, std::slice::from_ref(msg))
     }
 
     fn long(command: MavCmd, p: [f32; 7], target: u8) -> MavMessage {
