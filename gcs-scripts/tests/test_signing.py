@@ -484,6 +484,9 @@ def test_sixty_four_idle_signed_streams_do_not_lock_out_a_new_client(signed_sitl
             first = _set_and_see(mav, "MIS_TAKEOFF_ALT", 2.0)
         else:
             mav.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        # Paced under the receive budget (32 frames per 2 ms tick from one address): a
+        # burst of 64 could be cut, and the table would not fill.
+        time.sleep(0.005)
     filled = time.monotonic()
     # A new client now: the table is full of streams heard less than 10 s ago.
     _sign(mav, KEY, link_id=250)
