@@ -92,25 +92,13 @@ def count(msgs, kind: str) -> int:
     return sum(1 for m in msgs if m.get_type() == kind)
 
 
-@pytest.fixture
-def vehicle(tmp_path):
-    s = Sitl(tmp_path)
-    try:
-        s.connect()
-        s.disconnect()
-        yield s
-    finally:
-        rc = s.stop()
-    assert rc == 0, f"sitl up exited {rc}:\n{s.log()}"
-
-
-def test_a_stream_set_on_off_on_by_two_senders_ends_on(vehicle):
+def test_a_stream_set_on_off_on_by_two_senders_ends_on(sitl_nolink):
     # GCS A turns HIGHRES_IMU on (50 Hz), GCS B turns it off, A turns it on again, all
     # within the 3 s duplicate window: the last word is "on" and the stream must run. (Main
     # answered A's second request from the window, ACCEPTED, and left the stream off.)
-    port = 18570 + vehicle.instance
+    port = 18570 + sitl_nolink.instance
     a, b = Client(port, 255), Client(port, 254)
-    sysid = vehicle.system_id
+    sysid = sitl_nolink.system_id
     try:
         for c in (a, b):
             c.heartbeat()
@@ -139,20 +127,20 @@ def test_a_stream_set_on_off_on_by_two_senders_ends_on(vehicle):
         b.close()
 
 
-def test_two_heartbeating_gcs_keep_telemetry_while_a_third_sender_sends_requests(vehicle):
+def test_two_heartbeating_gcs_keep_telemetry_while_a_third_sender_sends_requests(sitl_nolink):
     # Two ground stations on the GCS link, heartbeats at 1 Hz; a third socket with no
     # heartbeat reads a parameter every 50 ms. Both stations get every broadcast the link's
     # remote gets; the third gets its PARAM_VALUEs and no telemetry. (Main sent the
     # broadcasts to the last sender only: the stations got almost none.)
-    port = 18570 + vehicle.instance
+    port = 18570 + sitl_nolink.instance
     remote = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    remote.bind(("127.0.0.1", vehicle.gcs_port))
+    remote.bind(("127.0.0.1", sitl_nolink.gcs_port))
     remote.setblocking(False)
     listener = Client(port, 250)
     listener.sock.close()
     listener.sock = remote
     g1, g2, probe = Client(port, 255), Client(port, 254), Client(port, 200)
-    sysid = vehicle.system_id
+    sysid = sitl_nolink.system_id
     ticks = [0]
 
     def traffic():
