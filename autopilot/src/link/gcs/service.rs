@@ -189,6 +189,16 @@ pub struct Service {
     logs: LogService,
 }
 
+/// The mission server's name for the sender of a frame with `header`, from `addr` on `link`.
+fn mission_peer(link: usize, addr: SocketAddr, header: &MavHeader) -> Peer {
+    Peer {
+        link,
+        addr,
+        system_id: header.system_id as u8,
+        component_id: header.component_id,
+    }
+}
+
 fn limits(stack: &FlightStack) -> Limits {
     let c = stack.config();
     Limits {
@@ -471,12 +481,7 @@ impl Service {
                     });
                 }
                 Inbound::UnknownMissionItem(header, item) => {
-                    let from = Peer {
-                        link,
-                        addr: peer,
-                        system_id: header.system_id as u8,
-                        component_id: header.component_id,
-                    };
+                    let from = mission_peer(link, peer, &header);
                     let replies = self
                         .missions
                         .handle_unparsed_item(from, item, now_ms as u64);
@@ -486,12 +491,7 @@ impl Service {
                     }
                 }
                 Inbound::UnknownMissionType(header, t) => {
-                    let from = Peer {
-                        link,
-                        addr: peer,
-                        system_id: header.system_id as u8,
-                        component_id: header.component_id,
-                    };
+                    let from = mission_peer(link, peer, &header);
                     if let Some((text, result)) = self.missions.handle_unparsed_transfer(from, t) {
                         let o = self.reply(text.link, text.addr, &text.msg);
                         out.push(o);
