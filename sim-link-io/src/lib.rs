@@ -91,31 +91,77 @@ impl Stream {
         }
     }
 
-    /// Poll without sleeping for up to `budget` until there is something to read, so that
-    /// the peer's answer is read by a thread that is already running (waking a sleeping
-    /// thread costs more than a whole step on a small VM). The caller then reads as usual.
-    pub fn spin_until_readable(&self, budget: Duration) {
+    /// Read what is there now, without waiting: `None` when nothing is (a non-blocking
+    /// `recv`, on a socket left in blocking mode).
+    #[cfg(unix)]
+    fn read_now(&self, buf: &mut [u8]) -> Option<io::Result<usize>> {
+        use nix::sys::socket::{MsgFlags, recv};
+        use std::os::fd::AsRawFd;
+        let fd = match self {
+            Stream::Tcp(s) => s.as_raw_fd(),
+            Stream::Unix(s) => s.as_raw_fd(),
+        };
+        match recv(fd, buf, MsgFlags::MSG_DONTWAIT) {
+            Ok(n) => Some(Ok(n)),
+            Err(nix::errno::Errno::EAGAIN | nix::errno::Errno::EINTR) => None,
+            Err(e) => Some(Err(io::Error::from(e))),
+        }
+    }
+}
+
+/// The reading half of a simulator link that first asks the socket for up to `spin` without
+/// sleeping, so that the peer's answer is read by a thread that is already running (waking a
+/// sleeping thread costs more than a whole step on a small VM), then blocks as the stream
+/// does (with its read timeout).
+///
+/// Each try is one non-blocking `recv`, which returns the bytes themselves: one system call
+/// per try and none after the data came, where polling first and then reading took two.
+/// Between tries the thread yields, so that on a machine whose other cores are busy the
+/// peer, if it waits on this core, runs at once instead of after the spin.
+#[derive(Debug)]
+pub struct SpinReader {
+    stream: Stream,
+    spin: Duration,
+}
+
+impl SpinReader {
+    /// Read `stream`, spinning for up to `spin` before each blocking read (zero: never).
+    pub fn new(stream: Stream, spin: Duration) -> Self {
+        Self { stream, spin }
+    }
+
+    /// The stream read.
+    pub fn get_ref(&self) -> &Stream {
+        &self.stream
+    }
+
+    /// Change the spin budget.
+    pub fn set_spin(&mut self, spin: Duration) {
+        self.spin = spin;
+    }
+
+    /// The spin budget.
+    pub fn spin(&self) -> Duration {
+        self.spin
+    }
+}
+
+impl Read for SpinReader {
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
         #[cfg(unix)]
-        {
-            use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
-            use std::os::fd::{AsFd, BorrowedFd};
-            let fd: BorrowedFd<'_> = match self {
-                Stream::Tcp(s) => s.as_fd(),
-                Stream::Unix(s) => s.as_fd(),
-            };
-            let until = Instant::now() + budget;
-            while Instant::now() < until {
-                let mut fds = [PollFd::new(fd, PollFlags::POLLIN)];
-                match poll(&mut fds, PollTimeout::ZERO) {
-                    Ok(0) => std::hint::spin_loop(),
-                    _ => return,
+        if self.spin > Duration::ZERO && !buf.is_empty() {
+            let until = Instant::now() + self.spin;
+            loop {
+                if let Some(r) = self.stream.read_now(buf) {
+                    return r;
                 }
+                if Instant::now() >= until {
+                    break;
+                }
+                std::thread::yield_now();
             }
         }
-        #[cfg(not(unix))]
-        {
-            let _ = (budget, Instant::now());
-        }
+        self.stream.read(buf)
     }
 }
 
@@ -257,9 +303,9 @@ mod tests {
         });
         let mut c = Stream::connect(&at, Duration::from_secs(2)).unwrap();
         c.write_all(b"hello").unwrap();
-        c.spin_until_readable(Duration::from_millis(500));
+        let mut r = SpinReader::new(c, Duration::from_millis(500));
         let mut b = [0u8; 5];
-        c.read_exact(&mut b).unwrap();
+        r.read_exact(&mut b).unwrap();
         assert_eq!(&b, b"hello");
         t.join().unwrap();
     }

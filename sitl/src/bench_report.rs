@@ -53,6 +53,61 @@ impl<T> Outcome<T> {
     }
 }
 
+/// One round of the three timed flights at --speed max, each as its real-time factor
+/// (None: skipped or failed in that round).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Round {
+    /// The in-process hover-and-circle flight.
+    pub inprocess: Option<f64>,
+    /// The two-process flight over PX4's TCP.
+    pub tcp: Option<f64>,
+    /// The two-process flight over a Unix-domain socket.
+    pub unix: Option<f64>,
+}
+
+impl Round {
+    /// The real-time factors of one round's flights.
+    pub fn of(
+        inprocess: &Outcome<HoverCircleRun>,
+        tcp: &Outcome<TimedRun>,
+        unix: &Outcome<TimedRun>,
+    ) -> Self {
+        Self {
+            inprocess: inprocess.done().map(HoverCircleRun::real_time_factor),
+            tcp: tcp.done().map(TimedRun::real_time_factor),
+            unix: unix.done().map(TimedRun::real_time_factor),
+        }
+    }
+
+    /// Two processes over TCP as a fraction of one process (1: as fast).
+    pub fn tcp_ratio(&self) -> Option<f64> {
+        Some(self.tcp? / self.inprocess?)
+    }
+
+    /// Two processes over the Unix socket as a fraction of one process.
+    pub fn unix_ratio(&self) -> Option<f64> {
+        Some(self.unix? / self.inprocess?)
+    }
+}
+
+/// The median of `values` (the mean of the middle two for an even count); None if empty.
+pub fn median(mut values: Vec<f64>) -> Option<f64> {
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    match n {
+        0 => None,
+        _ if n % 2 == 1 => values.get(n / 2).copied(),
+        _ => Some((values[n / 2 - 1] + values[n / 2]) / 2.0),
+    }
+}
+
+/// The 1-, 5- and 15-minute load averages of the machine now (Linux `/proc/loadavg`).
+pub fn load_average() -> Option<[f64; 3]> {
+    let text = std::fs::read_to_string("/proc/loadavg").ok()?;
+    let mut w = text.split_whitespace().map(|x| x.parse::<f64>().ok());
+    Some([w.next()??, w.next()??, w.next()??])
+}
+
 /// What the RotorPy script printed.
 #[derive(Debug, Clone, PartialEq, serde::Deserialize)]
 pub struct RotorPyRun {
@@ -176,6 +231,11 @@ pub struct BenchReport {
     pub pacing: Outcome<TimedRun>,
     /// The RotorPy peer on the same scenario.
     pub rotorpy: Outcome<RotorPyRun>,
+    /// Every round of the three timed flights (the first is the rows above), for the
+    /// two-process over one-process ratios (`--rounds`).
+    pub rounds: Vec<Round>,
+    /// The load averages before the first round and after the last.
+    pub load: [Option<[f64; 3]>; 2],
 }
 
 impl BenchReport {
@@ -192,6 +252,37 @@ impl BenchReport {
         let ours = self.inprocess.done()?.wall_per_sim();
         let theirs = self.rotorpy.done()?.wall_s_per_sim_s;
         Some(theirs / ours)
+    }
+
+    /// The median over the rounds of the TCP and the Unix ratio.
+    pub fn median_ratios(&self) -> (Option<f64>, Option<f64>) {
+        let tcp = self.rounds.iter().filter_map(Round::tcp_ratio).collect();
+        let unix = self.rounds.iter().filter_map(Round::unix_ratio).collect();
+        (median(tcp), median(unix))
+    }
+
+    fn ratios_json(&self) -> Value {
+        let (tcp, unix) = self.median_ratios();
+        let rounds: Vec<Value> = self
+            .rounds
+            .iter()
+            .map(|r| {
+                json!({
+                    "inprocess_real_time_factor": r.inprocess,
+                    "tcp_real_time_factor": r.tcp,
+                    "unix_real_time_factor": r.unix,
+                    "tcp_over_inprocess": r.tcp_ratio(),
+                    "unix_over_inprocess": r.unix_ratio(),
+                })
+            })
+            .collect();
+        json!({
+            "rounds": rounds,
+            "median_tcp_over_inprocess": tcp,
+            "median_unix_over_inprocess": unix,
+            "load_average_before": self.load[0],
+            "load_average_after": self.load[1],
+        })
     }
 
     /// True when a measurement failed (a skip is not a failure).
@@ -255,6 +346,7 @@ impl BenchReport {
                 "rotorpy_version": r.rotorpy_version,
             })),
             "rotorpy_over_ours": self.rotorpy_ratio(),
+            "lockstep_over_inprocess": self.ratios_json(),
         })
     }
 
@@ -303,6 +395,30 @@ impl BenchReport {
         rows.push((
             "lockstep, Unix socket, --speed max".into(),
             self.lockstep_unix.text(lockstep_text),
+        ));
+        let (tcp, unix) = self.median_ratios();
+        let fmt = |x: Option<f64>| x.map_or_else(|| "not measured".into(), |x| format!("{x:.2}"));
+        let per_round = |f: fn(&Round) -> Option<f64>| {
+            self.rounds
+                .iter()
+                .map(|r| fmt(f(r)))
+                .collect::<Vec<String>>()
+                .join(", ")
+        };
+        rows.push((
+            format!("two-process / in-process, median of {}", self.rounds.len()),
+            format!(
+                "TCP {} ({}), Unix {} ({}); load {}",
+                fmt(tcp),
+                per_round(Round::tcp_ratio),
+                fmt(unix),
+                per_round(Round::unix_ratio),
+                self.load
+                    .iter()
+                    .map(|l| l.map_or_else(|| "?".into(), |l| format!("{:.2}", l[0])))
+                    .collect::<Vec<String>>()
+                    .join(" -> ")
+            ),
         ));
         rows.push((
             "mission upload over loopback".into(),
@@ -373,6 +489,11 @@ impl BenchReport {
 mod tests {
     use super::*;
 
+    fn near(x: &Value, want: f64) {
+        let got = x.as_f64().unwrap_or(f64::NAN);
+        assert!((got - want).abs() < 1e-9 * want, "{got} != {want}");
+    }
+
     fn report() -> BenchReport {
         BenchReport {
             control_us: vec![
@@ -415,16 +536,58 @@ mod tests {
                 rms_tracking_error_m: 0.02,
                 rotorpy_version: "2.0.0".into(),
             }),
+            rounds: vec![
+                Round {
+                    inprocess: Some(500.0),
+                    tcp: Some(300.0),
+                    unix: Some(400.0),
+                },
+                Round {
+                    inprocess: Some(400.0),
+                    tcp: Some(100.0),
+                    unix: None,
+                },
+                Round {
+                    inprocess: Some(600.0),
+                    tcp: Some(240.0),
+                    unix: Some(420.0),
+                },
+            ],
+            load: [Some([1.0, 0.5, 0.25]), None],
         }
+    }
+
+    #[test]
+    fn the_ratios_are_per_round_and_their_median_skips_a_missing_flight() {
+        let v = report().to_json();
+        let r = &v["lockstep_over_inprocess"];
+        near(&r["rounds"][0]["tcp_over_inprocess"], 0.6);
+        near(&r["rounds"][1]["tcp_over_inprocess"], 0.25);
+        assert!(r["rounds"][1]["unix_over_inprocess"].is_null());
+        // TCP: 0.6, 0.25, 0.4 -> 0.4; Unix: 0.8, 0.7 -> 0.75.
+        near(&r["median_tcp_over_inprocess"], 0.4);
+        near(&r["median_unix_over_inprocess"], 0.75);
+        near(&r["load_average_before"][0], 1.0);
+        assert!(r["load_average_after"].is_null());
+        let t = report().table();
+        assert!(
+            t.contains(
+                "TCP 0.40 (0.60, 0.25, 0.40), Unix 0.75 (0.80, not measured, 0.70); load 1.00 -> ?"
+            ),
+            "{t}"
+        );
+    }
+
+    #[test]
+    fn the_median_of_an_even_count_is_the_mean_of_the_middle_two() {
+        assert_eq!(median(vec![]), None);
+        assert_eq!(median(vec![3.0]), Some(3.0));
+        assert_eq!(median(vec![4.0, 1.0, 3.0, 2.0]), Some(2.5));
     }
 
     #[test]
     fn the_json_object_carries_every_row_and_the_rotorpy_ratio() {
         let v = report().to_json();
-        let near = |x: &Value, want: f64| {
-            let got = x.as_f64().unwrap_or(f64::NAN);
-            assert!((got - want).abs() < 1e-9 * want, "{got} != {want}");
-        };
         assert_eq!(v["control_step_us"]["sta"], 0.2);
         near(&v["inprocess_hover_circle"]["step_us"], 10.0);
         near(&v["inprocess_hover_circle"]["real_time_factor"], 500.0);
@@ -442,9 +605,9 @@ mod tests {
     #[test]
     fn the_table_has_one_line_per_row_and_says_what_was_skipped() {
         let t = report().table();
-        // Header, rule, 3 laws, physics, world, in-process, lockstep (TCP, Unix), upload,
-        // memory, pacing, RotorPy, ratio.
-        assert_eq!(t.lines().count(), 15, "{t}");
+        // Header, rule, 3 laws, physics, world, in-process, lockstep (TCP, Unix), their
+        // ratios, upload, memory, pacing, RotorPy, RotorPy's ratio.
+        assert_eq!(t.lines().count(), 16, "{t}");
         assert!(t.contains("400x real time"));
         assert!(t.contains("control step, tanh"));
         assert!(t.contains("300x real time"));

@@ -19,7 +19,7 @@ use anyhow::Context;
 use mavlink::MavlinkReader;
 use mavlink::dialects::common::{HEARTBEAT_DATA, MavAutopilot, MavMessage, MavState, MavType};
 use mavlink::error::MessageReadError;
-use sim_link_io::{Endpoint, Stream};
+use sim_link_io::{Endpoint, SpinReader, Stream};
 use tokio_util::sync::CancellationToken;
 
 use super::flight_log::FlightLog;
@@ -47,7 +47,8 @@ pub struct LockstepOptions {
     pub duration_s: Option<f64>,
     /// Stop once a scripted flight has landed and disarmed.
     pub exit_when_script_done: bool,
-    /// After each answer, poll for the next frame without sleeping for this long (0: off).
+    /// Before each blocking read, ask for the next frame without sleeping for this long
+    /// (0: off; [`SpinReader`]).
     pub spin_wait: Duration,
     /// ULog flight logs, one per flight ([`super::ulog_recorder`]); None writes none.
     pub ulog: Option<RecorderConfig>,
@@ -292,7 +293,9 @@ pub fn run(
     tracing::info!(sim = %options.sim, "connected to the simulator");
     stream.set_read_timeout(Some(POLL.min(options.stall_timeout)))?;
     let mut write_half = stream.try_clone()?;
-    let mut reader = MavlinkReader::new(stream);
+    // Each read spins first for the next frame (`--spin-us`): the simulator answers within
+    // microseconds at --speed max.
+    let mut reader = MavlinkReader::new(SpinReader::new(stream, options.spin_wait));
     // A log that cannot even be created is a start-up error: nothing has flown yet.
     let mut logs = Logs {
         csv: match &options.log {
@@ -363,11 +366,9 @@ pub fn run(
         if write_half.write_all(&out).is_err() {
             break LinkEnd::SimulatorClosed;
         }
-        if options.spin_wait > Duration::ZERO {
-            write_half.spin_until_readable(options.spin_wait);
-        }
-        // After the answer went out: the simulator steps on while the logs are written. A
-        // full disk must not end the flight: the log stops, the flight goes on.
+        // After the answer went out, before the next read: the simulator steps on while the
+        // logs are written (they are off the step's round trip). A full disk must not end the
+        // flight: the log stops, the flight goes on.
         if let (Some(l), Some(laws)) = (logs.csv.as_mut(), laws)
             && let Err(e) = l.row(&output, assembler.truth(), &laws)
         {

@@ -29,7 +29,7 @@ use super::pacer::{Pacer, Speed};
 use super::{FrameEncoder, actuator_commands, frame_encoder, sensor_messages};
 use crate::world::{SensorOutput, World};
 use row_file::RowFile;
-use sim_link_io::{Endpoint, Listener, Stream};
+use sim_link_io::{Endpoint, Listener, SpinReader, Stream};
 
 /// `HIL_STATE_QUATERNION`'s message id.
 const HIL_STATE_QUATERNION_ID: f32 = 115.0;
@@ -434,7 +434,7 @@ pub fn serve_on(
     let mut log = options.log.as_deref().map(TruthLog::create).transpose()?;
     let stream = accept(listener, options.connect_timeout)?;
     let mut writer = stream.try_clone().map_err(BridgeError::Io)?;
-    let mut reader = MavlinkReader::new(stream);
+    let mut reader = MavlinkReader::new(SpinReader::new(stream, Duration::ZERO));
     let period_us = world.control_period_us();
     let duration_us = options.duration_s.map(|d| (d * 1e6).round() as u64);
 
@@ -487,10 +487,10 @@ pub fn serve_on(
         return Ok(report(&world, ServeEnd::PeerClosed));
     }
 
+    // From the first step on, each read spins first for the autopilot's answer (`--spin-us`):
+    // the hello above waited for a process that was still starting.
+    reader.get_mut().set_spin(options.spin_wait);
     let end = loop {
-        if options.spin_wait > Duration::ZERO {
-            reader.get_ref().spin_until_readable(options.spin_wait);
-        }
         let deadline = Instant::now() + options.stall_timeout;
         let cmd = loop {
             match receive(&mut reader, deadline)? {
@@ -521,16 +521,21 @@ pub fn serve_on(
             Err(end) => break end,
         };
         let out = world.step(cmd);
+        let finished = duration_us.is_some_and(|d| out.time_us >= d);
+        let sent = finished || {
+            pacer.wait_for(out.time_us);
+            let due = truth_rate.is_some_and(|n| world.step_count() % n == 0);
+            step_frames(&out, due, &mut encoder, &mut buf);
+            send(&mut writer, &buf)?
+        };
+        // After the sensors went out: the autopilot computes while the row is written.
         if let Some(l) = log.as_mut() {
             l.row(&out, &cmd)?;
         }
-        if duration_us.is_some_and(|d| out.time_us >= d) {
+        if finished {
             break ServeEnd::Finished;
         }
-        pacer.wait_for(out.time_us);
-        let due = truth_rate.is_some_and(|n| world.step_count() % n == 0);
-        step_frames(&out, due, &mut encoder, &mut buf);
-        if !send(&mut writer, &buf)? {
+        if !sent {
             break ServeEnd::PeerClosed;
         }
     };

@@ -37,6 +37,10 @@ pub struct BenchArgs {
     /// Skip the two-process flight at --speed max.
     #[arg(long)]
     no_lockstep: bool,
+    /// Fly the in-process flight and the two two-process flights this many times, one after
+    /// the other, for the median of their ratios (the other rows are the first round's).
+    #[arg(long, default_value_t = 1)]
+    rounds: u32,
     /// Skip the RotorPy peer run.
     #[arg(long)]
     no_rotorpy: bool,
@@ -50,12 +54,15 @@ pub struct BenchArgs {
 
 /// Run the benchmarks and print one table or JSON object.
 pub fn run(cfg: &Path, args: &BenchArgs) -> Result<()> {
-    use sitl::bench_report::{BenchReport, Outcome, run_rotorpy};
+    use sitl::bench_report::{BenchReport, Outcome, Round, run_rotorpy};
     if !(args.duration.is_finite() && args.duration >= 20.0) {
         bail!(UsageError("--duration must be at least 20 s".into()));
     }
     if !(args.pace_duration.is_finite() && args.pace_duration >= 0.0) {
         bail!(UsageError("--pace-duration must be >= 0 s".into()));
+    }
+    if !(1..=50).contains(&args.rounds) {
+        bail!(UsageError("--rounds must be 1 to 50".into()));
     }
     if args.upload_items > 1000 {
         bail!(UsageError(
@@ -86,11 +93,14 @@ pub fn run(cfg: &Path, args: &BenchArgs) -> Result<()> {
     let physics_step_us = sitl::bench_micro::physics_step_us(&world, reps);
     let world_step_us = sitl::bench_micro::world_step_us(&world, reps)?;
 
+    let load_before = sitl::bench_report::load_average();
+    let inprocess_run =
+        || match sitl::hover_circle::timed(world.clone(), stack.clone(), args.duration) {
+            Ok(r) => Outcome::Done(r),
+            Err(e) => Outcome::Failed(e.to_string()),
+        };
     progress("in-process hover-and-circle");
-    let inprocess = match sitl::hover_circle::timed(world.clone(), stack.clone(), args.duration) {
-        Ok(r) => Outcome::Done(r),
-        Err(e) => Outcome::Failed(e.to_string()),
-    };
+    let inprocess = inprocess_run();
     let timed = |dir: &str, speed: Speed, duration_s: f64, unix: bool| match bench::timed_run(
         &cfg,
         &args.out.join(dir),
@@ -117,6 +127,30 @@ pub fn run(cfg: &Path, args: &BenchArgs) -> Result<()> {
         progress("two-process flight at --speed max over a Unix socket");
         timed("max-unix", Speed::Max, args.duration, true)
     };
+    let mut rounds = vec![Round::of(&inprocess, &lockstep, &lockstep_unix)];
+    for k in 2..=args.rounds {
+        progress(&format!(
+            "round {k} of {}: the three timed flights",
+            args.rounds
+        ));
+        let ip = inprocess_run();
+        let (tcp, unix) = if args.no_lockstep {
+            (
+                Outcome::Skipped(String::new()),
+                Outcome::Skipped(String::new()),
+            )
+        } else {
+            let tcp = timed("max", Speed::Max, args.duration, false);
+            let unix = if cfg!(unix) {
+                timed("max-unix", Speed::Max, args.duration, true)
+            } else {
+                Outcome::Skipped(String::new())
+            };
+            (tcp, unix)
+        };
+        rounds.push(Round::of(&ip, &tcp, &unix));
+    }
+    let load_after = sitl::bench_report::load_average();
     let upload = if args.upload_items == 0 {
         Outcome::Skipped("--upload-items 0".into())
     } else {
@@ -167,6 +201,8 @@ pub fn run(cfg: &Path, args: &BenchArgs) -> Result<()> {
         upload,
         pacing,
         rotorpy,
+        rounds,
+        load: [load_before, load_after],
     };
     if args.json {
         println!("{}", report.to_json());
