@@ -23,14 +23,17 @@ if [ ! -x .venv/bin/python ]; then
   python3 -m venv .venv
 fi
 # The ground station (pymavlink, MAVSDK 4.1, the classic mavsdk-grpc API, MAVProxy, pytest),
-# the RotorPy peer benchmark's requirements, and the scripts' shared package mambo_gcs
+# the RotorPy peer benchmark's requirements, Ray for ray_campaign.py (its pins do not
+# conflict with MAVSDK's, so one venv), and the scripts' shared package mambo_gcs
 # (editable: gcs-scripts/mambo_gcs is what the venv imports).
 .venv/bin/python -m pip install --quiet --disable-pip-version-check \
-  -r gcs-scripts/requirements.txt -r gcs-scripts/requirements-bench.txt -e gcs-scripts
+  -r gcs-scripts/requirements.txt -r gcs-scripts/requirements-bench.txt \
+  -r gcs-scripts/requirements-ray.txt -e gcs-scripts
 # Each test starts its own `sitl up` (instances 40+ per worker, --speed max; flights at
 # --speed 5) and stops it with SIGINT. Two pytest workers (pytest-xdist) share the 2 cores:
 # each test claims its own instance and ports. The tests marked `serial` measure wall-clock
-# rates (a flood at 1x) and run afterwards, alone.
+# rates (a flood at 1x) and run afterwards, alone. test_ray_campaign.py starts its own
+# 2-node Ray cluster (its own ports and temporary folder) and stops it by process id.
 export SITL_BIN="$PWD/target/release/sitl"
 .venv/bin/python -m pytest gcs-scripts/tests -q -p no:cacheprovider -n 2 -m "not serial"
 .venv/bin/python -m pytest gcs-scripts/tests -q -p no:cacheprovider -m serial
