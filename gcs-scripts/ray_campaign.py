@@ -80,6 +80,18 @@ def pack_config(config_dir: str) -> bytes:
     return buf.getvalue()
 
 
+def _die_with_parent() -> None:
+    """In the sitl child: SIGTERM when the Ray worker that started it dies (Linux; elsewhere
+    nothing), so that a cancelled or killed task leaves no shard flying."""
+    try:
+        import ctypes
+
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, 15)  # 15: SIGTERM
+    except (OSError, AttributeError):
+        pass
+
+
 def fly_shard(sitl: str, flags: list[str], k: int, n: int, config_tar: bytes | None) -> dict:
     """Run shard k/n with the `sitl` binary of the node this runs on.
 
@@ -87,7 +99,15 @@ def fly_shard(sitl: str, flags: list[str], k: int, n: int, config_tar: bytes | N
     flights-k-of-n.json) or error (the reason, with sitl's stderr)."""
     import ray  # on the node, in the Ray worker
 
-    node_id = ray.get_runtime_context().get_node_id()
+    ctx = ray.get_runtime_context()
+    node_id = ctx.get_node_id()
+
+    def cancelled() -> bool:
+        try:
+            return bool(ctx.is_canceled())
+        except (AttributeError, RuntimeError):
+            return False
+
     out = {"k": k, "node_id": node_id, "host": socket.gethostname(), "ok": False}
     exe = resolve_binary(sitl)
     if exe is None:
@@ -102,11 +122,29 @@ def fly_shard(sitl: str, flags: list[str], k: int, n: int, config_tar: bytes | N
                 tar.extractall(tmp, filter="data")
             cmd += ["--config-dir", os.path.join(tmp, "config")]
         t0 = time.monotonic()
-        p = subprocess.run(cmd, stdin=subprocess.DEVNULL, capture_output=True)
+        preexec = _die_with_parent if sys.platform.startswith("linux") else None
+        with subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, preexec_fn=preexec) as proc:
+            try:
+                # In short waits, to see a cancel (ray.cancel of a running task sets a flag
+                # in Ray 2.60, or raises KeyboardInterrupt here in older versions).
+                while True:
+                    try:
+                        _, stderr_bytes = proc.communicate(timeout=0.5)
+                        break
+                    except subprocess.TimeoutExpired:
+                        if cancelled():
+                            proc.kill()
+                            proc.wait()
+                            out["error"] = "cancelled"
+                            return out
+            except BaseException:
+                proc.kill()
+                raise
         out["wall_s"] = time.monotonic() - t0
-        if p.returncode != 0:
-            stderr = p.stderr.decode("utf-8", "replace").strip()
-            out["error"] = (f"`{' '.join(cmd)}` exited with code {p.returncode}"
+        if proc.returncode != 0:
+            stderr = stderr_bytes.decode("utf-8", "replace").strip()
+            out["error"] = (f"`{' '.join(cmd)}` exited with code {proc.returncode}"
                             + (f":\n{stderr}" if stderr else ""))
             return out
         path = os.path.join(shard_out, f"flights-{k}-of-{n}.json")
@@ -223,6 +261,16 @@ def run(args: argparse.Namespace, flags: list[str]) -> int:
         ray.shutdown()
 
 
+def cancel_all(ray, pending, timeout_s: float = 15.0) -> None:
+    """Cancel the shards still flying and wait (bounded) until they have stopped their sitl
+    and removed their temporary folders."""
+    refs = list(pending)
+    for ref in refs:
+        ray.cancel(ref)
+    if refs:
+        ray.wait(refs, num_returns=len(refs), timeout=timeout_s)
+
+
 def fly_and_merge(ray, tqdm, args, shard_flags, flags, local_sitl, config_dir,
                   config_tar) -> int:
     task = ray.remote(fly_shard).options(num_cpus=args.cpus_per_task, max_retries=0,
@@ -243,12 +291,14 @@ def fly_and_merge(ray, tqdm, args, shard_flags, flags, local_sitl, config_dir,
                 except ray.exceptions.RayError as e:
                     r = {"k": k, "ok": False, "host": "?", "error": f"the Ray task failed: {e}"}
                 if not r["ok"]:
-                    for other in pending:
-                        ray.cancel(other)
+                    cancel_all(ray, pending)
                     raise CampaignError(f"shard {k}/{args.shards} failed on {r['host']}: "
                                         f"{r['error']}")
                 results[k] = r
                 bar.update(1)
+    except KeyboardInterrupt:
+        cancel_all(ray, pending)
+        raise
     finally:
         bar.close()
     wall = time.monotonic() - t0

@@ -120,7 +120,10 @@ def ray_cluster():
 
     def start(name: str, ports: dict, extra: list[str]) -> None:
         lo, hi = WORKERS[name]
+        # 100 MB of object store each (the shard files are a few hundred kB), not 30 % of
+        # the machine's memory.
         cmd = [RAY, "start", "--block", "--num-cpus", "1", "--node-ip-address", "127.0.0.1",
+               "--object-store-memory", str(100 * 1000 * 1000),
                "--temp-dir", temp_dir, "--disable-usage-stats",
                "--min-worker-port", str(base + lo), "--max-worker-port", str(base + hi),
                *extra]
@@ -184,8 +187,14 @@ def _run_script(*args: str, timeout: float = 300.0) -> subprocess.CompletedProce
                                    RAY_USAGE_STATS_ENABLED="0"))
 
 
+def _shard_folders() -> set[str]:
+    """The shards' node-local temporary folders (the nodes here share this /tmp)."""
+    return {d for d in os.listdir(tempfile.gettempdir()) if d.startswith("ray-campaign-")}
+
+
 def test_ray_campaign_on_two_nodes_merges_to_the_one_machine_campaign(ray_cluster, tmp_path):
     address, _, nodes = ray_cluster
+    before = _shard_folders()
     one = tmp_path / "one"
     p = subprocess.run([sitl_bin(), "campaign", "--flights", "60", "--no-plots",
                         "--out", str(one)], capture_output=True, text=True, timeout=300,
@@ -216,6 +225,8 @@ def test_ray_campaign_on_two_nodes_merges_to_the_one_machine_campaign(ray_cluste
     assert "invalid value 'abc' for '--levels" in bad.stderr
     assert "Traceback" not in bad.stderr
     assert not (tmp_path / "bad" / "summary.json").exists()
+    # The shard that failed and the one cancelled after it left no folder behind.
+    assert _shard_folders() - before == set()
 
 
 def test_ray_campaign_refuses_an_unreachable_cluster_and_bad_shard_counts(tmp_path):
