@@ -109,6 +109,22 @@ def _wait_started(proc: subprocess.Popen, log: str, timeout_s: float = 120.0) ->
     pytest.fail(f"ray start did not start in {timeout_s:.0f} s:\n{text[-3000:]}")
 
 
+def _wait_port(proc: subprocess.Popen, log: str, port: int, timeout_s: float = 60.0) -> None:
+    """Until 127.0.0.1:`port` takes a TCP connection (bounded), or fail with the log."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=1).close()
+            return
+        except OSError:
+            pass
+        if proc.poll() is not None:
+            break
+        time.sleep(0.1)
+    with open(log, encoding="utf-8", errors="replace") as fh:
+        pytest.fail(f"no Ray GCS on port {port}:\n{fh.read()[-3000:]}")
+
+
 @pytest.fixture
 def ray_cluster():
     """A head and a second node on this machine: yields (address, base port, node ids)."""
@@ -125,6 +141,7 @@ def ray_cluster():
         cmd = [RAY, "start", "--block", "--num-cpus", "1", "--node-ip-address", "127.0.0.1",
                "--object-store-memory", str(100 * 1000 * 1000),
                "--temp-dir", temp_dir, "--disable-usage-stats",
+               "--include-log-monitor", "false",
                "--min-worker-port", str(base + lo), "--max-worker-port", str(base + hi),
                *extra]
         for flag, off in ports.items():
@@ -134,11 +151,17 @@ def ray_cluster():
             procs.append(subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=out,
                                           stderr=subprocess.STDOUT, env=env,
                                           start_new_session=True))
-        _wait_started(procs[-1], log)
+        logs.append(log)
 
+    logs = []
     try:
         start("head", HEAD, ["--head", "--include-dashboard", "false"])
+        # The second node joins as soon as the head's GCS answers (its other processes
+        # still starting): the two start side by side.
+        _wait_port(procs[0], logs[0], base + HEAD["--port"])
         start("second", SECOND, ["--address", address])
+        for proc, log in zip(procs, logs):
+            _wait_started(proc, log)
         # Both nodes alive, as the cluster sees them (bounded wait for the second to join).
         probe = subprocess.run(
             [sys.executable, "-c",
