@@ -109,6 +109,22 @@ def _wait_started(proc: subprocess.Popen, log: str, timeout_s: float = 120.0) ->
     pytest.fail(f"ray start did not start in {timeout_s:.0f} s:\n{text[-3000:]}")
 
 
+PROBE = """
+import json, sys, time, ray
+ray.init(address=sys.argv[1], logging_level="ERROR", log_to_driver=False)
+where = ray.remote(lambda: ray.get_runtime_context().get_node_id()).options(
+    num_cpus=1, scheduling_strategy="SPREAD")
+deadline = time.monotonic() + 60
+while True:
+    alive = [n["NodeID"] for n in ray.nodes() if n["Alive"]]
+    took = set(ray.get([where.remote(), where.remote()])) if len(alive) >= 2 else set()
+    if len(took) >= 2 or time.monotonic() > deadline:
+        break
+    time.sleep(0.2)
+print(json.dumps({"alive": alive, "took": sorted(took)}))
+"""
+
+
 def _wait_port(proc: subprocess.Popen, log: str, port: int, timeout_s: float = 60.0) -> None:
     """Until 127.0.0.1:`port` takes a TCP connection (bounded), or fail with the log."""
     deadline = time.monotonic() + timeout_s
@@ -127,15 +143,21 @@ def _wait_port(proc: subprocess.Popen, log: str, port: int, timeout_s: float = 6
 
 @pytest.fixture
 def ray_cluster():
-    """A head and a second node on this machine: yields (address, base port, node ids)."""
+    """A head and a second node on this machine: yields (address, the alive node ids, the
+    nodes' TMPDIRs)."""
     base, lock = claim_port_block()
     temp_dir = tempfile.mkdtemp(prefix="rt", dir="/tmp")  # short: Ray's socket paths
     env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
     address = f"127.0.0.1:{base}"
     procs = []
 
+    node_tmp = {}
+
     def start(name: str, ports: dict, extra: list[str]) -> None:
         lo, hi = WORKERS[name]
+        # Each node's own TMPDIR: where its tasks make their node-local folders.
+        node_tmp[name] = os.path.join(temp_dir, f"{name}-tmp")
+        os.makedirs(node_tmp[name])
         # 100 MB of object store each (the shard files are a few hundred kB), not 30 % of
         # the machine's memory.
         cmd = [RAY, "start", "--block", "--num-cpus", "1", "--node-ip-address", "127.0.0.1",
@@ -149,7 +171,8 @@ def ray_cluster():
         log = os.path.join(temp_dir, f"{name}.log")
         with open(log, "wb") as out:
             procs.append(subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=out,
-                                          stderr=subprocess.STDOUT, env=env,
+                                          stderr=subprocess.STDOUT,
+                                          env=dict(env, TMPDIR=node_tmp[name]),
                                           start_new_session=True))
         logs.append(log)
 
@@ -162,23 +185,17 @@ def ray_cluster():
         start("second", SECOND, ["--address", address])
         for proc, log in zip(procs, logs):
             _wait_started(proc, log)
-        # Both nodes alive, as the cluster sees them (bounded wait for the second to join).
-        probe = subprocess.run(
-            [sys.executable, "-c",
-             "import json, sys, time, ray\n"
-             "ray.init(address=sys.argv[1], logging_level='ERROR', log_to_driver=False)\n"
-             "deadline = time.monotonic() + 60\n"
-             "while True:\n"
-             "    alive = [n['NodeID'] for n in ray.nodes() if n['Alive']]\n"
-             "    if len(alive) >= 2 or time.monotonic() > deadline:\n"
-             "        break\n"
-             "    time.sleep(0.2)\n"
-             "print(json.dumps(alive))\n", address],
-            capture_output=True, text=True, timeout=120, env=env)
+        # Both nodes alive, as the cluster sees them (bounded wait for the second to join),
+        # and both taking tasks: a pair of SPREAD tasks lands on two nodes (a node that has
+        # just joined may not be in the scheduler's view yet).
+        probe = subprocess.run([sys.executable, "-c", PROBE, address], capture_output=True,
+                               text=True, timeout=120, env=env)
         assert probe.returncode == 0, probe.stderr
-        nodes = json.loads(probe.stdout.strip().splitlines()[-1])
-        assert len(nodes) == 2, f"alive nodes: {nodes}"
-        yield address, base, nodes
+        seen = json.loads(probe.stdout.strip().splitlines()[-1])
+        nodes = seen["alive"]
+        assert len(nodes) == 2, f"alive nodes: {seen}"
+        assert seen["took"] == sorted(nodes), f"not both nodes took a task: {seen}"
+        yield address, nodes, list(node_tmp.values())
     finally:
         sids = {p.pid for p in procs}
         for p in reversed(procs):
@@ -210,14 +227,14 @@ def _run_script(*args: str, timeout: float = 300.0) -> subprocess.CompletedProce
                                    RAY_USAGE_STATS_ENABLED="0"))
 
 
-def _shard_folders() -> set[str]:
-    """The shards' node-local temporary folders (the nodes here share this /tmp)."""
-    return {d for d in os.listdir(tempfile.gettempdir()) if d.startswith("ray-campaign-")}
+def _shard_folders(node_tmps: list[str]) -> list[str]:
+    """The shards' node-local temporary folders still there."""
+    return [os.path.join(t, d) for t in node_tmps for d in os.listdir(t)
+            if d.startswith("ray-campaign-")]
 
 
 def test_ray_campaign_on_two_nodes_merges_to_the_one_machine_campaign(ray_cluster, tmp_path):
-    address, _, nodes = ray_cluster
-    before = _shard_folders()
+    address, nodes, node_tmps = ray_cluster
     one = tmp_path / "one"
     p = subprocess.run([sitl_bin(), "campaign", "--flights", "60", "--no-plots",
                         "--out", str(one)], capture_output=True, text=True, timeout=300,
@@ -228,15 +245,16 @@ def test_ray_campaign_on_two_nodes_merges_to_the_one_machine_campaign(ray_cluste
     r = _run_script("--address", address, "--flights", "60", "--shards", "4",
                     "--out", str(out), "--no-plots")
     assert r.returncode == 0, r.stderr
-    assert "Traceback" not in r.stderr
+    assert "Traceback" not in r.stderr, r.stderr
     assert (out / "summary.json").read_bytes() == (one / "summary.json").read_bytes()
     assert (out / "flights.json").read_bytes() == (one / "flights.json").read_bytes()
     assert len(json.loads((out / "flights.json").read_text())["flights"]) == 60
+    assert _shard_folders(node_tmps) == []
 
     # Each shard says which node flew it: all four, on both nodes of the cluster.
     shards = json.loads((out / "shards" / "ray.json").read_text())["shards"]
     assert sorted(s["k"] for s in shards) == [1, 2, 3, 4]
-    assert {s["node_id"] for s in shards} == set(nodes)
+    assert {s["node_id"] for s in shards} == set(nodes), (shards, r.stderr)
     assert sorted(p.name for p in (out / "shards").glob("flights-*-of-4.json")) == [
         f"flights-{k}-of-4.json" for k in range(1, 5)]
 
@@ -249,7 +267,7 @@ def test_ray_campaign_on_two_nodes_merges_to_the_one_machine_campaign(ray_cluste
     assert "Traceback" not in bad.stderr
     assert not (tmp_path / "bad" / "summary.json").exists()
     # The shard that failed and the one cancelled after it left no folder behind.
-    assert _shard_folders() - before == set()
+    assert _shard_folders(node_tmps) == []
 
 
 def test_ray_campaign_refuses_an_unreachable_cluster_and_bad_shard_counts(tmp_path):
