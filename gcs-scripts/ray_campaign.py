@@ -220,7 +220,15 @@ def run(args: argparse.Namespace, flags: list[str]) -> int:
     config_dir = args.config_dir or default_config_dir()
     if config_dir is not None and not os.path.isdir(config_dir):
         raise CampaignError(f"--config-dir {config_dir}: not a folder")
-    config_tar = pack_config(config_dir) if config_dir else None
+    try:
+        config_tar = pack_config(config_dir) if config_dir else None
+    except OSError as e:
+        raise CampaignError(f"cannot read the configuration {config_dir}: {e}") from None
+    shard_dir = os.path.join(args.out, "shards")
+    try:  # before the cluster flies anything
+        os.makedirs(shard_dir, exist_ok=True)
+    except OSError as e:
+        raise CampaignError(f"cannot create {shard_dir}: {e}") from None
 
     shard_flags = ["--flights", str(args.flights), *flags]
     if not has_flag(flags, "--no-plots"):
@@ -318,23 +326,22 @@ def fly_and_merge(ray, tqdm, args, shard_flags, flags, local_sitl, config_dir,
     print(f"ray_campaign: {args.shards} shards in {wall:.1f} s wall", file=sys.stderr)
 
     shard_dir = os.path.join(args.out, "shards")
-    try:
-        os.makedirs(shard_dir, exist_ok=True)
-    except OSError as e:
-        raise CampaignError(f"cannot create {shard_dir}: {e}") from None
     files = []
-    for k, r in sorted(results.items()):
-        path = os.path.join(shard_dir, f"flights-{k}-of-{args.shards}.json")
-        with open(path, "wb") as fh:
-            fh.write(r["data"])
-        files.append(path)
-    # Where each shard flew (provenance; the tests check that the shards spread).
-    with open(os.path.join(shard_dir, "ray.json"), "w", encoding="utf-8") as fh:
-        json.dump({"address": args.address, "wall_s": round(wall, 3), "shards": [
-            {"k": k, "node_id": r["node_id"], "host": r["host"],
-             "wall_s": round(r["wall_s"], 3), "sitl_sha256": r["sha256"]}
-            for k, r in sorted(results.items())]}, fh, indent=1)
-        fh.write("\n")
+    try:
+        for k, r in sorted(results.items()):
+            path = os.path.join(shard_dir, f"flights-{k}-of-{args.shards}.json")
+            with open(path, "wb") as fh:
+                fh.write(r["data"])
+            files.append(path)
+        # Where each shard flew (provenance; the tests check that the shards spread).
+        with open(os.path.join(shard_dir, "ray.json"), "w", encoding="utf-8") as fh:
+            json.dump({"address": args.address, "wall_s": round(wall, 3), "shards": [
+                {"k": k, "node_id": r["node_id"], "host": r["host"],
+                 "wall_s": round(r["wall_s"], 3), "sitl_sha256": r["sha256"]}
+                for k, r in sorted(results.items())]}, fh, indent=1)
+            fh.write("\n")
+    except OSError as e:
+        raise CampaignError(f"cannot write the shard files to {shard_dir}: {e}") from None
 
     cmd = [local_sitl, "campaign", "--merge", *files, "--out", args.out, *flags]
     if config_dir:
