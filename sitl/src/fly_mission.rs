@@ -189,22 +189,7 @@ pub(crate) fn trace(ap_log: &Path) -> Result<RunTrace, LogError> {
 
 fn analyse(s: Mission, ap_log: &Path, sim_log: &Path) -> Result<MissionReport, LogError> {
     let tr = trace(ap_log)?;
-    let mut iae = [0.0; 6];
-    for w in tr.samples.windows(2) {
-        let (a, b) = (&w[0], &w[1]);
-        let dt = b.t_s - a.t_s;
-        if !(dt > 0.0 && dt < 0.1) {
-            continue;
-        }
-        for i in 0..3 {
-            iae[i] += (a.pos_ref_ned_m[i] - a.pos_ned_m[i]).abs() * dt;
-            let mut e = a.att_ref_rad[i] - a.att_rad[i];
-            if i == 2 {
-                e = autopilot::flight::control::wrap_pi(e);
-            }
-            iae[3 + i] += e.abs() * dt;
-        }
-    }
+    let (iae, _) = tracking_integrals(&tr.samples);
     // Truth from the simulator's own log (exact, every step).
     let sim = Table::read(sim_log)?;
     let n = sim.numbers("pos_n_m")?;
@@ -226,23 +211,17 @@ fn analyse(s: Mission, ap_log: &Path, sim_log: &Path) -> Result<MissionReport, L
             let te = ap.numbers("truth_e_m")?;
             let td = ap.numbers("truth_d_m")?;
             let phase = ap.text("phase")?;
-            let errs: Vec<f64> = (0..tn.len())
-                .filter(|&i| phase[i] == "Track" && phases[i] == "Mission" && td[i] < -0.5)
-                .map(|i| {
-                    let [cn, ce] = missions::ORBIT_CENTER_NE_M;
-                    (tn[i] - cn).hypot(te[i] - ce) - missions::ORBIT_RADIUS_M
-                })
-                .skip_while(|d| d.abs() > 0.05)
-                .collect();
-            if !errs.is_empty() {
-                radius = Some((errs.iter().map(|d| d * d).sum::<f64>() / errs.len() as f64).sqrt());
-            }
+            radius = orbit_radius_rms(
+                (0..tn.len())
+                    .filter(|&i| phase[i] == "Track" && phases[i] == "Mission")
+                    .map(|i| [tn[i], te[i], td[i]]),
+            );
         }
         Mission::Square => corners = Some(corner_distances(&pts)),
     }
     Ok(MissionReport {
         scenario: s.name(),
-        iae: Iae::from_array(iae),
+        iae,
         paper_table5: Iae::from_array(s.paper_table5()),
         mission_finished: false,
         landed: false,
@@ -252,6 +231,48 @@ fn analyse(s: Mission, ap_log: &Path, sim_log: &Path) -> Result<MissionReport, L
         real_time_factor: 0.0,
         figures: Vec::new(),
     })
+}
+
+/// ∫|e| dt and ∫e² dt per axis (x, y, z, roll, pitch, yaw; yaw wrapped) of reference −
+/// truth over `samples` (in time order), skipping gaps of 0.1 s or more. The IAE of
+/// `sitl fly orbit|square` and of the full-stack campaigns (`sitl campaign --stack full`).
+pub fn tracking_integrals(samples: &[TraceSample]) -> (Iae, Iae) {
+    let mut iae = [0.0; 6];
+    let mut ise = [0.0; 6];
+    for w in samples.windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        let dt = b.t_s - a.t_s;
+        if !(dt > 0.0 && dt < 0.1) {
+            continue;
+        }
+        for i in 0..6 {
+            let e = if i < 3 {
+                a.pos_ref_ned_m[i] - a.pos_ned_m[i]
+            } else if i == 5 {
+                autopilot::flight::control::wrap_pi(a.att_ref_rad[2] - a.att_rad[2])
+            } else {
+                a.att_ref_rad[i - 3] - a.att_rad[i - 3]
+            };
+            iae[i] += e.abs() * dt;
+            ise[i] += e * e * dt;
+        }
+    }
+    (Iae::from_array(iae), Iae::from_array(ise))
+}
+
+/// The orbit's radius error: RMS of (distance to [`missions::ORBIT_CENTER_NE_M`] −
+/// [`missions::ORBIT_RADIUS_M`]) over the truth positions (NED from home, m, in time order)
+/// taken while the vehicle orbits (Track phase, Mission mode), above 0.5 m, from the first
+/// one within 5 cm of the circle on. None when it never got there.
+pub fn orbit_radius_rms(orbiting_pos_ned_m: impl IntoIterator<Item = [f64; 3]>) -> Option<f64> {
+    let [cn, ce] = missions::ORBIT_CENTER_NE_M;
+    let errs: Vec<f64> = orbiting_pos_ned_m
+        .into_iter()
+        .filter(|p| p[2] < -0.5)
+        .map(|p| (p[0] - cn).hypot(p[1] - ce) - missions::ORBIT_RADIUS_M)
+        .skip_while(|d| d.abs() > 0.05)
+        .collect();
+    (!errs.is_empty()).then(|| (errs.iter().map(|d| d * d).sum::<f64>() / errs.len() as f64).sqrt())
 }
 
 /// Closest approach to each corner of the square after the previous corner's (so the last

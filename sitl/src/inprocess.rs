@@ -106,8 +106,23 @@ pub fn fly_with(
     world: WorldConfig,
     stack: StackConfig,
     max_steps: u64,
+    hook: impl FnMut(f64, &mut FlightStack, Option<&Status>) -> bool,
+) -> Result<Vec<LockstepRecord>, WorldError> {
+    fly_with_motor_gain(world, stack, max_steps, [1.0; 4], hook)
+}
+
+/// [`fly_with`] on a truth whose motors are not the nominal ones: a motor of gain `g` turns
+/// the command `c` the autopilot sends into what a nominal motor does at `g·c` (clamped to
+/// 0..1), as the harness's perturbed Mambo does (robustness campaigns, `--motor-spread`).
+/// Gains of exactly 1 leave the commands untouched (the same flight as [`fly_with`]).
+pub fn fly_with_motor_gain(
+    world: WorldConfig,
+    stack: StackConfig,
+    max_steps: u64,
+    motor_gain: [f64; 4],
     mut hook: impl FnMut(f64, &mut FlightStack, Option<&Status>) -> bool,
 ) -> Result<Vec<LockstepRecord>, WorldError> {
+    let nominal_motors = motor_gain == [1.0; 4];
     let mut world = World::new(world)?;
     let mut stack = FlightStack::new(stack);
     let mut assembler = FrameAssembler::new();
@@ -135,7 +150,13 @@ pub fn fly_with(
             Ok((_, MavMessage::HIL_ACTUATOR_CONTROLS(d))) => actuator_commands(&d),
             _ => [0.0; 4],
         };
-        out = world.step(motor_cmd);
+        out = if nominal_motors {
+            world.step(motor_cmd)
+        } else {
+            world.step(std::array::from_fn(|i| {
+                (motor_cmd[i] * motor_gain[i]).clamp(0.0, 1.0)
+            }))
+        };
         records.push(LockstepRecord {
             time_us,
             motor_cmd,

@@ -45,6 +45,7 @@ pub mod gcs;
 pub mod harness;
 pub mod hover_circle;
 pub mod inprocess;
+pub mod judge;
 pub mod launcher;
 pub mod metrics;
 pub mod missions;

@@ -159,8 +159,30 @@ pub fn fly_in_process(
     stack: autopilot::flight::stack::StackConfig,
     max_s: f64,
 ) -> Result<Vec<crate::inprocess::LockstepRecord>, simulator::world::WorldError> {
+    Ok(fly_in_process_with(s, world, stack, max_s, [1.0; 4])?.records)
+}
+
+/// A mission flown in process.
+#[derive(Debug, Clone)]
+pub struct InProcessMission {
+    /// Every lockstep step.
+    pub records: Vec<crate::inprocess::LockstepRecord>,
+    /// The navigator reported the mission complete (MISSION_STATE_COMPLETE over MAVLink).
+    pub mission_complete: bool,
+}
+
+/// [`fly_in_process`] with per-motor gains on the truth
+/// ([`crate::inprocess::fly_with_motor_gain`]), also saying whether the navigator completed
+/// the mission.
+pub fn fly_in_process_with(
+    s: Mission,
+    world: simulator::world::WorldConfig,
+    stack: autopilot::flight::stack::StackConfig,
+    max_s: f64,
+    motor_gain: [f64; 4],
+) -> Result<InProcessMission, simulator::world::WorldError> {
     use autopilot::flight::commander::Command;
-    use autopilot::flight::navigator::{Mode, NavCommand};
+    use autopilot::flight::navigator::{MissionState, Mode, NavCommand};
     use autopilot::link::gcs::mission_glue::{Anchor, nav_mission};
     let home = stack.home;
     let items = mission(s, &home);
@@ -168,25 +190,37 @@ pub fn fly_in_process(
     let default_speed = stack.guidance.cruise_speed_m_s;
     let mut started = false;
     let mut was_armed = false;
+    let mut complete = false;
     let max_steps = (max_s / 0.005) as u64 + 1;
-    crate::inprocess::fly_with(world, stack, max_steps, |t_s, st, status| {
-        if let Some(status) = status {
-            let armed = status.phase.is_armed();
-            let done = was_armed && !armed;
-            was_armed |= armed;
-            return !done && t_s < max_s;
-        }
-        if !started && t_s >= 1.0 && st.estimate().is_valid() {
-            let anchor = Anchor {
-                frame: &frame,
-                home_ned_m: st.estimate().state.pos_ned_m,
-                default_speed_m_s: default_speed,
-            };
-            st.set_mission(nav_mission(&items, &anchor));
-            if st.command(Command::Arm).is_ok() {
-                started = st.navigate(NavCommand::SetMode(Mode::Mission)).is_ok();
+    let records = crate::inprocess::fly_with_motor_gain(
+        world,
+        stack,
+        max_steps,
+        motor_gain,
+        |t_s, st, status| {
+            if let Some(status) = status {
+                complete |= st.mission_state() == MissionState::Complete;
+                let armed = status.phase.is_armed();
+                let done = was_armed && !armed;
+                was_armed |= armed;
+                return !done && t_s < max_s;
             }
-        }
-        true
+            if !started && t_s >= 1.0 && st.estimate().is_valid() {
+                let anchor = Anchor {
+                    frame: &frame,
+                    home_ned_m: st.estimate().state.pos_ned_m,
+                    default_speed_m_s: default_speed,
+                };
+                st.set_mission(nav_mission(&items, &anchor));
+                if st.command(Command::Arm).is_ok() {
+                    started = st.navigate(NavCommand::SetMode(Mode::Mission)).is_ok();
+                }
+            }
+            true
+        },
+    )?;
+    Ok(InProcessMission {
+        records,
+        mission_complete: complete,
     })
 }

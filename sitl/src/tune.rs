@@ -23,7 +23,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::campaign::draw::DrawRanges;
-use crate::campaign::{Campaign, CampaignRequest};
+use crate::campaign::{Campaign, CampaignRequest, FlightRecord, Stack};
 use crate::paper::PlantChoice;
 
 /// The cost of a flight that diverged, m² s (a circle flown from the ground costs about 1).
@@ -92,6 +92,8 @@ pub struct TuneSettings {
     pub paper_perturbation: bool,
     /// Simulated length of each flight, s (None: the scenario's).
     pub duration_s: Option<f64>,
+    /// What flies: the harness or the full flight stack.
+    pub stack: Stack,
 }
 
 impl TuneSettings {
@@ -108,6 +110,7 @@ impl TuneSettings {
             params: self.params.clone(),
             duration_s: self.duration_s,
             fail_rms_m: FAIL_RMS_M,
+            stack: self.stack,
         }
     }
 }
@@ -141,19 +144,41 @@ pub fn apply(base: &ControllerConfig, theta: &[f64]) -> ControllerConfig {
     c
 }
 
-/// The cost of the set `params` over every flight of `campaign` (its flights in parallel).
+/// The full-stack cost's IAE scale, m s: IAE x + y + z of the orbit mission is divided by
+/// this (about what the Table 4 set scores on the nominal vehicle).
+pub const FULL_IAE_SCALE_M_S: f64 = 11.0;
+
+/// The full-stack cost's radius scale, m: the orbit's radius error RMS is divided by this
+/// (about what the Table 4 set scores on the nominal vehicle).
+pub const FULL_RADIUS_SCALE_M: f64 = 0.03;
+
+/// The cost of one flight. Harness: ISE x + y + z of the scenario. Full stack: the orbit
+/// mission's IAE x + y + z over [`FULL_IAE_SCALE_M_S`] plus its radius error RMS over
+/// [`FULL_RADIUS_SCALE_M`], so that both figures `sitl fly orbit` reports weigh alike (the
+/// Table 4 set costs about 2 on the nominal vehicle). A flight that diverged, or (full
+/// stack) did not fly the mission to the end, costs [`DIVERGED_COST`].
+pub fn flight_cost(r: &FlightRecord) -> f64 {
+    if r.diverged || !r.ise_pos.is_finite() {
+        return DIVERGED_COST;
+    }
+    match r.mission {
+        None => r.ise_pos,
+        Some(m) => match m.orbit_radius_rms_m {
+            Some(rms) if m.completed() && r.iae_pos.is_finite() => {
+                r.iae_pos / FULL_IAE_SCALE_M_S + rms / FULL_RADIUS_SCALE_M
+            }
+            _ => DIVERGED_COST,
+        },
+    }
+}
+
+/// The cost of the set `params` over every flight of `campaign` (its flights in parallel):
+/// the mean of [`flight_cost`].
 pub fn cost(campaign: &Campaign, params: &ControllerConfig) -> f64 {
     let n = campaign.spec.flights;
     let costs: Vec<f64> = (0..n)
         .into_par_iter()
-        .map(|i| {
-            let (r, _) = campaign.fly_with(i, params, false);
-            if r.diverged || !r.ise_pos.is_finite() {
-                DIVERGED_COST
-            } else {
-                r.ise_pos
-            }
-        })
+        .map(|i| flight_cost(&campaign.record_with(i, params)))
         .collect();
     // Summed in flight order, so that the cost (and the search) is the same bit for bit on
     // any number of threads: rayon's own sum leaves the order of the additions open.
@@ -270,6 +295,8 @@ pub struct TuneRun {
     pub held_out_best_cost: f64,
     /// Wall-clock length of the search, s.
     pub wall_s: f64,
+    /// What flew.
+    pub stack: Stack,
 }
 
 /// The files [`write_outputs`] wrote.
@@ -290,6 +317,28 @@ impl TunedFiles {
     }
 }
 
+/// Write `set` as an autopilot parameter file at `path`: the autopilot's configuration from
+/// `config_dir` with the APID law and `set`, by the autopilot's own writer (with its
+/// integrity record), then read back through the autopilot's loader to check that it
+/// accepts every value.
+pub fn write_params_file(
+    config_dir: &Path,
+    path: &Path,
+    set: &ControllerConfig,
+) -> Result<(), TuneError> {
+    let stack_file = config_dir.join("autopilot").join("mambo.toml");
+    let mut stack = StackConfig::load(&stack_file)?;
+    stack.controller = ControllerKind::Apid;
+    stack.controller_config = *set;
+    autopilot::params::file::save(path, &stack)?;
+    let mut check = StackConfig::load(&stack_file)?;
+    autopilot::params::file::load(path, &mut check)?;
+    if autopilot::params::file::render(&check) != autopilot::params::file::render(&stack) {
+        return Err(TuneError::ReadBack(path.to_path_buf()));
+    }
+    Ok(())
+}
+
 /// Write the result of `run` into `out`: the autopilot's parameter file (its configuration
 /// from `config_dir` with the APID law and the tuned set, read back to check that the
 /// autopilot accepts every value), the set as TOML and the JSON report.
@@ -303,17 +352,8 @@ pub fn write_outputs(
         path: out.to_path_buf(),
         source,
     })?;
-    let stack_file = config_dir.join("autopilot").join("mambo.toml");
-    let mut stack = StackConfig::load(&stack_file)?;
-    stack.controller = ControllerKind::Apid;
-    stack.controller_config = r.best;
     let params_file = out.join("apid-tuned.params");
-    autopilot::params::file::save(&params_file, &stack)?;
-    let mut check = StackConfig::load(&stack_file)?;
-    autopilot::params::file::load(&params_file, &mut check)?;
-    if autopilot::params::file::render(&check) != autopilot::params::file::render(&stack) {
-        return Err(TuneError::ReadBack(params_file));
-    }
+    write_params_file(config_dir, &params_file, &r.best)?;
     let toml_file = out.join("apid-tuned.toml");
     let text = toml::to_string(&r.best)?;
     std::fs::write(
@@ -327,7 +367,7 @@ pub fn write_outputs(
         path: toml_file.clone(),
         source,
     })?;
-    let report = serde_json::json!({
+    let mut report = serde_json::json!({
         "start": run.start,
         "coordinates": COORDINATES,
         "theta_log2": r.theta,
@@ -340,6 +380,9 @@ pub fn write_outputs(
         "evaluations": r.evaluations,
         "wall_s": run.wall_s,
     });
+    if run.stack == Stack::Full {
+        report["stack"] = run.stack.name().into();
+    }
     let json_file = out.join("tune.json");
     crate::campaign::write_json(&json_file, &report).map_err(|source| TuneError::Write {
         path: json_file.clone(),
@@ -363,10 +406,21 @@ pub fn format_report(run: &TuneRun, files: &TunedFiles) -> String {
         "tuned APID from {} in {} iterations ({} cost evaluations, {:.1} s wall)",
         run.start, r.iterations, r.evaluations, run.wall_s
     );
-    let _ = writeln!(
-        out,
-        "  cost = mean ISE x+y+z of the paper circle per flight (m^2 s; diverged = {DIVERGED_COST})"
-    );
+    match run.stack {
+        Stack::Harness => {
+            let _ = writeln!(
+                out,
+                "  cost = mean ISE x+y+z of the paper circle per flight (m^2 s; diverged = {DIVERGED_COST})"
+            );
+        }
+        Stack::Full => {
+            let _ = writeln!(
+                out,
+                "  cost = mean per full-stack orbit mission of IAE x+y+z / {FULL_IAE_SCALE_M_S} m s + radius error RMS / {} mm (diverged or unfinished = {DIVERGED_COST})",
+                FULL_RADIUS_SCALE_M * 1e3
+            );
+        }
+    }
     let _ = writeln!(
         out,
         "  training campaign (seed {}, {} flights): {:.4} -> {:.4} ({:+.1} %)",
@@ -427,6 +481,7 @@ mod tests {
             params: "table4".into(),
             duration_s: 2.0,
             fail_rms_m: 0.25,
+            stack: crate::campaign::Stack::Harness,
         };
         let c = crate::campaign::tests::campaign(spec);
         let base = table4();

@@ -10,6 +10,7 @@
 //! inputs and the summary is computed from the flights sorted by index.
 
 pub mod draw;
+pub mod full;
 pub mod plant;
 pub mod plots;
 pub mod setup;
@@ -23,6 +24,7 @@ use serde::{Deserialize, Serialize};
 use simulator::environment::wind::{GustConfig, WindConfig, WindSection};
 
 use self::draw::{Draw, DrawRanges, WindChoice};
+pub use self::full::{FullStack, MissionOutcome, Stack};
 use self::plant::{PerturbedMambo, PerturbedPaper};
 use crate::harness::{self, PlantSpec, RunResult, RunSpec};
 use crate::metrics::AxisValues;
@@ -66,6 +68,9 @@ pub struct CampaignSpec {
     /// A flight that did not diverge still failed when its RMS position error after the
     /// scenario's window start exceeds this, m (e.g. it never left the ground).
     pub fail_rms_m: f64,
+    /// What flies: the harness (the default, not written) or the full flight stack.
+    #[serde(default, skip_serializing_if = "Stack::is_harness")]
+    pub stack: Stack,
 }
 
 impl CampaignSpec {
@@ -115,6 +120,23 @@ impl CampaignSpec {
                 "--duration {}: must be within (0, 3600] s",
                 self.duration_s
             ));
+        }
+        if self.stack == Stack::Full {
+            if self.plant != PlantChoice::Mambo {
+                return bad("--stack full flies the Mambo world: --plant must be mambo".into());
+            }
+            if self.paper_perturbation {
+                return bad(
+                    "--stack full: the Section 4.2 perturbation is the harness's (give the world's wind with --winds instead)"
+                        .into(),
+                );
+            }
+            if r.noise_levels.iter().any(|k| *k != 1.0) {
+                return bad(
+                    "--stack full: the EKF estimates the state from the world file's sensors, so the harness's estimate-error levels do not apply (leave --noise-levels out, or give 1)"
+                        .into(),
+                );
+            }
         }
         Ok(())
     }
@@ -194,6 +216,9 @@ pub struct FlightRecord {
     /// written before it was recorded).
     #[serde(default)]
     pub max_height_m: Option<f64>,
+    /// How the mission went (full-stack flights only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mission: Option<MissionOutcome>,
 }
 
 impl FlightRecord {
@@ -225,6 +250,8 @@ pub struct Campaign {
     pub experiment: Experiment,
     /// The world file's wind section (Dryden and gust parameters).
     pub wind: WindSection,
+    /// The world and autopilot configurations of full-stack flights.
+    pub full: Option<FullStack>,
 }
 
 impl Campaign {
@@ -234,6 +261,30 @@ impl Campaign {
         experiment: Experiment,
         wind: WindSection,
     ) -> Result<Self, CampaignError> {
+        if spec.stack == Stack::Full {
+            return Err(CampaignError::Invalid(
+                "a full-stack campaign needs the world and autopilot configurations (Campaign::new_full)".into(),
+            ));
+        }
+        Self::build(spec, experiment, wind, None)
+    }
+
+    /// A full-stack campaign (`spec.stack` full) flying from the configurations `full`.
+    pub fn new_full(
+        spec: CampaignSpec,
+        experiment: Experiment,
+        wind: WindSection,
+        full: FullStack,
+    ) -> Result<Self, CampaignError> {
+        Self::build(spec, experiment, wind, Some(full))
+    }
+
+    fn build(
+        spec: CampaignSpec,
+        experiment: Experiment,
+        wind: WindSection,
+        full: Option<FullStack>,
+    ) -> Result<Self, CampaignError> {
         spec.validate()?;
         let mut experiment = experiment;
         experiment.scenario.duration_s = spec.duration_s;
@@ -241,6 +292,7 @@ impl Campaign {
             spec,
             experiment,
             wind,
+            full,
         })
     }
 
@@ -249,7 +301,7 @@ impl Campaign {
         draw::draw(self.spec.seed, d, &self.spec.ranges)
     }
 
-    fn wind_config(&self, d: &Draw) -> WindConfig {
+    pub(crate) fn wind_config(&self, d: &Draw) -> WindConfig {
         match d.wind {
             WindChoice::None => WindConfig::None,
             WindChoice::Dryden => WindConfig::Dryden(self.wind.dryden),
@@ -267,7 +319,17 @@ impl Campaign {
         }
     }
 
-    /// Fly flight `i` (with its time series when `record_trace`).
+    /// The outcome of flight `i` flown with the parameter set `params`: on the full stack
+    /// for a full-stack campaign, else by the harness ([`Campaign::fly_with`]).
+    pub fn record_with(&self, i: usize, params: &ControllerConfig) -> FlightRecord {
+        match (self.spec.stack, &self.full) {
+            (Stack::Full, Some(full)) => full::fly(self, full, i, params),
+            // `new` refuses a full-stack spec without its configurations.
+            _ => self.fly_with(i, params, false).0,
+        }
+    }
+
+    /// Fly flight `i` by the harness (with its time series when `record_trace`).
     pub fn fly(&self, i: usize, record_trace: bool) -> (FlightRecord, RunResult) {
         self.fly_with(i, &self.experiment.controllers, record_trace)
     }
@@ -321,6 +383,7 @@ impl Campaign {
             iae_pos: m.iae.x + m.iae.y + m.iae.z,
             rms_position_error_m: Some(m.rms_position_error_m).filter(|v| v.is_finite()),
             max_height_m: Some(run.max_height_m),
+            mission: None,
         };
         (record, run)
     }
@@ -331,7 +394,7 @@ impl Campaign {
         let flights: Vec<FlightRecord> = indices
             .par_iter()
             .map(|&i| {
-                let r = self.fly(i, false).0;
+                let r = self.record_with(i, &self.experiment.controllers);
                 progress();
                 r
             })
@@ -460,6 +523,14 @@ pub struct LawSummary {
     pub worst_flight: Option<usize>,
     /// The first flight that diverged, by index.
     pub first_diverged: Option<usize>,
+    /// Full-stack flights: the orbit's radius error RMS over the flights that reached the
+    /// circle, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub orbit_radius_rms: Option<Distribution>,
+    /// Full-stack flights: how many did not fly the mission to the end (finished, landed,
+    /// on the circle).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub missions_unfinished: Option<usize>,
 }
 
 /// Every law at one mass/inertia error level.
@@ -524,6 +595,17 @@ fn law_summary(
             .max_by(|a, b| a.iae_pos.total_cmp(&b.iae_pos))
             .map(|f| f.index),
         first_diverged: mine.iter().find(|f| f.diverged).map(|f| f.index),
+        orbit_radius_rms: Distribution::of(
+            &mine
+                .iter()
+                .filter_map(|f| f.mission.and_then(|m| m.orbit_radius_rms_m))
+                .collect::<Vec<f64>>(),
+        ),
+        missions_unfinished: mine.iter().any(|f| f.mission.is_some()).then(|| {
+            mine.iter()
+                .filter(|f| !f.mission.is_some_and(|m| m.completed()))
+                .count()
+        }),
     }
 }
 
@@ -589,11 +671,19 @@ pub fn format_summary(s: &Summary) -> String {
     use std::fmt::Write as _;
     let c = &s.campaign;
     let mut out = String::new();
-    let _ = writeln!(
-        out,
-        "campaign: {} flights of {} on the {} plant ({:.0} s each, params {}), seed {}",
-        c.flights, c.scenario, c.plant, c.duration_s, c.params, c.seed
-    );
+    if c.stack == Stack::Full {
+        let _ = writeln!(
+            out,
+            "campaign: {} flights of the {} mission on the full flight stack (EKF, commander, navigator; at most {:.0} s each, params {}), seed {}",
+            c.flights, c.scenario, c.duration_s, c.params, c.seed
+        );
+    } else {
+        let _ = writeln!(
+            out,
+            "campaign: {} flights of {} on the {} plant ({:.0} s each, params {}), seed {}",
+            c.flights, c.scenario, c.plant, c.duration_s, c.params, c.seed
+        );
+    }
     let winds: Vec<&str> = c.ranges.winds.iter().map(|w| w.name()).collect();
     let _ = writeln!(
         out,
@@ -616,6 +706,12 @@ pub fn format_summary(s: &Summary) -> String {
             ""
         }
     );
+    if c.stack == Stack::Full {
+        let _ = writeln!(
+            out,
+            "  full stack: failed also = mission not flown to the end (finished, landed, on the circle); RMS position error while orbiting; sensors as the world file"
+        );
+    }
     for l in &s.levels {
         let _ = writeln!(
             out,
@@ -651,6 +747,20 @@ pub fn format_summary(s: &Summary) -> String {
                 d(law.ise_pos, |d| d.median),
                 d(law.ise_pos, |d| d.p95),
             );
+            if let (Some(unfinished), r) = (law.missions_unfinished, law.orbit_radius_rms) {
+                let mm = |f: fn(&Distribution) -> f64| {
+                    r.map_or("-".to_string(), |d| format!("{:.1} mm", f(&d) * 1e3))
+                };
+                let _ = writeln!(
+                    out,
+                    "{:>22}{:<6}missions unfinished {unfinished}; orbit radius error RMS median {}, p95 {}, max {}",
+                    "",
+                    "",
+                    mm(|d| d.median),
+                    mm(|d| d.p95),
+                    mm(|d| d.max)
+                );
+            }
         }
     }
     for a in &s.answer {

@@ -8,6 +8,7 @@ use autopilot::ControllerKind;
 use config_loader::ConfigError;
 
 use super::draw::DrawRanges;
+use super::full::{self, FullStack, Stack};
 use super::{Campaign, CampaignError, CampaignSpec};
 use crate::paper::{Experiment, PlantChoice, resolve};
 use crate::scenarios::Scenario;
@@ -21,6 +22,9 @@ pub enum SetupError {
     /// A setting is out of range.
     #[error(transparent)]
     Campaign(#[from] CampaignError),
+    /// The world file of a full-stack campaign is invalid.
+    #[error(transparent)]
+    World(#[from] simulator::world::WorldError),
 }
 
 /// What a user asks a campaign to fly; [`CampaignRequest::spec`] fills in the rest.
@@ -47,12 +51,29 @@ pub struct CampaignRequest {
     pub duration_s: Option<f64>,
     /// The RMS position error above which a flight that did not diverge failed, m.
     pub fail_rms_m: f64,
+    /// What flies (the full stack flies the orbit mission, whatever the scenario).
+    pub stack: Stack,
 }
 
 impl CampaignRequest {
     /// The spec asked for, reading the scenario file under `config_dir` for its length when
     /// none is given.
     pub fn spec(&self, config_dir: &Path) -> Result<CampaignSpec, ConfigError> {
+        if self.stack == Stack::Full {
+            return Ok(CampaignSpec {
+                seed: self.seed,
+                flights: self.flights,
+                controllers: self.controllers.clone(),
+                ranges: self.ranges.clone(),
+                paper_perturbation: self.paper_perturbation,
+                scenario: full::FULL_SCENARIO.into(),
+                plant: self.plant,
+                params: self.params.clone(),
+                duration_s: self.duration_s.unwrap_or(full::MISSION_CAP_S),
+                fail_rms_m: self.fail_rms_m,
+                stack: self.stack,
+            });
+        }
         let scenario = Scenario::load(&resolve(&config_dir.join("scenarios"), &self.scenario))?;
         Ok(CampaignSpec {
             seed: self.seed,
@@ -65,6 +86,7 @@ impl CampaignRequest {
             params: self.params.clone(),
             duration_s: self.duration_s.unwrap_or(scenario.duration_s),
             fail_rms_m: self.fail_rms_m,
+            stack: self.stack,
         })
     }
 }
@@ -72,13 +94,25 @@ impl CampaignRequest {
 /// The campaign `spec` flies, with its scenario, plant and parameter set from `config_dir`
 /// and the wind models of its world file; the spec's settings are checked.
 pub fn load(config_dir: &Path, spec: CampaignSpec) -> Result<Campaign, SetupError> {
+    // A full-stack campaign flies the orbit mission, not a scenario: the experiment (nominal
+    // model, parameter set) is loaded around the paper circle's file, which it does not fly.
+    let scenario = match spec.stack {
+        Stack::Harness => spec.scenario.as_str(),
+        Stack::Full => "paper-circle",
+    };
     let exp = Experiment::load(
         config_dir,
         spec.plant,
-        &resolve(&config_dir.join("scenarios"), &spec.scenario),
+        &resolve(&config_dir.join("scenarios"), scenario),
         &resolve(&config_dir.join("controllers"), &spec.params),
     )?;
     let world: simulator::world::WorldFile =
         config_loader::load_toml(&config_dir.join("world").join("mambo.toml"))?;
-    Ok(Campaign::new(spec, exp, world.wind)?)
+    Ok(match spec.stack {
+        Stack::Harness => Campaign::new(spec, exp, world.wind)?,
+        Stack::Full => {
+            spec.validate()?;
+            Campaign::new_full(spec, exp, world.wind, FullStack::load(config_dir)?)?
+        }
+    })
 }

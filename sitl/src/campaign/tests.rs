@@ -33,6 +33,7 @@ fn spec(flights: usize, duration_s: f64) -> CampaignSpec {
         params: "table4.toml".into(),
         duration_s,
         fail_rms_m: 0.25,
+        stack: crate::campaign::Stack::Harness,
     }
 }
 

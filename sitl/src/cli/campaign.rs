@@ -34,22 +34,31 @@ pub struct CampaignArgs {
     /// Winds drawn from: none, dryden, gust (comma-separated).
     #[arg(long, default_value = "none,dryden,gust", value_delimiter = ',')]
     winds: Vec<WindChoice>,
-    /// Estimate-error levels drawn from (0 = the truth, 1 = about the SITL EKF's hover error).
-    #[arg(long, default_value = "0,1,2", value_delimiter = ',')]
-    noise_levels: Vec<f64>,
+    /// Estimate-error levels drawn from (0 = the truth, 1 = about the SITL EKF's hover error;
+    /// default 0,1,2). Harness only: under --stack full the EKF estimates from the world
+    /// file's sensors, and only 1 is accepted (the default there).
+    #[arg(long, value_delimiter = ',')]
+    noise_levels: Option<Vec<f64>>,
     /// Add the scenario's Section 4.2 perturbation (pulses, attitude noise) to every flight.
     #[arg(long)]
     paper_perturbation: bool,
-    /// Scenario file, or a name under <config>/scenarios/.
-    #[arg(long, default_value = "paper-circle")]
-    scenario: String,
+    /// Scenario file, or a name under <config>/scenarios/ (default paper-circle; harness
+    /// only: the full stack flies the orbit mission).
+    #[arg(long)]
+    scenario: Option<String>,
+    /// What flies: `harness` (the controllers on the true state, the scenario's reference)
+    /// or `full` (the autopilot's flight stack, EKF on simulated sensors, commander and
+    /// navigator, flying the orbit mission as `sitl fly orbit` does).
+    #[arg(long, value_enum, default_value = "harness")]
+    stack: campaign::Stack,
     /// Which plant is the truth.
     #[arg(long, value_enum, default_value = "mambo")]
     plant: PlantChoice,
     /// Parameter set: a name under <config>/controllers/ or a path.
     #[arg(long, default_value = "table4")]
     params: String,
-    /// Simulated length of each flight, s (default: the scenario's).
+    /// Simulated length of each flight, s (default: the scenario's; full stack: at most
+    /// 120 s, the mission ends at the disarm).
     #[arg(long)]
     duration: Option<f64>,
     /// A flight that did not diverge failed when its RMS position error after the scenario's
@@ -78,8 +87,8 @@ pub struct CampaignArgs {
 
 impl CampaignArgs {
     /// What the flags ask the campaign to fly.
-    fn request(&self) -> CampaignRequest {
-        CampaignRequest {
+    fn request(&self) -> Result<CampaignRequest> {
+        Ok(CampaignRequest {
             seed: self.seed,
             flights: self.flights,
             controllers: self.controllers.clone(),
@@ -87,17 +96,52 @@ impl CampaignArgs {
                 mass_inertia_levels: self.levels.clone(),
                 motor_spread: self.motor_spread,
                 winds: self.winds.clone(),
-                noise_levels: self.noise_levels.clone(),
+                noise_levels: noise_levels(
+                    self.stack,
+                    self.noise_levels.as_deref(),
+                    &[0.0, 1.0, 2.0],
+                ),
             },
             paper_perturbation: self.paper_perturbation,
             // As given (a name under <config>, or a path), so that shards flown on other
             // machines compare equal.
-            scenario: self.scenario.clone(),
+            scenario: scenario(self.stack, self.scenario.as_deref(), "paper-circle")?,
             plant: self.plant,
             params: self.params.clone(),
             duration_s: self.duration,
             fail_rms_m: self.fail_rms,
-        }
+            stack: self.stack,
+        })
+    }
+}
+
+/// The estimate-error levels: as given, or `harness_default` for the harness and level 1
+/// (the world file's sensors) for the full stack.
+pub(super) fn noise_levels(
+    stack: campaign::Stack,
+    given: Option<&[f64]>,
+    harness_default: &[f64],
+) -> Vec<f64> {
+    match (given, stack) {
+        (Some(v), _) => v.to_vec(),
+        (None, campaign::Stack::Harness) => harness_default.to_vec(),
+        (None, campaign::Stack::Full) => vec![1.0],
+    }
+}
+
+/// The scenario: as given or `default` for the harness; the full stack flies the orbit
+/// mission and refuses one.
+pub(super) fn scenario(
+    stack: campaign::Stack,
+    given: Option<&str>,
+    default: &str,
+) -> Result<String> {
+    match (given, stack) {
+        (Some(s), campaign::Stack::Full) => bail!(UsageError(format!(
+            "--scenario {s}: the full stack flies the orbit mission (leave --scenario out)"
+        ))),
+        (Some(s), campaign::Stack::Harness) => Ok(s.to_string()),
+        (None, _) => Ok(default.to_string()),
     }
 }
 
@@ -119,7 +163,7 @@ pub fn run(cfg: &Path, args: &CampaignArgs) -> Result<()> {
     let spec = match &merged {
         // The merged files say what was flown (the figures fly its worst flights again).
         Some(m) => m.campaign.clone(),
-        None => args.request().spec(cfg)?,
+        None => args.request()?.spec(cfg)?,
     };
     let c = campaign::load(cfg, spec).map_err(setup_error)?;
     if let Some(n) = args.threads {
@@ -181,7 +225,9 @@ pub fn run(cfg: &Path, args: &CampaignArgs) -> Result<()> {
     campaign::write_json(&sp, &summary)
         .with_context(|| format!("cannot write {}", sp.display()))?;
     let mut files = vec![p, sp];
-    if !args.no_plots {
+    // The figures fly the worst flights again through the harness for their time series;
+    // a full-stack campaign has none to draw.
+    if !args.no_plots && c.spec.stack == campaign::Stack::Harness {
         files.extend(campaign::plots::write_figures(&args.out, &c, &summary)?);
     }
     let mut stdout = std::io::stdout().lock();

@@ -70,5 +70,6 @@ pub fn setup_error(e: sitl::campaign::SetupError) -> anyhow::Error {
     match e {
         sitl::campaign::SetupError::Config(c) => c.into(),
         sitl::campaign::SetupError::Campaign(c) => UsageError(c.to_string()).into(),
+        sitl::campaign::SetupError::World(w) => w.into(),
     }
 }
