@@ -359,8 +359,14 @@ pub fn write_outputs(
     std::fs::write(
         &toml_file,
         format!(
-            "# APID set tuned by `sitl tune` from {} (Nelder-Mead, {} iterations).\n{text}",
-            run.start, r.iterations
+            "# APID set tuned by `sitl tune{}` from {} (Nelder-Mead, {} iterations).\n{text}",
+            if run.stack == Stack::Full {
+                " --stack full"
+            } else {
+                ""
+            },
+            run.start,
+            r.iterations
         ),
     )
     .map_err(|source| TuneError::Write {

@@ -166,7 +166,6 @@ fn record(
     // step k − 1 (the autopilot's log pairs them so, from the truth it received).
     let mut samples = Vec::with_capacity(rec.len());
     let mut orbiting = Vec::new();
-    let mut orbit_sq = (0.0, 0usize);
     let mut diverged = false;
     let mut end = rec.len();
     let mut max_height_m: f64 = 0.0;
@@ -199,7 +198,6 @@ fn record(
             });
             if s.phase == Phase::Track && s.mode == Mode::Mission {
                 orbiting.push(truth);
-                orbit_sq = (orbit_sq.0 + err * err, orbit_sq.1 + 1);
             }
         }
         if diverged {
@@ -227,11 +225,11 @@ fn record(
         iae,
         ise_pos: ise.x + ise.y + ise.z,
         iae_pos: iae.x + iae.y + iae.z,
-        // The 3-D tracking error while orbiting; None (a failed flight) unless the mission
-        // was flown to the end.
-        rms_position_error_m: (mission.completed() && orbit_sq.1 > 0)
-            .then(|| (orbit_sq.0 / orbit_sq.1 as f64).sqrt())
-            .filter(|v| v.is_finite()),
+        // The orbit's radius error (the 3-D error to the reference holds the follower's
+        // 0.195 m lookahead); None (a failed flight) unless the mission was flown to the end.
+        rms_position_error_m: mission
+            .orbit_radius_rms_m
+            .filter(|v| mission.completed() && v.is_finite()),
         max_height_m: Some(max_height_m),
         mission: Some(mission),
     }

@@ -515,11 +515,12 @@ pub struct LawSummary {
     /// Flights that never took off: the truth never rose more than [`TAKE_OFF_HEIGHT_M`]
     /// above its start (see [`FlightRecord::grounded`]).
     pub grounded: usize,
-    /// ISE of x + y + z over the flights that did not diverge, m² s.
+    /// ISE of x + y + z over the flights that did not diverge (full stack: that flew the
+    /// mission to the end), m² s.
     pub ise_pos: Option<Distribution>,
-    /// IAE of x + y + z over the flights that did not diverge, m s.
+    /// IAE of x + y + z over the same flights, m s.
     pub iae_pos: Option<Distribution>,
-    /// The worst flight that did not diverge (largest IAE), by index.
+    /// The worst of those flights (largest IAE), by index.
     pub worst_flight: Option<usize>,
     /// The first flight that diverged, by index.
     pub first_diverged: Option<usize>,
@@ -565,8 +566,14 @@ fn law_summary(
         .iter()
         .filter(|f| f.controller == controller)
         .collect();
-    let ok: Vec<&&FlightRecord> = mine.iter().copied().filter(|f| !f.diverged).collect();
-    let diverged = mine.len() - ok.len();
+    let diverged = mine.iter().filter(|f| f.diverged).count();
+    // Full-stack flights count only once they flew the mission to the end: one that never
+    // took off has the IAE of its take-off attempt, not of an orbit.
+    let ok: Vec<&&FlightRecord> = mine
+        .iter()
+        .copied()
+        .filter(|f| !f.diverged && f.mission.is_none_or(|m| m.completed()))
+        .collect();
     let failed = mine
         .iter()
         .filter(|f| f.diverged || f.rms_position_error_m.is_none_or(|e| e > fail_rms_m))
@@ -709,7 +716,7 @@ pub fn format_summary(s: &Summary) -> String {
     if c.stack == Stack::Full {
         let _ = writeln!(
             out,
-            "  full stack: failed also = mission not flown to the end (finished, landed, on the circle); RMS position error while orbiting; sensors as the world file"
+            "  full stack: failed also = mission not flown to the end (finished, landed, on the circle), or orbit radius error RMS above the --fail-rms; IAE and ISE over the missions flown to the end; sensors as the world file"
         );
     }
     for l in &s.levels {

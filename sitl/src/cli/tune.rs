@@ -13,7 +13,8 @@ use super::{UsageError, setup_error};
 
 #[derive(clap::Args, Debug)]
 pub struct TuneArgs {
-    /// The starting parameter set: a name under <config>/controllers/ or a path.
+    /// The starting parameter set (with --judge: the baseline): a name under
+    /// <config>/controllers/ or a path.
     #[arg(long, default_value = "table4")]
     params: String,
     /// Scenario file, or a name under <config>/scenarios/ (default paper-circle; harness
