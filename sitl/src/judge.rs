@@ -212,3 +212,88 @@ pub fn format_judgement(j: &Judgement) -> String {
     );
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn flight(seed: u64, radius_mm: Option<f64>, iae: f64, flown: bool) -> JudgedFlight {
+        JudgedFlight {
+            seed,
+            radius_error_rms_m: radius_mm.map(|r| r * 1e-3),
+            iae: Iae::from_array([iae, 0.0, 0.0, 0.0, 0.0, 0.0]),
+            iae_pos_m_s: iae,
+            mission_finished: flown,
+            landed: flown,
+        }
+    }
+
+    fn seed(s: u64, cand: JudgedFlight, base: JudgedFlight) -> JudgedSeed {
+        JudgedSeed {
+            seed: s,
+            candidate: cand,
+            baseline: base,
+        }
+    }
+
+    #[test]
+    fn a_set_beats_the_baseline_only_on_both_means_with_every_mission_flown() {
+        let p = Path::new("x");
+        // Lower on both means, though not on every seed.
+        let j = judge(
+            p,
+            p,
+            vec![
+                seed(
+                    1,
+                    flight(1, Some(30.0), 10.0, true),
+                    flight(1, Some(33.0), 11.0, true),
+                ),
+                seed(
+                    2,
+                    flight(2, Some(36.0), 10.5, true),
+                    flight(2, Some(34.0), 11.0, true),
+                ),
+            ],
+        );
+        assert!(j.beats_baseline);
+        assert_eq!((j.radius_wins, j.iae_wins), (1, 2));
+        assert!((j.mean_radius_error_rms_m[0].unwrap() - 0.033).abs() < 1e-12);
+        assert!((j.mean_iae_pos_m_s[1] - 11.0).abs() < 1e-12);
+        // Lower IAE but a larger mean radius error.
+        let j = judge(
+            p,
+            p,
+            vec![seed(
+                1,
+                flight(1, Some(34.0), 9.0, true),
+                flight(1, Some(33.0), 11.0, true),
+            )],
+        );
+        assert!(!j.beats_baseline);
+        // Better figures, but a mission not flown to the end.
+        let j = judge(
+            p,
+            p,
+            vec![seed(
+                1,
+                flight(1, Some(20.0), 9.0, false),
+                flight(1, Some(33.0), 11.0, true),
+            )],
+        );
+        assert!(!j.beats_baseline);
+        // Never on the circle: no mean radius, no win.
+        let j = judge(
+            p,
+            p,
+            vec![seed(
+                1,
+                flight(1, None, 9.0, true),
+                flight(1, Some(33.0), 11.0, true),
+            )],
+        );
+        assert_eq!(j.mean_radius_error_rms_m[0], None);
+        assert!(!j.beats_baseline);
+        assert!(format_judgement(&j).contains("does NOT beat"));
+    }
+}
