@@ -218,9 +218,10 @@ fn an_autopilot_whose_api_port_is_taken_exits_at_start_naming_the_address() {
     let dir = out_dir("api-port-taken");
     let mut o = options(3, &dir);
     o.autopilot_stderr = Some(dir.join("autopilot-stderr.txt"));
-    // The API link: UDP 14580 + instance (PX4's onboard/MAVSDK port); the instance is locked
-    // by this process, so only this socket can be in the way.
-    let addr = std::net::SocketAddr::from(([127, 0, 0, 1], 14580 + o.instance));
+    // The API link's bind port (16500 + instance for the test instances, gcs::ports); the
+    // instance is locked by this process, so only this socket can be in the way.
+    let (api_bind, _) = autopilot::link::gcs::ports::api_ports(o.instance).unwrap();
+    let addr = std::net::SocketAddr::from(([127, 0, 0, 1], api_bind));
     let taken = UdpSocket::bind(addr).unwrap();
     let mut sitl = start(o);
     let status = wait_timeout(&mut sitl.autopilot, "autopilot", DEADLINE)

@@ -77,7 +77,9 @@ fn check(name: &str, counts: &HashMap<u32, u32>, profile: LinkProfile, window_s:
 fn streams_keep_their_wall_clock_rates_at_full_simulation_speed() {
     let dir = out_dir("telemetry");
     let mut o = options(5, &dir);
-    let api = UdpSocket::bind(("127.0.0.1", 14540 + o.instance)).unwrap();
+    // Where the API link sends (15500 + i for the test instances 100..=139, gcs::ports).
+    let (_, api_remote) = autopilot::link::gcs::ports::api_ports(o.instance).unwrap();
+    let api = UdpSocket::bind(("127.0.0.1", api_remote)).unwrap();
     api.set_read_timeout(Some(Duration::from_millis(20)))
         .unwrap();
     let mut gcs = gcs_for(&mut o);

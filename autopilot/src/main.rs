@@ -87,10 +87,11 @@ struct RunArgs {
     /// GCS link bind port (default 18570 + instance).
     #[arg(long)]
     gcs_port: Option<u16>,
-    /// Where the API link sends unprompted (MAVSDK; default 127.0.0.1:14540 + instance).
+    /// Where the API link sends unprompted (MAVSDK; default 127.0.0.1:14540 + instance, and
+    /// 15500 + instance from instance 40 on).
     #[arg(long)]
     api_remote: Option<SocketAddr>,
-    /// API link bind port (default 14580 + instance).
+    /// API link bind port (default 14580 + instance, and 16500 + instance from instance 40 on).
     #[arg(long)]
     api_port: Option<u16>,
     /// Parameter file: loaded at start if it exists, written after every accepted PARAM_SET.
@@ -276,14 +277,13 @@ fn run(args: &RunArgs) -> Result<()> {
         Some(p) => p,
         None => offset(18570)?,
     };
-    let api_port = match args.api_port {
-        Some(p) => p,
-        None => offset(14580)?,
-    };
-    let api_remote = match args.api_remote {
-        Some(a) => a,
-        None => SocketAddr::from(([127, 0, 0, 1], offset(14540)?)),
-    };
+    // PX4's layout below instance 40, then one that does not cross (gcs::ports).
+    let (api_bind_default, api_remote_default) = gcs::ports::api_ports(args.instance)
+        .ok_or_else(|| UsageError("--instance too large for the API link's ports".into()))?;
+    let api_port = args.api_port.unwrap_or(api_bind_default);
+    let api_remote = args
+        .api_remote
+        .unwrap_or_else(|| SocketAddr::from(([127, 0, 0, 1], api_remote_default)));
     let per_instance = |base: &str| {
         PathBuf::from(match args.instance {
             0 => base.to_string(),
@@ -318,6 +318,7 @@ fn run(args: &RunArgs) -> Result<()> {
         log_dir: Some(log_dir.clone()),
         data_dir: Some(data_dir),
     };
+    let link_wake = gcs::LinkWake::default();
     let lockstep = LockstepOptions {
         sim: sim.clone(),
         connect_timeout: connect,
@@ -326,6 +327,7 @@ fn run(args: &RunArgs) -> Result<()> {
         duration_s: args.duration,
         exit_when_script_done: args.exit_after_landing,
         spin_wait: Duration::from_micros(args.spin_us),
+        link_wake: Some(link_wake.clone()),
         ulog: (!args.no_ulog).then(|| RecorderConfig {
             dir: log_dir,
             epoch_unix_s: args.log_epoch.unwrap_or_else(|| {
@@ -377,6 +379,7 @@ fn run(args: &RunArgs) -> Result<()> {
             sockets,
             signed,
             stack.clone(),
+            link_wake.clone(),
             shutdown.clone(),
         ));
         let stack_for_report = stack.clone();
@@ -402,6 +405,7 @@ fn run(args: &RunArgs) -> Result<()> {
         };
         if let Some(why) = lost {
             gcs::lock(&stack_for_report).sensor_stream_lost(why);
+            link_wake.notify_one();
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
         shutdown.cancel();

@@ -5,7 +5,7 @@ Instances start at 40 + 10 * (pytest-xdist worker number). An instance is only u
 exclusive flock on $TMPDIR/mambo-sitl/instance-I.lock, the lock the Rust launcher
 (`sitl::launcher::free_instance`) takes too, held until the test's sitl has stopped: no two
 test processes ever run on one instance. Under that lock, instances whose ports (TCP 4560+I,
-UDP 18570+I, 14580+I, 14540+I) a program outside the scheme holds are skipped; one that binds
+UDP 18570+I and the API link's two, `api_ports`) a program outside the scheme holds are skipped; one that binds
 them later makes the binaries fail at start, naming the address. The ground station's port is
 GCS_PORT_BASE + I: covered by the same lock, and below the kernel's ephemeral range, so no
 socket bound to port 0 is ever given it.
@@ -39,8 +39,14 @@ def sitl_bin() -> str:
 
 
 # The ground-station port of instance I is GCS_PORT_BASE + I (24590 .. for the instances
-# used here): not one of PX4's (4560+I, 18570+I, 14580+I, 14540+I, 14550).
+# used here): not one of the fleet's (4560+I, 18570+I, the API ports below, 14550).
 GCS_PORT_BASE = 24550
+
+
+def api_ports(i: int) -> tuple[int, int]:
+    """The API link's (bind, remote) UDP ports of instance `i`: PX4's (14580+i, 14540+i) below
+    instance 40, (16500+i, 15500+i) from 40 on (autopilot::link::gcs::ports, docs/sitl.md)."""
+    return (14580 + i, 14540 + i) if i < 40 else (16500 + i, 15500 + i)
 
 
 def _lock_path(i: int) -> str:
@@ -75,8 +81,8 @@ def _bindable(kind: int, port: int) -> bool:
 
 def _ports_free(i: int) -> bool:
     return (_bindable(socket.SOCK_STREAM, 4560 + i) and _bindable(socket.SOCK_DGRAM, 18570 + i)
-            and _bindable(socket.SOCK_DGRAM, 14580 + i)
-            and _bindable(socket.SOCK_DGRAM, 14540 + i)
+            and _bindable(socket.SOCK_DGRAM, api_ports(i)[0])
+            and _bindable(socket.SOCK_DGRAM, api_ports(i)[1])
             and _bindable(socket.SOCK_DGRAM, GCS_PORT_BASE + i))
 
 
@@ -133,7 +139,7 @@ class Sitl:
         if vehicles > 1:
             extra_args = ("--vehicles", str(vehicles), *extra_args)
         self.gcs_port = gcs_port(self.instance)
-        self.api_port = 14540 + self.instance
+        self.api_port = api_ports(self.instance)[1]
         self.gcs_url = f"udpin:127.0.0.1:{self.gcs_port}"
         self.api_url = f"udpin://127.0.0.1:{self.api_port}"
         self.system_id = 1 + self.instance

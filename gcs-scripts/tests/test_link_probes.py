@@ -24,7 +24,7 @@ import time
 
 import pytest
 
-from conftest import Sitl
+from conftest import Sitl, api_ports
 from pymavlink.dialects.v20 import common as mavlink2
 
 MAV = mavlink2
@@ -205,7 +205,7 @@ def test_a_param_list_flood_keeps_api_attitude_and_answers_another_clients_read(
         api_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         api_sock.bind(("127.0.0.1", s.api_port))
         api_sock.setblocking(False)
-        api = Client(14580 + s.instance, 251)
+        api = Client(api_ports(s.instance)[0], 251)
         api.sock.close()
         api.sock = api_sock
         reader = Client(18570 + s.instance, 252)

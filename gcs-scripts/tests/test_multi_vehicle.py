@@ -1,5 +1,5 @@
 """Three vehicles from ONE `sitl up --vehicles 3`, flown at the same time by three MAVSDK 4.1.0
-clients (one Mavsdk/System per vehicle, each on its own API port 14540 + i).
+clients (one Mavsdk/System per vehicle, each on its own API port, conftest.api_ports).
 
 Each vehicle flies its own orbit: radius 0.5 m at 1 m, about a centre 0.5 m from home in its
 own direction (0, 120 and 240 degrees from north), so every circle passes through home, where
@@ -28,7 +28,7 @@ from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
 import fly_orbit
-from conftest import Sitl
+from conftest import Sitl, api_ports
 from mambo_gcs import mavsdk_link
 from mambo_gcs.geo import global_to_ned
 
@@ -73,7 +73,7 @@ async def _until(what: str, predicate, timeout: float, period: float = 0.05):
 
 async def fly_vehicle(j: int, instance: int) -> dict:
     """Connect to vehicle j's API link, fly its orbit, return what was measured."""
-    url = f"udpin://127.0.0.1:{14540 + instance}"
+    url = f"udpin://127.0.0.1:{api_ports(instance)[1]}"
     mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     tasks = []
     try:

@@ -20,7 +20,7 @@ import time
 
 import pytest
 
-from conftest import ROOT, Sitl, mission_path, sitl_bin
+from conftest import ROOT, Sitl, api_ports, mission_path, sitl_bin
 import upload_mission as um
 
 mavlink = um.mavlink
@@ -275,7 +275,7 @@ def test_a_replayed_signed_frame_and_a_stale_new_stream_are_refused(signed_sitl)
     mav.write(first)
     api = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
-        api.sendto(first, ("127.0.0.1", 14580 + signed_sitl.instance))
+        api.sendto(first, ("127.0.0.1", api_ports(signed_sitl.instance)[0]))
     finally:
         api.close()
     # The API link answers its own peer (closed here); on this link, nothing came before the

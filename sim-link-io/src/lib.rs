@@ -12,6 +12,9 @@ use std::time::{Duration, Instant};
 #[cfg(unix)]
 use std::os::unix::net::{UnixListener, UnixStream};
 
+pub mod spin_gate;
+pub use spin_gate::SpinGate;
+
 /// Where the simulator listens and the autopilot connects.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Endpoint {

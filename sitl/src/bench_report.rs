@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 use serde_json::{Value, json};
 
 use crate::bench::{TimedRun, UploadRun};
+use crate::bench_swarm::SwarmRun;
 use crate::hover_circle::HoverCircleRun;
 
 /// A row that was measured, skipped on request or for a missing prerequisite, or failed.
@@ -176,6 +177,8 @@ pub struct BenchReport {
     pub pacing: Outcome<TimedRun>,
     /// The RotorPy peer on the same scenario.
     pub rotorpy: Outcome<RotorPyRun>,
+    /// N vehicles at --speed 1: CPU per vehicle, and how many held 1×.
+    pub swarm: Outcome<SwarmRun>,
 }
 
 impl BenchReport {
@@ -202,6 +205,7 @@ impl BenchReport {
             || self.upload.failed()
             || self.pacing.failed()
             || self.rotorpy.failed()
+            || self.swarm.failed()
     }
 
     /// One JSON object.
@@ -255,6 +259,16 @@ impl BenchReport {
                 "rotorpy_version": r.rotorpy_version,
             })),
             "rotorpy_over_ours": self.rotorpy_ratio(),
+            "swarm_1x": self.swarm.json(|r| json!({
+                "vehicles": r.vehicles,
+                "sim_s": r.sim_s,
+                "wall_s": r.wall_s,
+                "cpu_s": r.cpu_s,
+                "cpu_per_vehicle_percent": r.cpu_per_vehicle_pct(),
+                "held_1x": r.held(),
+                "min_real_time_factor": r.min_real_time_factor(),
+                "load_avg_1min": [r.load_avg.0, r.load_avg.1],
+            })),
         })
     }
 
@@ -339,6 +353,24 @@ impl BenchReport {
                 )
             }),
         ));
+        rows.push((
+            "vehicles at --speed 1 (swarm)".into(),
+            self.swarm.text(|r| {
+                let load = |l: Option<f64>| l.map_or("?".into(), |l| format!("{l:.2}"));
+                format!(
+                    "{} vehicles, {:.0} s: {:.2} % of a core per vehicle, {}/{} held 1x (slowest {}), load {} -> {}",
+                    r.vehicles,
+                    r.sim_s,
+                    r.cpu_per_vehicle_pct(),
+                    r.held(),
+                    r.vehicles,
+                    r.min_real_time_factor()
+                        .map_or("?".into(), |f| format!("{f:.3}x")),
+                    load(r.load_avg.0),
+                    load(r.load_avg.1),
+                )
+            }),
+        ));
         let ours = self.inprocess.done().map(HoverCircleRun::wall_per_sim);
         let theirs = self.rotorpy.done().map(|r| r.wall_s_per_sim_s);
         rows.push((
@@ -415,6 +447,14 @@ mod tests {
                 rms_tracking_error_m: 0.02,
                 rotorpy_version: "2.0.0".into(),
             }),
+            swarm: Outcome::Done(SwarmRun {
+                vehicles: 10,
+                sim_s: 10.0,
+                wall_s: 10.5,
+                cpu_s: 0.84,
+                real_time_factors: vec![Some(1.0); 10],
+                load_avg: (Some(0.5), Some(0.7)),
+            }),
         }
     }
 
@@ -437,14 +477,21 @@ mod tests {
         // RotorPy: 0.5 wall s per simulated s, ours 0.002: 250 times as long.
         let ratio = v["rotorpy_over_ours"].as_f64().unwrap();
         assert!((ratio - 250.0).abs() < 1e-9, "{ratio}");
+        // 0.84 s of CPU over 10.5 s for 10 vehicles: 0.8 % of a core each.
+        near(&v["swarm_1x"]["cpu_per_vehicle_percent"], 0.8);
+        assert_eq!(v["swarm_1x"]["held_1x"], 10);
     }
 
     #[test]
     fn the_table_has_one_line_per_row_and_says_what_was_skipped() {
         let t = report().table();
         // Header, rule, 3 laws, physics, world, in-process, lockstep (TCP, Unix), upload,
-        // memory, pacing, RotorPy, ratio.
-        assert_eq!(t.lines().count(), 15, "{t}");
+        // memory, pacing, RotorPy, swarm, ratio.
+        assert_eq!(t.lines().count(), 16, "{t}");
+        assert!(
+            t.contains("0.80 % of a core per vehicle, 10/10 held 1x"),
+            "{t}"
+        );
         assert!(t.contains("400x real time"));
         assert!(t.contains("control step, tanh"));
         assert!(t.contains("300x real time"));

@@ -34,9 +34,14 @@ pub enum LaunchError {
     },
     /// No free instance number was found.
     #[error(
-        "no free instance number in 100..=139 (each locked by another process, or one of TCP 4560+i, UDP 18570+i, 14580+i and 14540+i taken)"
+        "no free instance number in 100..=139 (each locked by another process, or one of TCP 4560+i, UDP 18570+i, 16500+i and 15500+i taken)"
     )]
     NoFreeInstance,
+    /// No run of this many free consecutive instances from 140 on.
+    #[error(
+        "no {0} consecutive free instance numbers in 140..=253 (locked by another process, or a port taken)"
+    )]
+    NoFreeInstances(u16),
     /// An instance's lock file could not be opened or locked.
     #[error("instance lock {path}: {source}")]
     Lock {
@@ -159,15 +164,39 @@ impl InstanceLock {
 /// The instances this process picked with [`free_instance`]: locked until the process ends.
 static PICKED: std::sync::Mutex<Vec<InstanceLock>> = std::sync::Mutex::new(Vec::new());
 
-/// Whether nothing listens on instance `i`'s four ports now (TCP 4560+i, UDP 18570+i,
-/// 14580+i, 14540+i). Only asked while holding the instance's lock: it skips instances a
+/// Whether nothing listens on instance `i`'s four ports now (TCP 4560+i, UDP 18570+i and the
+/// API link's two, [`autopilot::link::gcs::ports::api_ports`]). Only asked while holding the instance's lock: it skips instances a
 /// program outside the lock scheme uses (a PX4 or a hand-started `sitl up`); such a program
 /// starting in between makes a binary's bind fail, loudly, at start.
 fn ports_free(i: u16) -> bool {
+    let Some((api_bind, api_remote)) = autopilot::link::gcs::ports::api_ports(i) else {
+        return false;
+    };
     TcpListener::bind(("127.0.0.1", 4560 + i)).is_ok()
         && UdpSocket::bind(("127.0.0.1", 18570 + i)).is_ok()
-        && UdpSocket::bind(("127.0.0.1", 14580 + i)).is_ok()
-        && UdpSocket::bind(("127.0.0.1", 14540 + i)).is_ok()
+        && UdpSocket::bind(("127.0.0.1", api_bind)).is_ok()
+        && UdpSocket::bind(("127.0.0.1", api_remote)).is_ok()
+}
+
+/// `count` consecutive instances no other process uses, from 140 on (clear of
+/// [`free_instance`]'s 100..=139 and the Python tests' 40..): the first one and their locks,
+/// held until dropped. For a fleet in one process (`sitl bench`'s swarm row).
+pub fn free_instances(count: u16) -> Result<(u16, Vec<InstanceLock>), LaunchError> {
+    let mut base = 140u16;
+    while u32::from(base) + u32::from(count) <= u32::from(crate::multi::MAX_INSTANCE) + 1 {
+        let mut locks = Vec::with_capacity(usize::from(count));
+        for i in base..base + count {
+            match InstanceLock::try_acquire(i)? {
+                Some(l) if ports_free(i) => locks.push(l),
+                _ => break,
+            }
+        }
+        if locks.len() == usize::from(count) {
+            return Ok((base, locks));
+        }
+        base += locks.len() as u16 + 1;
+    }
+    Err(LaunchError::NoFreeInstances(count))
 }
 
 /// An instance number no other process uses: its lock ([`instance_lock_path`]) is taken and
@@ -182,8 +211,8 @@ pub fn free_instance() -> Result<u16, LaunchError> {
     let call = picked.len() as u16;
     // Instances 100..=139: the system id 1 + i stays clear of MAVSDK's own 245 and of the
     // ground stations' 255, and far from the instances people start by hand (0, 1, 2 …).
-    // The API link binds 14580 + i and sends to 14540 + i, so instances 40 apart would
-    // cross: a range 40 wide never holds two such.
+    // (PX4's API layout, 14580 + i -> 14540 + i, would cross for instances 40 apart; from
+    // instance 40 on the API link uses 16500 + i -> 15500 + i, `gcs::ports`.)
     for k in 0..40u16 {
         let i = 100 + (start + call.wrapping_mul(13) + k * 7) % 40;
         if picked.iter().any(|l| l.instance == i) {

@@ -36,6 +36,7 @@
 pub mod bench;
 pub mod bench_micro;
 pub mod bench_report;
+pub mod bench_swarm;
 pub mod campaign;
 pub mod flight_log;
 pub mod fly;

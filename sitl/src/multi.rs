@@ -2,26 +2,28 @@
 //!
 //! The numbering follows PX4's multi-vehicle SITL (`px4-rc.mavlink`): vehicle `j` (0-based)
 //! is instance `i = base + j`, with system id `1 + i`, simulator TCP `4560 + i`, GCS link on
-//! UDP `18570 + i` and API link on UDP `14580 + i` sending to `14540 + i` (MAVSDK). Every
-//! vehicle's GCS link sends to the same ground-station address (QGroundControl's 14550 by
-//! default), as PX4's do: a ground station tells them apart by system id.
+//! UDP `18570 + i` and API link on UDP `14580 + i` sending to `14540 + i` (MAVSDK) for
+//! i < 40; from instance 40 on, where PX4's API layout would cross, the API link binds
+//! `16500 + i` and sends to `15500 + i` ([`autopilot::link::gcs::ports`]). Every vehicle's
+//! GCS link sends to the same ground-station address (QGroundControl's 14550 by default), as
+//! PX4's do: a ground station tells them apart by system id. Up to 254 vehicles from
+//! instance 0 (system ids 1..=254); [`check_ports`] refuses a ground-station address that is
+//! one of the fleet's own ports.
 //!
 //! [`plan`] is pure (no sockets, no processes): it checks the request and lists what each
 //! vehicle gets. [`Fleet`] starts and stops the pairs.
 
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::process::ExitStatus;
 use std::time::Duration;
 
+use autopilot::link::gcs::ports;
+
 use crate::launcher::{self, LaunchError, Sitl, SitlOptions};
 
 /// The largest instance: its system id 1 + i must stay below the ground stations' 255.
-pub const MAX_INSTANCE: u16 = 253;
-
-/// The most vehicles one command starts. The API link of instance `i` binds 14580 + i and
-/// sends to 14540 + i, so instances 40 apart would cross (vehicle j + 40 would send to
-/// vehicle j's API port).
-pub const MAX_VEHICLES: u16 = 40;
+pub const MAX_INSTANCE: u16 = ports::MAX_INSTANCE;
 
 /// Why a fleet request was refused.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -29,14 +31,10 @@ pub enum FleetError {
     /// `--vehicles 0`.
     #[error("--vehicles 0: at least one vehicle is needed")]
     NoVehicles,
-    /// More vehicles than the port layout allows.
-    #[error(
-        "--vehicles {0}: at most {MAX_VEHICLES} (the API links bind 14580+i and send to 14540+i, so instances {MAX_VEHICLES} apart would cross)"
-    )]
-    TooManyVehicles(u16),
     /// The last instance is beyond [`MAX_INSTANCE`].
     #[error(
-        "--instance {base} with --vehicles {count} needs instances {base}..={last}, but the last instance is {MAX_INSTANCE} (system id 1 + i below 255)"
+        "--instance {base} with --vehicles {count} needs instances {base}..={last}, but the last instance is {MAX_INSTANCE} (system id 1 + i at most 254, 255 is the ground stations'): at most {} vehicles from instance {base}",
+        (MAX_INSTANCE + 1).saturating_sub(*base)
     )]
     InstanceOverflow {
         /// The first instance.
@@ -45,6 +43,20 @@ pub enum FleetError {
         count: u16,
         /// The last instance asked for, `base + count - 1`.
         last: u32,
+    },
+    /// The ground-station address is one of the fleet's own ports.
+    #[error(
+        "--gcs-remote {remote}: port {port} is vehicle {index}'s {role} (the fleet binds TCP 4560+i, UDP 18570+i, and the API link 14580+i below instance 40, 16500+i from 40)"
+    )]
+    PortClash {
+        /// The ground-station address asked for.
+        remote: SocketAddr,
+        /// The port both use.
+        port: u16,
+        /// Which vehicle owns it.
+        index: u16,
+        /// Which of its ports it is.
+        role: &'static str,
     },
     /// `seed + j` does not fit in 64 bits.
     #[error("--seed {seed} with --vehicles {count}: the last vehicle's seed overflows 64 bits")]
@@ -74,20 +86,52 @@ pub struct Vehicle {
 impl Vehicle {
     /// Simulator TCP port, 4560 + i.
     pub fn sim_port(&self) -> u16 {
-        4560 + self.instance
+        // instance <= MAX_INSTANCE (plan): no overflow.
+        ports::sim_port(self.instance).unwrap_or(u16::MAX)
     }
     /// GCS link UDP port, 18570 + i.
     pub fn gcs_port(&self) -> u16 {
-        18570 + self.instance
+        ports::gcs_bind_port(self.instance).unwrap_or(u16::MAX)
     }
-    /// API link UDP port, 14580 + i.
+    /// API link UDP port: 14580 + i below instance 40, 16500 + i from 40 ([`ports`]).
     pub fn api_port(&self) -> u16 {
-        14580 + self.instance
+        ports::api_ports(self.instance).map_or(u16::MAX, |p| p.0)
     }
-    /// Where the API link sends (MAVSDK listens there), 14540 + i.
+    /// Where the API link sends (MAVSDK listens there): 14540 + i below instance 40,
+    /// 15500 + i from 40.
     pub fn api_remote_port(&self) -> u16 {
-        14540 + self.instance
+        ports::api_ports(self.instance).map_or(u16::MAX, |p| p.1)
     }
+}
+
+/// Refuse a ground-station address on this machine that is one of the fleet's own bound
+/// ports (a link's bind port, a simulator's TCP port): the GCS links would send into a
+/// vehicle's own link. The vehicles' ports are apart by design ([`ports`]), so only
+/// `--gcs-remote` can make them meet. Sending to where other links send is by design: all GCS
+/// links reach 14550, and PX4's instance 10 sends its API link there too (14540 + 10), so a
+/// ground station on 14550 sees system 11 on both of its links.
+pub fn check_ports(vehicles: &[Vehicle], gcs_remote: SocketAddr) -> Result<(), FleetError> {
+    let ip = gcs_remote.ip();
+    if !(ip.is_loopback() || ip.is_unspecified()) {
+        return Ok(());
+    }
+    let port = gcs_remote.port();
+    for v in vehicles {
+        let roles = [
+            (v.gcs_port(), "GCS link bind port"),
+            (v.api_port(), "API link bind port"),
+            (v.sim_port(), "simulator TCP port"),
+        ];
+        if let Some(&(_, role)) = roles.iter().find(|(p, _)| *p == port) {
+            return Err(FleetError::PortClash {
+                remote: gcs_remote,
+                port,
+                index: v.index,
+                role,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// The parameter file of instance `instance` in a fleet of `count` from the one given as
@@ -118,9 +162,6 @@ pub fn plan(
 ) -> Result<Vec<Vehicle>, FleetError> {
     if count == 0 {
         return Err(FleetError::NoVehicles);
-    }
-    if count > MAX_VEHICLES {
-        return Err(FleetError::TooManyVehicles(count));
     }
     let last = u32::from(base) + u32::from(count) - 1;
     if last > u32::from(MAX_INSTANCE) {
@@ -282,7 +323,7 @@ mod tests {
                 v[2].api_port(),
                 v[2].api_remote_port()
             ),
-            (4602, 18612, 14622, 14582)
+            (4602, 18612, 16542, 15542)
         );
         let seeds: Vec<u64> = v.iter().map(|v| v.seed).collect();
         assert_eq!(seeds, [7, 8, 9]);
@@ -306,8 +347,21 @@ mod tests {
     #[test]
     fn bad_fleet_requests_are_refused_with_the_reason() {
         assert_eq!(plan(0, 0, 1, None), Err(FleetError::NoVehicles));
-        assert_eq!(plan(0, 41, 1, None), Err(FleetError::TooManyVehicles(41)));
-        assert!(plan(0, 40, 1, None).is_ok());
+        assert!(plan(0, 41, 1, None).is_ok());
+        assert_eq!(plan(0, 254, 1, None).unwrap()[253].system_id, 254);
+        assert_eq!(
+            plan(0, 255, 1, None),
+            Err(FleetError::InstanceOverflow {
+                base: 0,
+                count: 255,
+                last: 254
+            })
+        );
+        let msg = plan(0, 300, 1, None).unwrap_err().to_string();
+        assert!(
+            msg.contains("at most 254 vehicles from instance 0"),
+            "{msg}"
+        );
         assert_eq!(
             plan(250, 5, 1, None),
             Err(FleetError::InstanceOverflow {
@@ -352,6 +406,66 @@ mod tests {
         // The simulator died and the autopilot noticed (3), or had not exited yet.
         assert!(!exit(code(3), Some(ExitStatus::from_raw(9))).is_normal());
         assert!(!exit(None, code(3)).is_normal());
+    }
+
+    #[test]
+    fn two_hundred_vehicles_have_unique_system_ids_and_ports_and_keep_px4s_below_40() {
+        let v = plan(0, 200, 1, None).unwrap();
+        let mut ids: Vec<u8> = v.iter().map(|v| v.system_id).collect();
+        ids.dedup();
+        assert_eq!(ids.len(), 200);
+        assert_eq!((v[39].api_port(), v[39].api_remote_port()), (14619, 14579));
+        assert_eq!((v[42].api_port(), v[42].api_remote_port()), (16542, 15542));
+        assert_eq!((v[199].sim_port(), v[199].gcs_port()), (4759, 18769));
+        let mut all: Vec<u16> = v
+            .iter()
+            .flat_map(|v| {
+                [
+                    v.gcs_port(),
+                    v.api_port(),
+                    v.api_remote_port(),
+                    v.sim_port(),
+                ]
+            })
+            .collect();
+        all.sort_unstable();
+        let n = all.len();
+        all.dedup();
+        assert_eq!(all.len(), n, "a port is used twice");
+        let qgc: SocketAddr = "127.0.0.1:14550".parse().unwrap();
+        assert!(check_ports(&v, qgc).is_ok());
+        // The test suite's ground-station ports 24550 + i are no fleet port either.
+        assert!(check_ports(&v, "127.0.0.1:24590".parse().unwrap()).is_ok());
+    }
+
+    #[test]
+    fn a_ground_station_address_on_a_fleet_port_is_refused_naming_the_vehicle() {
+        let v = plan(0, 100, 1, None).unwrap();
+        let err = check_ports(&v, "127.0.0.1:18575".parse().unwrap()).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                FleetError::PortClash {
+                    index: 5,
+                    port: 18575,
+                    ..
+                }
+            ),
+            "{err:?}"
+        );
+        assert!(
+            err.to_string().contains("vehicle 5's GCS link bind port"),
+            "{err}"
+        );
+        let err = check_ports(&v, "127.0.0.1:16560".parse().unwrap()).unwrap_err();
+        assert!(
+            err.to_string().contains("vehicle 60's API link bind port"),
+            "{err}"
+        );
+        // Where vehicle 60's MAVSDK listens: a ground station may listen there too.
+        assert!(check_ports(&v, "127.0.0.1:15560".parse().unwrap()).is_ok());
+        // Another machine's port 18575 is not ours.
+        assert!(check_ports(&v, "192.0.2.1:18575".parse().unwrap()).is_ok());
     }
 
     #[test]

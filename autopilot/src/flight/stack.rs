@@ -29,6 +29,24 @@ use super::navigator::{
     MissionItem, MissionState, Mode, NavCommand, NavEvent, NavOutput, Navigator, Severity,
 };
 use super::nominal::NominalModel;
+
+/// The state the ground-station links tell at once when it changes (a HEARTBEAT on a mode,
+/// arming or failsafe change, MISSION_CURRENT, EXTENDED_SYS_STATE, HOME_POSITION) and
+/// whether events (STATUSTEXT, MISSION_ITEM_REACHED) wait: the lockstep loop wakes the links
+/// when it differs from the last step's or events wait, so the links need not poll the
+/// stack between their due messages.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinkWatch {
+    phase: Phase,
+    mode: Mode,
+    mission_state: MissionState,
+    mission_current: u16,
+    home_ned_m: [f64; 3],
+    failsafes: failsafe::Active,
+    failsafe_action: Option<Action>,
+    /// Events wait for [`FlightStack::take_events`].
+    pub events_waiting: bool,
+}
 use super::offboard::{self, AttitudeTarget, LocalFrame, LocalTarget, ProofOfLife, Rejection};
 use super::readings::Readings;
 use super::sensors::SensorFrame;
@@ -626,6 +644,20 @@ impl FlightStack {
     /// Home, NED, m.
     pub fn home_ned_m(&self) -> [f64; 3] {
         self.navigator.home_ned_m()
+    }
+
+    /// What the ground-station links tell as soon as it changes ([`LinkWatch`]).
+    pub fn link_watch(&self) -> LinkWatch {
+        LinkWatch {
+            phase: self.phase(),
+            mode: self.mode(),
+            mission_state: self.mission_state(),
+            mission_current: self.mission_current(),
+            home_ned_m: self.home_ned_m(),
+            failsafes: self.failsafes(),
+            failsafe_action: self.failsafe_action(),
+            events_waiting: !self.events.is_empty() || self.navigator.has_events(),
+        }
     }
 
     /// The navigator's and the failsafes' events since the last call.

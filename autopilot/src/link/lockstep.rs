@@ -19,11 +19,11 @@ use anyhow::Context;
 use mavlink::MavlinkReader;
 use mavlink::dialects::common::{HEARTBEAT_DATA, MavAutopilot, MavMessage, MavState, MavType};
 use mavlink::error::MessageReadError;
-use sim_link_io::{Endpoint, Stream};
+use sim_link_io::{Endpoint, SpinGate, Stream};
 use tokio_util::sync::CancellationToken;
 
 use super::flight_log::FlightLog;
-use super::gcs::{COMPONENT_ID, Encoder, SYSTEM_ID, lock};
+use super::gcs::{COMPONENT_ID, Encoder, LinkWake, SYSTEM_ID, lock};
 use super::sim::{Assembled, FrameAssembler, actuator_message};
 use super::ulog_recorder::{RecorderConfig, UlogRecorder};
 use crate::flight::commander::{AutoPilotScript, Command, Refusal};
@@ -47,10 +47,14 @@ pub struct LockstepOptions {
     pub duration_s: Option<f64>,
     /// Stop once a scripted flight has landed and disarmed.
     pub exit_when_script_done: bool,
-    /// After each answer, poll for the next frame without sleeping for this long (0: off).
+    /// After each answer, poll for the next frame without sleeping for this long (0: off),
+    /// while the simulator answers within it ([`SpinGate`]: not when it is paced).
     pub spin_wait: Duration,
     /// ULog flight logs, one per flight ([`super::ulog_recorder`]); None writes none.
     pub ulog: Option<RecorderConfig>,
+    /// Woken after a step that changed what the links tell at once
+    /// ([`FlightStack::link_watch`]); None: no links listen.
+    pub link_wake: Option<LinkWake>,
 }
 
 /// Why the loop ended.
@@ -325,6 +329,9 @@ pub fn run(
     let mut sim_time_s = 0.0;
     let mut started: Option<Instant> = None;
     let mut last_message = Instant::now();
+    let mut spin_gate = SpinGate::new(options.spin_wait);
+    let mut wait_began: Option<Instant> = None;
+    let mut last_watch = None;
 
     let end = loop {
         if shutdown.is_cancelled() {
@@ -333,6 +340,9 @@ pub fn run(
         let msg = match read_next(&mut reader) {
             SimRead::Message(msg) => {
                 last_message = Instant::now();
+                if let Some(t) = wait_began.take() {
+                    spin_gate.waited(last_message - t);
+                }
                 msg
             }
             SimRead::Idle => {
@@ -356,6 +366,13 @@ pub fn run(
             let LockstepStep { output, answer, .. } =
                 step_on_frame(&mut stack, script.as_mut(), &frame);
             let laws = logs.csv.is_some().then(|| stack.controller().law_states());
+            let watch = stack.link_watch();
+            if let Some(w) = &options.link_wake
+                && (last_watch != Some(watch) || watch.events_waiting)
+            {
+                w.notify_one();
+            }
+            last_watch = Some(watch);
             (output, answer, laws)
         };
         out.clear();
@@ -363,9 +380,12 @@ pub fn run(
         if write_half.write_all(&out).is_err() {
             break LinkEnd::SimulatorClosed;
         }
-        if options.spin_wait > Duration::ZERO {
-            write_half.spin_until_readable(options.spin_wait);
+        // Spin only while the simulator answers within the budget (not when it is paced).
+        let spin = spin_gate.spin_now();
+        if !spin.is_zero() {
+            write_half.spin_until_readable(spin);
         }
+        wait_began = Some(Instant::now());
         // After the answer went out: the simulator steps on while the logs are written. A
         // full disk must not end the flight: the log stops, the flight goes on.
         if let (Some(l), Some(laws)) = (logs.csv.as_mut(), laws)

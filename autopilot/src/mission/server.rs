@@ -435,6 +435,12 @@ impl MissionServer {
         vec![Self::request(up)]
     }
 
+    /// Whether an upload or a download is in progress ([`Self::poll`] has re-requests or
+    /// timeouts to watch).
+    pub fn is_busy(&self) -> bool {
+        self.upload.is_some() || !self.downloads.is_empty()
+    }
+
     /// Whether no upload runs, or `from` owns the one that does.
     fn owner_or_idle(&self, from: Peer) -> bool {
         self.upload.as_ref().is_none_or(|u| u.peer == from)

@@ -37,6 +37,13 @@ pub struct BenchArgs {
     /// Skip the two-process flight at --speed max.
     #[arg(long)]
     no_lockstep: bool,
+    /// Vehicles of the swarm row: N pairs at --speed 1 (as `sitl up --vehicles N`), CPU per
+    /// vehicle and how many held 1× (0 skips it).
+    #[arg(long, default_value_t = 10)]
+    swarm_vehicles: u16,
+    /// Simulated (= wall) length of the swarm row, s.
+    #[arg(long, default_value_t = 20.0)]
+    swarm_duration: f64,
     /// Skip the RotorPy peer run.
     #[arg(long)]
     no_rotorpy: bool,
@@ -56,6 +63,9 @@ pub fn run(cfg: &Path, args: &BenchArgs) -> Result<()> {
     }
     if !(args.pace_duration.is_finite() && args.pace_duration >= 0.0) {
         bail!(UsageError("--pace-duration must be >= 0 s".into()));
+    }
+    if !(args.swarm_duration.is_finite() && args.swarm_duration >= 5.0) {
+        bail!(UsageError("--swarm-duration must be at least 5 s".into()));
     }
     if args.upload_items > 1000 {
         bail!(UsageError(
@@ -156,6 +166,24 @@ pub fn run(cfg: &Path, args: &BenchArgs) -> Result<()> {
             std::time::Duration::from_secs(1800),
         )
     };
+    let swarm = if args.swarm_vehicles == 0 {
+        Outcome::Skipped("--swarm-vehicles 0".into())
+    } else {
+        progress(&format!(
+            "{} vehicles at --speed 1 for {} s",
+            args.swarm_vehicles, args.swarm_duration
+        ));
+        match sitl::bench_swarm::swarm_run(
+            &cfg,
+            &args.out.join("swarm"),
+            args.swarm_vehicles,
+            args.swarm_duration,
+            args.seed,
+        ) {
+            Ok(r) => Outcome::Done(r),
+            Err(e) => Outcome::Failed(e.to_string()),
+        }
+    };
     let report = BenchReport {
         control_us,
         physics_step_us,
@@ -167,6 +195,7 @@ pub fn run(cfg: &Path, args: &BenchArgs) -> Result<()> {
         upload,
         pacing,
         rotorpy,
+        swarm,
     };
     if args.json {
         println!("{}", report.to_json());

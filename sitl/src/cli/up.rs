@@ -32,8 +32,9 @@ pub struct UpArgs {
     /// Stop both after this many simulated seconds.
     #[arg(long)]
     duration: Option<f64>,
-    /// Start this many simulator/autopilot pairs: vehicle j is instance --instance + j
-    /// (system id 1+i, PX4's ports) with seed --seed + j, and `--params F` becomes
+    /// Start this many simulator/autopilot pairs (up to 254 from instance 0): vehicle j is
+    /// instance --instance + j (system id 1+i, PX4's ports below instance 40, API link
+    /// 16500+i -> 15500+i from 40; docs/sitl.md) with seed --seed + j, and `--params F` becomes
     /// F's `<stem>-<instance>.<ext>` for each when N > 1.
     #[arg(long, default_value_t = 1, value_name = "N")]
     vehicles: u16,
@@ -63,6 +64,10 @@ pub fn run(cfg: &Path, args: &UpArgs) -> Result<()> {
         .map(|p| std::path::absolute(p).unwrap_or(p.clone()));
     let vehicles = sitl::multi::plan(o.instance, args.vehicles, o.seed, params.as_deref())
         .map_err(|e| UsageError(e.to_string()))?;
+    let remote = o
+        .gcs_remote
+        .unwrap_or_else(|| std::net::SocketAddr::from(([127, 0, 0, 1], 14550)));
+    sitl::multi::check_ports(&vehicles, remote).map_err(|e| UsageError(e.to_string()))?;
     if args.params_reset {
         o.autopilot_args.push("--params-reset".into());
     }

@@ -690,6 +690,11 @@ impl Navigator {
         std::mem::take(&mut self.events)
     }
 
+    /// Whether events wait for [`Self::take_events`].
+    pub fn has_events(&self) -> bool {
+        !self.events.is_empty()
+    }
+
     fn emit(&mut self, e: NavEvent) {
         if self.events.len() >= MAX_EVENTS {
             self.events.remove(0);

@@ -632,6 +632,13 @@ impl LogService {
         }
     }
 
+    /// Whether a link's listing or download is being sent ([`Self::poll`] has messages).
+    pub fn is_busy(&self) -> bool {
+        self.links
+            .iter()
+            .any(|(handler, requester)| requester.is_some() && handler.is_busy())
+    }
+
     /// Every link's messages due now (at most the handler's per-tick bound each).
     pub fn poll(&mut self) -> Vec<LogReplies> {
         let mut out = Vec::new();

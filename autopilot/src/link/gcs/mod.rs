@@ -2,7 +2,8 @@
 //! - GCS link: binds 127.0.0.1:(18570 + i), speaks first to 127.0.0.1:14550 (QGroundControl,
 //!   MAVProxy, pymavlink `udpin:0.0.0.0:14550`), PX4's "normal" stream rates;
 //! - API link: binds 127.0.0.1:(14580 + i), speaks first to 127.0.0.1:(14540 + i) (MAVSDK
-//!   `udpin://0.0.0.0:14540`), PX4's "onboard" stream rates.
+//!   `udpin://0.0.0.0:14540`), PX4's "onboard" stream rates; from instance 40 on, where PX4's
+//!   layout would cross, 16500 + i and 15500 + i ([`ports`]).
 //!
 //! Each link answers a request to its sender, and sends its broadcasts (heartbeat,
 //! telemetry) also to the peers that send it heartbeats or asked for a stream
@@ -19,6 +20,7 @@ pub mod commands;
 pub mod ftp;
 pub mod log_handler;
 pub mod mission_glue;
+pub mod ports;
 pub mod service;
 pub mod setpoints;
 pub mod signing;
@@ -41,10 +43,16 @@ use crate::flight::navigator::Severity;
 use crate::flight::stack::{FlightStack, StackConfig};
 use crate::params::file as param_file;
 
-/// How often the links look for due telemetry, ms (the fastest stream is 100 Hz).
-const TICK_MS: u64 = 2;
+/// The links wake for their next due message ([`Service::next_tick_ms`]), when the lockstep
+/// loop says the stack changed ([`LinkWake`]), and within [`TICK_MS`] of a received frame;
+/// not on a fixed poll (a 2 ms poll of the stack cost more than the flight at 1×).
+pub use service::TICK_MS;
 
-/// At most this many datagrams are read per tick (128 000 a second): a flood fills the
+/// Wakes the links when the flight stack has something to tell at once
+/// ([`FlightStack::link_watch`]): the lockstep loop notifies it, [`run`] waits on it.
+pub type LinkWake = Arc<tokio::sync::Notify>;
+
+/// At most this many datagrams are read per 2 ms window ([`TICK_MS`]; 128 000 a second): a flood fills the
 /// socket's buffer and the kernel drops the rest, instead of the links taking the stack's
 /// lock from the control loop without end. Of these, only [`budget::FRAMES_PER_TICK`]
 /// frames are decoded and served, [`budget::FRAMES_PER_PEER`] from one peer.
@@ -90,6 +98,7 @@ pub async fn run(
     sockets: Vec<UdpSocket>,
     signed: Option<(Signing, Option<signing_state::StateSaver>)>,
     stack: Arc<Mutex<FlightStack>>,
+    wake: LinkWake,
     shutdown: CancellationToken,
 ) -> anyhow::Result<()> {
     let remotes: Vec<SocketAddr> = config.links.iter().map(|l| l.remote).collect();
@@ -104,10 +113,14 @@ pub async fn run(
     let mut next_log = Instant::now();
     let (saver, save_errors) = ParamSaver::start();
     let mut service = Service::new(config, &lock(&stack));
-    let start = Instant::now();
+    let start = tokio::time::Instant::now();
     let now_ms = || start.elapsed().as_secs_f64() * 1000.0;
-    let mut tick = tokio::time::interval(Duration::from_millis(TICK_MS));
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let tick_period = Duration::from_millis(TICK_MS);
+    // The first tick at once (a heartbeat), then each when something is due.
+    let mut next_tick = start;
+    let mut last_tick: Option<tokio::time::Instant> = None;
+    // The receive budget is per 2 ms window, whether ticks come or not.
+    let mut window_end = start + tick_period;
     let mut bufs: Vec<Vec<u8>> = sockets.iter().map(|_| vec![0u8; 4096]).collect();
     let mut budget = DATAGRAMS_PER_TICK;
     let mut frame_budget = budget::RecvBudget::default();
@@ -141,6 +154,26 @@ pub async fn run(
     };
 
     let result = loop {
+        let now = tokio::time::Instant::now();
+        if now >= window_end {
+            budget = DATAGRAMS_PER_TICK;
+            frame_budget.reset();
+            window_end = now + tick_period;
+            if Instant::now() >= next_drop_log {
+                let dropped = frame_budget.take_dropped();
+                if dropped > 0 {
+                    tracing::debug!(dropped, "receive budget: datagrams dropped");
+                }
+                next_drop_log = Instant::now() + REJECT_LOG_PERIOD;
+            }
+        }
+        let receiving = budget > 0 && frame_budget.open();
+        // With the receive budget spent, wake when the next window opens it again.
+        let wake_at = if receiving {
+            next_tick
+        } else {
+            next_tick.min(window_end)
+        };
         // Receive on whichever socket has a datagram (at most two links).
         let recv_any = async {
             match sockets.as_slice() {
@@ -159,17 +192,14 @@ pub async fn run(
         tokio::select! {
             biased;
             _ = shutdown.cancelled() => break Ok(()),
-            _ = tick.tick() => {
-                budget = DATAGRAMS_PER_TICK;
-                frame_budget.reset();
-                if Instant::now() >= next_drop_log {
-                    let dropped = frame_budget.take_dropped();
-                    if dropped > 0 {
-                        tracing::debug!(dropped, "receive budget: datagrams dropped");
-                    }
-                    next_drop_log = Instant::now() + REJECT_LOG_PERIOD;
+            () = tokio::time::sleep_until(wake_at) => {
+                if tokio::time::Instant::now() < next_tick {
+                    // Only the receive window opened.
+                    continue;
                 }
-                let out = service.on_tick(now_ms(), &mut lock(&stack));
+                last_tick = Some(tokio::time::Instant::now());
+                let tick_ms = now_ms();
+                let out = service.on_tick(tick_ms, &mut lock(&stack));
                 send(&service, &mut signing, &sockets, out);
                 while let Ok(e) = save_errors.try_recv() {
                     let out = service.text(Severity::Warning, &e);
@@ -186,8 +216,16 @@ pub async fn run(
                     logged = s.counters();
                     next_log = Instant::now() + REJECT_LOG_PERIOD;
                 }
+                let next_ms = service.next_tick_ms(tick_ms);
+                next_tick = start + Duration::from_secs_f64(next_ms.max(0.0) / 1000.0);
             }
-            (link, received) = recv_any, if budget > 0 && frame_budget.open() => {
+            () = wake.notified() => {
+                // The stack has something to tell: a tick now, at most one per TICK_MS.
+                let now = tokio::time::Instant::now();
+                let soonest = last_tick.map_or(now, |t| (t + tick_period).max(now));
+                next_tick = next_tick.min(soonest);
+            }
+            (link, received) = recv_any, if receiving => {
                 let Ok((n, peer)) = received else { continue };
                 budget -= 1;
                 // A peer over its share of this tick: dropped before decoding.
@@ -206,6 +244,9 @@ pub async fn run(
                 }
                 let out = service.on_frames(link, peer, frames, now_ms(), &mut lock(&stack));
                 send(&service, &mut signing, &sockets, out);
+                // What the frames started (a list, a mode, a stream) goes out on a tick
+                // within TICK_MS, as with the fixed 2 ms poll.
+                next_tick = next_tick.min(tokio::time::Instant::now() + tick_period);
                 if let Some(save) = service.take_save() {
                     saver.save(save);
                 }

@@ -60,6 +60,12 @@ const TELEMETRY_PEERS: usize = 8;
 /// dropped for a new one).
 const PARAM_LISTS: usize = 8;
 
+/// The period of the ticks while something is paced per tick (a parameter list, a log
+/// listing or download, an FTP session, a mission transfer, a calibration), ms: the rates
+/// defined per tick below are per 2 ms. With none of these running, the links tick only when
+/// a message is due ([`Service::next_tick_ms`]) or the stack changed.
+pub const TICK_MS: u64 = 2;
+
 /// PARAM_VALUEs each running list sends per tick (2 ms): 2 000 a second, the 81 values in
 /// about 40 ms. PX4 too keeps one list per MAVLink instance (a new PARAM_REQUEST_LIST
 /// restarts it) and sends it a few values per pass of the link's loop, never all at once: up
@@ -1104,6 +1110,39 @@ impl Service {
         }
     }
 
+    /// Whether something is paced per tick ([`TICK_MS`]) or has a timeout to watch.
+    fn busy(&self) -> bool {
+        !self.param_lists.is_empty()
+            || self.calibration.is_some()
+            || self.logs.is_busy()
+            || self.ftp.is_busy()
+            || self.missions.is_busy()
+    }
+
+    /// When [`Self::on_tick`] next has something to do, ms (called after it at `now_ms`):
+    /// the next tick ([`TICK_MS`]) while something paced per tick runs, else the next
+    /// heartbeat, stream or heartbeat peer's expiry. What the flight stack says by itself
+    /// (events, a new mode or phase: [`FlightStack::link_watch`]) is woken by the lockstep
+    /// loop, and a received frame is followed by a tick within [`TICK_MS`] by the caller.
+    pub fn next_tick_ms(&self, now_ms: f64) -> f64 {
+        if self.busy() {
+            return now_ms + TICK_MS as f64;
+        }
+        let mut next = self.next_heartbeat_ms;
+        for l in &self.links {
+            if let Some(t) = l.schedule.next_due_ms() {
+                next = next.min(t);
+            }
+            for p in l.peers.iter().filter(|p| !p.requested) {
+                if let Some(t) = p.heartbeat_ms {
+                    // Expired once strictly more than HEARTBEAT_PEER_MS have passed.
+                    next = next.min(t + HEARTBEAT_PEER_MS + 1.0);
+                }
+            }
+        }
+        next.max(now_ms)
+    }
+
     /// Everything due at `now_ms`: heartbeats (1 Hz, and at once on a mode, arming or
     /// failsafe change), the streams of each link, the navigator's and the failsafes' events
     /// and mission re-requests.
@@ -1445,6 +1484,52 @@ mod tests {
             })
             .flatten()
             .collect()
+    }
+
+    #[test]
+    fn between_due_messages_the_links_sleep_and_a_param_list_ticks_every_2_ms() {
+        let mut st = stack();
+        let mut s = service(&st);
+        // The first tick: the heartbeat and every stream (all due at 0).
+        s.on_tick(0.0, &mut st);
+        // GCS profile: ATTITUDE at 15 Hz is the fastest stream, next due at 66.7 ms.
+        let next = s.next_tick_ms(0.0);
+        assert!((next - 1000.0 / 15.0).abs() < 1e-9, "{next}");
+        // Over 1 s of ticks only when due, GPS_RAW_INT keeps its 5 Hz and the heartbeat its
+        // 1 Hz (ATTITUDE needs an estimate: none without steps).
+        let (mut t, mut ticks, mut gps, mut heartbeats) = (next, 0, 0, 0);
+        while t < 1000.0 {
+            let msgs = replies(&s.on_tick(t, &mut st));
+            ticks += 1;
+            gps += msgs
+                .iter()
+                .filter(|m| matches!(m, MavMessage::GPS_RAW_INT(_)))
+                .count();
+            heartbeats += msgs
+                .iter()
+                .filter(|m| matches!(m, MavMessage::HEARTBEAT(_)))
+                .count();
+            t = s.next_tick_ms(t);
+        }
+        assert_eq!(gps, 4, "GPS_RAW_INT at 200, 400, 600 and 800 ms");
+        assert_eq!(heartbeats, 0, "the next heartbeat is at 1000 ms");
+        assert!(ticks <= 40, "{ticks} ticks in 1 s, not 500");
+        // A parameter list is paced per 2 ms tick: the links tick every 2 ms until it is sent.
+        let list =
+            MavMessage::PARAM_REQUEST_LIST(mavlink::dialects::common::PARAM_REQUEST_LIST_DATA {
+                target_system: 1,
+                target_component: 1,
+            });
+        let a: SocketAddr = "127.0.0.1:2".parse().unwrap();
+        s.on_datagram(0, a, &frame(&list), t, &mut st);
+        assert_eq!(s.next_tick_ms(t), t + TICK_MS as f64);
+        let mut values = 0;
+        while s.next_tick_ms(t) == t + TICK_MS as f64 {
+            t += TICK_MS as f64;
+            values += param_values(&s.on_tick(t, &mut st)).len();
+        }
+        assert_eq!(values, usize::from(ParamTable::count()));
+        assert!(s.next_tick_ms(t) > t + TICK_MS as f64);
     }
 
     #[test]

@@ -880,6 +880,11 @@ impl Schedule {
         self.due.get(&stream).map_or(0.0, |(p, _)| 1000.0 / p)
     }
 
+    /// When the next stream is due, ms (None: every stream is off).
+    pub fn next_due_ms(&self) -> Option<f64> {
+        self.due.values().map(|&(_, next)| next).reduce(f64::min)
+    }
+
     /// The streams due at `now_ms`; each one's next time moves on by its period (if the link
     /// fell more than a period behind, it restarts from now instead of sending a burst).
     pub fn due(&mut self, now_ms: f64) -> Vec<Stream> {

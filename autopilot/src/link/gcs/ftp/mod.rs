@@ -741,6 +741,12 @@ impl Server {
         Ok(out)
     }
 
+    /// Whether a session is open or a CRC job runs ([`Self::poll`] has work or a timeout to
+    /// watch).
+    pub fn is_busy(&self) -> bool {
+        !self.sessions.is_empty() || !self.crc_jobs.is_empty()
+    }
+
     /// Send due burst packets, finish CRC jobs and close idle sessions, at `now_ms`.
     pub fn poll(&mut self, now_ms: u64) -> Vec<Reply> {
         let mut out = Vec::new();
