@@ -396,6 +396,11 @@ impl Sitl {
             "--instance".into(),
             o.instance.to_string(),
         ];
+        // At a paced speed the simulator sleeps between steps: spinning for its next frame
+        // would only burn CPU (sim_link_io::SpinGate would also stop it, after probes).
+        if matches!(o.speed, Speed::Factor(_)) {
+            ap_args.extend(["--spin-us".into(), "0".into()]);
+        }
         if let Some(p) = &o.sim_unix {
             ap_args.extend(["--sim".into(), format!("unix:{}", p.display())]);
         }

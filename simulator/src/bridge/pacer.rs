@@ -72,16 +72,14 @@ impl Pacer {
         self.offset(sim_time_us).map(|d| self.start + d)
     }
 
-    /// Sleep until `sim_time_us` is due (at once if it already is); true if it slept.
-    pub fn wait_for(&self, sim_time_us: u64) -> bool {
+    /// Sleep until `sim_time_us` is due (at once if it already is).
+    pub fn wait_for(&self, sim_time_us: u64) {
         if let Some(deadline) = self.deadline(sim_time_us) {
             let now = Instant::now();
             if deadline > now {
                 std::thread::sleep(deadline - now);
-                return true;
             }
         }
-        false
     }
 
     /// The wall instant of simulated time 0.

@@ -487,14 +487,15 @@ pub fn serve_on(
         return Ok(report(&world, ServeEnd::PeerClosed));
     }
 
+    let spin_pays = matches!(options.speed, Speed::Max);
     let end = loop {
         // Paced: sleep until the next step is due before reading the answer (it has come
         // by then), so a step wakes the simulator once, not twice (for the answer, then for
         // the deadline). The step's result is the same, only computed later.
-        let paced_sleep = pacer.wait_for(world.time_us() + period_us);
-        // Spin only when the pacer did not sleep (`--speed max`, or behind): at a paced
-        // speed the answer's latency does not matter and a spin would burn its budget.
-        if options.spin_wait > Duration::ZERO && !paced_sleep {
+        pacer.wait_for(world.time_us() + period_us);
+        // Spin only at `--speed max`: at a paced speed the answer's latency does not matter,
+        // and a spin would burn its budget (also when behind: the CPU is short then).
+        if options.spin_wait > Duration::ZERO && spin_pays {
             reader.get_ref().spin_until_readable(options.spin_wait);
         }
         let deadline = Instant::now() + options.stall_timeout;
