@@ -19,11 +19,11 @@ use anyhow::Context;
 use mavlink::MavlinkReader;
 use mavlink::dialects::common::{HEARTBEAT_DATA, MavAutopilot, MavMessage, MavState, MavType};
 use mavlink::error::MessageReadError;
-use sim_link_io::{Endpoint, SpinReader, Stream};
+use sim_link_io::{Endpoint, SpinGate, SpinReader, Stream};
 use tokio_util::sync::CancellationToken;
 
 use super::flight_log::FlightLog;
-use super::gcs::{COMPONENT_ID, Encoder, SYSTEM_ID, lock};
+use super::gcs::{COMPONENT_ID, Encoder, LinkWake, SYSTEM_ID, lock};
 use super::sim::{Assembled, FrameAssembler, actuator_message};
 use super::ulog_recorder::{RecorderConfig, UlogRecorder};
 use crate::flight::commander::{AutoPilotScript, Command, Refusal};
@@ -48,10 +48,14 @@ pub struct LockstepOptions {
     /// Stop once a scripted flight has landed and disarmed.
     pub exit_when_script_done: bool,
     /// Before each blocking read, ask for the next frame without sleeping for this long
-    /// (0: off; [`SpinReader`]).
+    /// (0: off; [`SpinReader`]), while the simulator answers within it ([`SpinGate`]: not
+    /// when it is paced).
     pub spin_wait: Duration,
     /// ULog flight logs, one per flight ([`super::ulog_recorder`]); None writes none.
     pub ulog: Option<RecorderConfig>,
+    /// Woken after a step that changed what the links tell at once
+    /// ([`FlightStack::link_watch`]); None: no links listen.
+    pub link_wake: Option<LinkWake>,
 }
 
 /// Why the loop ended.
@@ -328,6 +332,9 @@ pub fn run(
     let mut sim_time_s = 0.0;
     let mut started: Option<Instant> = None;
     let mut last_message = Instant::now();
+    let mut spin_gate = SpinGate::new(options.spin_wait);
+    let mut wait_began: Option<Instant> = None;
+    let mut last_watch = None;
 
     let end = loop {
         if shutdown.is_cancelled() {
@@ -336,6 +343,9 @@ pub fn run(
         let msg = match read_next(&mut reader) {
             SimRead::Message(msg) => {
                 last_message = Instant::now();
+                if let Some(t) = wait_began.take() {
+                    spin_gate.waited(last_message - t);
+                }
                 msg
             }
             SimRead::Idle => {
@@ -359,6 +369,13 @@ pub fn run(
             let LockstepStep { output, answer, .. } =
                 step_on_frame(&mut stack, script.as_mut(), &frame);
             let laws = logs.csv.is_some().then(|| stack.controller().law_states());
+            let watch = stack.link_watch();
+            if let Some(w) = &options.link_wake
+                && (last_watch != Some(watch) || watch.events_waiting)
+            {
+                w.notify_one();
+            }
+            last_watch = Some(watch);
             (output, answer, laws)
         };
         out.clear();
@@ -366,6 +383,10 @@ pub fn run(
         if write_half.write_all(&out).is_err() {
             break LinkEnd::SimulatorClosed;
         }
+        // Spin for the next frame only while the simulator answers within the budget (not
+        // when it is paced).
+        reader.get_mut().set_spin(spin_gate.spin_now());
+        wait_began = Some(Instant::now());
         // After the answer went out, before the next read: the simulator steps on while the
         // logs are written (they are off the step's round trip). A full disk must not end the
         // flight: the log stops, the flight goes on.

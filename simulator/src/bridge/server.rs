@@ -487,10 +487,18 @@ pub fn serve_on(
         return Ok(report(&world, ServeEnd::PeerClosed));
     }
 
-    // From the first step on, each read spins first for the autopilot's answer (`--spin-us`):
-    // the hello above waited for a process that was still starting.
-    reader.get_mut().set_spin(options.spin_wait);
+    // From the first step on, each read spins first for the autopilot's answer (`--spin-us`),
+    // only at `--speed max`: at a paced speed the answer's latency does not matter, and a
+    // spin would burn its budget (also when behind: the CPU is short then). The hello above
+    // waited for a process that was still starting.
+    if matches!(options.speed, Speed::Max) {
+        reader.get_mut().set_spin(options.spin_wait);
+    }
     let end = loop {
+        // Paced: sleep until the next step is due before reading the answer (it has come
+        // by then), so a step wakes the simulator once, not twice (for the answer, then for
+        // the deadline). The step's result is the same, only computed later.
+        pacer.wait_for(world.time_us() + period_us);
         let deadline = Instant::now() + options.stall_timeout;
         let cmd = loop {
             match receive(&mut reader, deadline)? {

@@ -41,6 +41,13 @@ pub struct BenchArgs {
     /// the other, for the median of their ratios (the other rows are the first round's).
     #[arg(long, default_value_t = 1)]
     rounds: u32,
+    /// Vehicles of the swarm row: N pairs at --speed 1 (as `sitl up --vehicles N`), CPU per
+    /// vehicle and how many held 1× (0 skips it).
+    #[arg(long, default_value_t = 10)]
+    swarm_vehicles: u16,
+    /// Simulated (= wall) length of the swarm row, s.
+    #[arg(long, default_value_t = 20.0)]
+    swarm_duration: f64,
     /// Skip the RotorPy peer run.
     #[arg(long)]
     no_rotorpy: bool,
@@ -63,6 +70,9 @@ pub fn run(cfg: &Path, args: &BenchArgs) -> Result<()> {
     }
     if !(1..=50).contains(&args.rounds) {
         bail!(UsageError("--rounds must be 1 to 50".into()));
+    }
+    if !(args.swarm_duration.is_finite() && args.swarm_duration >= 5.0) {
+        bail!(UsageError("--swarm-duration must be at least 5 s".into()));
     }
     if args.upload_items > 1000 {
         bail!(UsageError(
@@ -190,6 +200,24 @@ pub fn run(cfg: &Path, args: &BenchArgs) -> Result<()> {
             std::time::Duration::from_secs(1800),
         )
     };
+    let swarm = if args.swarm_vehicles == 0 {
+        Outcome::Skipped("--swarm-vehicles 0".into())
+    } else {
+        progress(&format!(
+            "{} vehicles at --speed 1 for {} s",
+            args.swarm_vehicles, args.swarm_duration
+        ));
+        match sitl::bench_swarm::swarm_run(
+            &cfg,
+            &args.out.join("swarm"),
+            args.swarm_vehicles,
+            args.swarm_duration,
+            args.seed,
+        ) {
+            Ok(r) => Outcome::Done(r),
+            Err(e) => Outcome::Failed(e.to_string()),
+        }
+    };
     let report = BenchReport {
         control_us,
         physics_step_us,
@@ -203,6 +231,7 @@ pub fn run(cfg: &Path, args: &BenchArgs) -> Result<()> {
         rotorpy,
         rounds,
         load: [load_before, load_after],
+        swarm,
     };
     if args.json {
         println!("{}", report.to_json());
