@@ -9,9 +9,10 @@ the vehicle comes from `first_autopilot(timeout)`. The autopilot's API link send
 
 from __future__ import annotations
 
+import asyncio
 import sys
 import time
-from typing import Callable
+from typing import Awaitable, Callable
 
 from mavsdk import ComponentType, Configuration, ConnectionResult, LogLevel, Mavsdk
 from mavsdk import log_subscribe
@@ -88,3 +89,21 @@ def wait_for(what: str, predicate: Callable[[], bool], timeout: float,
             last = now
         time.sleep(period)
     return time.monotonic() - t0
+
+
+async def bounded(what: str, aw: Awaitable, timeout: float):
+    """Await `aw` (the asyncio API's calls); FlightError naming `what` after `timeout` s."""
+    try:
+        return await asyncio.wait_for(aw, timeout)
+    except asyncio.TimeoutError:
+        raise FlightError(f"timed out after {timeout} s: {what}") from None
+
+
+async def until(what: str, predicate: Callable[[], Awaitable[bool]], timeout: float,
+                period: float = 0.05) -> None:
+    """Await `predicate()` every `period` s until true; FlightError after `timeout` s."""
+    t0 = time.monotonic()
+    while not await predicate():
+        if time.monotonic() - t0 > timeout:
+            raise FlightError(f"timed out after {timeout} s waiting for {what}")
+        await asyncio.sleep(period)

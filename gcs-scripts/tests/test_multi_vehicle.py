@@ -56,19 +56,8 @@ def radius_rms(track, c) -> float:
                      / len(track))
 
 
-async def _bounded(what: str, aw, timeout: float):
-    try:
-        return await asyncio.wait_for(aw, timeout)
-    except asyncio.TimeoutError:
-        raise mavsdk_link.FlightError(f"timed out after {timeout} s: {what}") from None
-
-
-async def _until(what: str, predicate, timeout: float, period: float = 0.05):
-    t0 = time.monotonic()
-    while not await predicate():
-        if time.monotonic() - t0 > timeout:
-            raise mavsdk_link.FlightError(f"timed out after {timeout} s waiting for {what}")
-        await asyncio.sleep(period)
+_bounded = mavsdk_link.bounded
+_until = mavsdk_link.until
 
 
 async def fly_vehicle(j: int, instance: int) -> dict:

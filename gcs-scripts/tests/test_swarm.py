@@ -40,19 +40,12 @@ FLIGHT_WALL_CAP_S = 60.0
 pytestmark = pytest.mark.serial
 
 
-async def _bounded(what: str, aw, timeout: float):
-    try:
-        return await asyncio.wait_for(aw, timeout)
-    except asyncio.TimeoutError:
-        raise mavsdk_link.FlightError(f"timed out after {timeout} s: {what}") from None
+_bounded = mavsdk_link.bounded
 
 
-async def _until(what: str, predicate, timeout: float, period: float = 0.1):
-    t0 = time.monotonic()
-    while not await predicate():
-        if time.monotonic() - t0 > timeout:
-            raise mavsdk_link.FlightError(f"timed out after {timeout} s waiting for {what}")
-        await asyncio.sleep(period)
+def _until(what: str, predicate, timeout: float):
+    """Poll at 10 Hz: one MAVSDK serves all the vehicles' traffic here."""
+    return mavsdk_link.until(what, predicate, timeout, period=0.1)
 
 
 async def see_all_and_fly_one(gcs_port: int, base: int) -> dict:

@@ -121,10 +121,35 @@ fn a_bad_parameter_file_is_a_usage_error_naming_the_key() {
 }
 
 /// `sitl args…` exits with code 2 and says `needle` on stderr.
+/// `sitl ARGS` must exit 2 at once with `needle` in its message. A command that takes the
+/// arguments instead (e.g. starts a fleet) is stopped with SIGINT after 30 s, as Ctrl-C
+/// stops it, and the test fails rather than waiting for it forever.
 fn assert_usage_error(args: &[&str], needle: &str) {
-    let out = sitl().args(args).output().expect("sitl runs");
-    assert_eq!(out.status.code(), Some(2), "{args:?}");
-    let err = String::from_utf8_lossy(&out.stderr);
+    use std::io::Read;
+    let mut child = sitl()
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("sitl runs");
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("wait") {
+            break s;
+        }
+        if std::time::Instant::now() > until {
+            let pid = nix::unistd::Pid::from_raw(child.id() as i32);
+            let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGINT);
+            let _ = child.wait();
+            panic!("{args:?} was not refused: still running after 30 s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    };
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        let _ = e.read_to_string(&mut err);
+    }
+    assert_eq!(status.code(), Some(2), "{args:?}: {err}");
     assert!(err.contains(needle), "{args:?}: {err}");
 }
 
@@ -184,7 +209,10 @@ fn up_refuses_zero_vehicles_too_many_and_instances_past_253_before_starting_anyt
         &["up", "--vehicles", "0"],
         "--vehicles 0: at least one vehicle",
     );
-    assert_usage_error(&["up", "--vehicles", "41"], "at most 40");
+    assert_usage_error(
+        &["up", "--vehicles", "255"],
+        "at most 254 vehicles from instance 0",
+    );
     assert_usage_error(
         &["up", "--instance", "250", "--vehicles", "5"],
         "instances 250..=254",
