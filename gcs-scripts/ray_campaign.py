@@ -92,11 +92,31 @@ def _die_with_parent() -> None:
         pass
 
 
-def fly_shard(sitl: str, flags: list[str], k: int, n: int, config_tar: bytes | None) -> dict:
-    """Run shard k/n with the `sitl` binary of the node this runs on.
+class StopSignal:
+    """A Ray actor (created by the driver) that the shards poll: set when the campaign stops
+    early. A shard that sees it set, or cannot reach it (the driver is gone), stops its sitl,
+    removes its temporary folder and only then returns, so the driver's wait for the shards'
+    results is a wait for their clean-up. (A `ray.cancel` of a running task can resolve its
+    result before the task has finished, and a task cancelled as it was being dispatched
+    may still run: either left a shard's folder behind after the driver had exited.)"""
+
+    def __init__(self) -> None:
+        self._set = False
+
+    def set(self) -> None:
+        self._set = True
+
+    def is_set(self) -> bool:
+        return self._set
+
+
+def fly_shard(sitl: str, flags: list[str], k: int, n: int, config_tar: bytes | None,
+              stop=None) -> dict:
+    """Run shard k/n with the `sitl` binary of the node this runs on, until `stop` (a
+    StopSignal actor handle) is set.
 
     Returns a dict: ok, k, node_id, host, wall_s, sha256, and either data (the bytes of
-    flights-k-of-n.json) or error (the reason, with sitl's stderr)."""
+    flights-k-of-n.json) or error (the reason, with sitl's stderr, or "cancelled")."""
     import ray  # on the node, in the Ray worker
 
     ctx = ray.get_runtime_context()
@@ -104,11 +124,24 @@ def fly_shard(sitl: str, flags: list[str], k: int, n: int, config_tar: bytes | N
 
     def cancelled() -> bool:
         try:
-            return bool(ctx.is_canceled())
+            if ctx.is_canceled():
+                return True
         except (AttributeError, RuntimeError):
+            pass
+        if stop is None:
             return False
+        try:
+            return bool(ray.get(stop.is_set.remote(), timeout=5.0))
+        except ray.exceptions.GetTimeoutError:
+            return False
+        except ray.exceptions.RayError:
+            # The signal's owner, the driver, is gone: nobody will merge this shard.
+            return True
 
     out = {"k": k, "node_id": node_id, "host": socket.gethostname(), "ok": False}
+    if cancelled():
+        out["error"] = "cancelled"
+        return out
     exe = resolve_binary(sitl)
     if exe is None:
         out["error"] = f"no executable sitl binary at {sitl!r} on node {out['host']}"
@@ -269,14 +302,22 @@ def run(args: argparse.Namespace, flags: list[str]) -> int:
         ray.shutdown()
 
 
-def cancel_all(ray, pending, timeout_s: float = 15.0) -> None:
-    """Cancel the shards still flying and wait (bounded) until they have stopped their sitl
-    and removed their temporary folders."""
+def cancel_all(ray, stop, pending, timeout_s: float = 15.0) -> None:
+    """Stop the shards still flying or queued (the StopSignal `stop`) and wait (bounded)
+    until each has returned, i.e. has stopped its sitl and removed its temporary folder.
+    Those that have not returned by then are cancelled through Ray as well."""
     refs = list(pending)
-    for ref in refs:
+    if not refs:
+        return
+    try:
+        ray.get(stop.set.remote(), timeout=timeout_s)
+    except ray.exceptions.RayError:
+        pass
+    _, left = ray.wait(refs, num_returns=len(refs), timeout=timeout_s)
+    for ref in left:
         ray.cancel(ref)
-    if refs:
-        ray.wait(refs, num_returns=len(refs), timeout=timeout_s)
+    if left:
+        ray.wait(left, num_returns=len(left), timeout=timeout_s)
 
 
 def fly_and_merge(ray, tqdm, args, shard_flags, flags, local_sitl, config_dir,
@@ -284,8 +325,9 @@ def fly_and_merge(ray, tqdm, args, shard_flags, flags, local_sitl, config_dir,
     task = ray.remote(fly_shard).options(num_cpus=args.cpus_per_task, max_retries=0,
                                          scheduling_strategy="SPREAD")
     tar_ref = ray.put(config_tar)
+    stop = ray.remote(StopSignal).options(num_cpus=0).remote()
     t0 = time.monotonic()
-    pending = {task.remote(args.sitl, shard_flags, k, args.shards, tar_ref): k
+    pending = {task.remote(args.sitl, shard_flags, k, args.shards, tar_ref, stop): k
                for k in range(1, args.shards + 1)}
     results = {}
     bar = tqdm(total=args.shards, unit="shard", desc="shards", file=sys.stderr)
@@ -299,13 +341,13 @@ def fly_and_merge(ray, tqdm, args, shard_flags, flags, local_sitl, config_dir,
                 except ray.exceptions.RayError as e:
                     r = {"k": k, "ok": False, "host": "?", "error": f"the Ray task failed: {e}"}
                 if not r["ok"]:
-                    cancel_all(ray, pending)
+                    cancel_all(ray, stop, pending)
                     raise CampaignError(f"shard {k}/{args.shards} failed on {r['host']}: "
                                         f"{r['error']}")
                 results[k] = r
                 bar.update(1)
     except KeyboardInterrupt:
-        cancel_all(ray, pending)
+        cancel_all(ray, stop, pending)
         raise
     finally:
         bar.close()
