@@ -107,3 +107,41 @@ async def until(what: str, predicate: Callable[[], Awaitable[bool]], timeout: fl
         if time.monotonic() - t0 > timeout:
             raise FlightError(f"timed out after {timeout} s waiting for {what}")
         await asyncio.sleep(period)
+
+
+def watch_in_air_and_armed(tel, out: dict) -> list[asyncio.Task]:
+    """Tasks that keep out["in_air"], out["seen_in_air"] and out["armed"] as the asyncio
+    API's `tel` (TelemetryAsync) reports them; the caller cancels them."""
+    out.setdefault("seen_in_air", False)
+    out.setdefault("in_air", None)
+    out.setdefault("armed", None)
+
+    async def in_air():
+        async for flying in tel.subscribe_in_air():
+            out["in_air"] = flying
+            out["seen_in_air"] |= flying
+
+    async def armed():
+        async for a in tel.subscribe_armed():
+            out["armed"] = a
+
+    return [asyncio.create_task(in_air()), asyncio.create_task(armed())]
+
+
+async def fly_uploaded_mission(action, mission, out: dict, cap_s: float,
+                               period: float = 0.05) -> None:
+    """Arm, start the uploaded mission (MissionRawAsync) and wait, at most `cap_s` s, until
+    it is finished and the vehicle has flown, landed and disarmed (`out` kept by
+    watch_in_air_and_armed). Sets out["flight_wall_s"] (arm to disarmed) and
+    out["finished"]."""
+    t0 = time.monotonic()
+    await bounded("arm", action.arm(), 10.0)
+    await bounded("start_mission", mission.start_mission(), 10.0)
+
+    async def landed_and_disarmed():
+        return (out["seen_in_air"] and out["in_air"] is False and out["armed"] is False
+                and await mission.is_mission_finished())
+
+    await until("mission finished, landed and disarmed", landed_and_disarmed, cap_s, period)
+    out["flight_wall_s"] = time.monotonic() - t0
+    out["finished"] = await mission.is_mission_finished()

@@ -87,29 +87,10 @@ async def fly_vehicle(j: int, instance: int) -> dict:
             async for p in mission.subscribe_mission_progress():
                 out["current"] = p.current
 
-        async def in_air():
-            async for flying in tel.subscribe_in_air():
-                out["in_air"] = flying
-                out["seen_in_air"] |= flying
-
-        async def armed():
-            async for a in tel.subscribe_armed():
-                out["armed"] = a
-
-        tasks = [asyncio.create_task(c()) for c in (positions, progress, in_air, armed)]
+        tasks = [asyncio.create_task(c()) for c in (positions, progress)]
+        tasks += mavsdk_link.watch_in_air_and_armed(tel, out)
         await _until("a position estimate", lambda: _has(out["track"]), 20.0)
-        t0 = time.monotonic()
-        await _bounded("arm", action.arm(), 10.0)
-        await _bounded("start_mission", mission.start_mission(), 10.0)
-
-        async def landed_and_disarmed():
-            return (out["seen_in_air"] and out["in_air"] is False and out["armed"] is False
-                    and await mission.is_mission_finished())
-
-        await _until("mission finished, landed and disarmed", landed_and_disarmed,
-                     FLIGHT_WALL_CAP_S)
-        out["flight_wall_s"] = time.monotonic() - t0
-        out["finished"] = await mission.is_mission_finished()
+        await mavsdk_link.fly_uploaded_mission(action, mission, out, FLIGHT_WALL_CAP_S)
         out["final"] = await tel.position()
         return out
     finally:

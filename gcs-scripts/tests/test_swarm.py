@@ -53,7 +53,7 @@ async def see_all_and_fly_one(gcs_port: int, base: int) -> dict:
     url = f"udpin://127.0.0.1:{gcs_port}"
     mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     tasks = []
-    out = {"seen_in_air": False, "in_air": None, "armed": None}
+    out = {}
     try:
         await mavsdk.add_any_connection(url)
         t0 = time.monotonic()
@@ -71,33 +71,13 @@ async def see_all_and_fly_one(gcs_port: int, base: int) -> dict:
         await _bounded("the mission upload", mission.upload_mission(fly_orbit.orbit_items(turns=1)),
                        15.0)
 
-        async def in_air():
-            async for flying in tel.subscribe_in_air():
-                out["in_air"] = flying
-                out["seen_in_air"] |= flying
-
-        async def armed():
-            async for a in tel.subscribe_armed():
-                out["armed"] = a
-
-        tasks = [asyncio.create_task(c()) for c in (in_air, armed)]
+        tasks = mavsdk_link.watch_in_air_and_armed(tel, out)
 
         async def has_position():
             return math.isfinite((await tel.position()).latitude_deg)
 
         await _until("a position estimate", has_position, 20.0)
-        t1 = time.monotonic()
-        await _bounded("arm", action.arm(), 10.0)
-        await _bounded("start_mission", mission.start_mission(), 10.0)
-
-        async def landed_and_disarmed():
-            return (out["seen_in_air"] and out["in_air"] is False and out["armed"] is False
-                    and await mission.is_mission_finished())
-
-        await _until("mission finished, landed and disarmed", landed_and_disarmed,
-                     FLIGHT_WALL_CAP_S)
-        out["flight_wall_s"] = time.monotonic() - t1
-        out["finished"] = await mission.is_mission_finished()
+        await mavsdk_link.fly_uploaded_mission(action, mission, out, FLIGHT_WALL_CAP_S, 0.1)
         # Still all there after the flight: each system is connected (heard within MAVSDK's
         # timeout).
         out["connected"] = [sid for sid, s in by_id.items() if await s.is_connected()]
