@@ -15,8 +15,12 @@ RUSTC_BOOTSTRAP=1 cargo check --manifest-path fuzz/Cargo.toml --examples
 FUZZ_SANITIZER=none FUZZ_PROFILE=smoke bash fuzz/run.sh 10
 echo "== cargo build --release (binaries used by the Python tests)"
 cargo build --workspace --release --bins
-echo "== cargo test"
-cargo test --workspace
+# The Rust tests in the release profile: they reuse the release build's dependencies above,
+# where the test profile (opt-level 1, debug assertions) builds all of them again: about
+# 3 min of the 30-min CI budget on 2 cores. Overflow checks and debug assertions still run
+# in the fuzz targets above; `cargo test --workspace` (the test profile) passes as well.
+echo "== cargo test --release"
+cargo test --workspace --release
 
 echo "== Python tests (gcs-scripts)"
 if [ ! -x .venv/bin/python ]; then
