@@ -240,8 +240,12 @@ class DropFtpRelay:
         self.b.close()
 
 
-# "NAME value" lines of `param show *`, the first one after MAVProxy's prompt ("LOITER> ").
-PARAM_LINE = re.compile(r"(?:^|> )([A-Z][A-Z0-9_]{0,15})\s+(-?\d[\d.eE+-]*|-?nan|-?inf)\s*$")
+# A `param show *` line: NAME VALUE. MAVProxy's console thread may print its prompt ("MAV> ",
+# "LOITER> " after a mode change) before the line or glued to the end of it, before its
+# newline: both are allowed (a fresh-clone CI run lost APID_GAIN_BND to "10.0LOITER> ").
+PARAM_LINE = re.compile(r"(?:^|> )([A-Z][A-Z0-9_]{0,15})\s+"
+                        r"(-?\d+(?:\.\d*)?(?:[eE][+-]?\d+)?|-?nan|-?inf)"
+                        r"(?:[A-Z][A-Z0-9_]*> ?)?\s*$")
 
 
 def fetch_params(url: str, cwd: str, timeout: float) -> tuple[float, float, str, dict]:
