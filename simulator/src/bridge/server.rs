@@ -530,8 +530,9 @@ pub fn serve_on(
         };
         let out = world.step(cmd);
         let finished = duration_us.is_some_and(|d| out.time_us >= d);
+        // No pacer wait before sending: the loop's top waited for the time before the step
+        // plus one period, which is `out.time_us` (the world steps by exactly one period).
         let sent = finished || {
-            pacer.wait_for(out.time_us);
             let due = truth_rate.is_some_and(|n| world.step_count() % n == 0);
             step_frames(&out, due, &mut encoder, &mut buf);
             send(&mut writer, &buf)?
